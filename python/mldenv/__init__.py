@@ -1,0 +1,10 @@
+"""mldenv: learning manipulation in dynamic, shared 3D workspaces.
+
+The geometry of the MLDEnv obstacle pipeline (DBSCAN, link sampling, nearest points,
+frames, the paper's reward) runs in a Rust core; :mod:`mldenv.geometry` is its typed face.
+"""
+
+from mldenv import geometry
+from mldenv._core import __version__
+
+__all__ = ["__version__", "geometry"]

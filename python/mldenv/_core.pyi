@@ -1,0 +1,68 @@
+"""Type stubs of the native core; its only user is :mod:`mldenv.geometry`."""
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+_F = npt.NDArray[np.float64]
+_I = npt.NDArray[np.int64]
+
+def dbscan(points: npt.ArrayLike, eps: float, min_samples: int) -> _I: ...
+def sample_link(start: npt.ArrayLike, end: npt.ArrayLike, n: int = 100) -> _F: ...
+def sample_links(starts: npt.ArrayLike, ends: npt.ArrayLike, n: int = 100) -> _F: ...
+def nearest_points(cloud: npt.ArrayLike, queries: npt.ArrayLike) -> tuple[_F, _F, _I]: ...
+def nearest_points_per_cluster(
+    cloud: npt.ArrayLike, labels: npt.ArrayLike, queries: npt.ArrayLike
+) -> tuple[_F, _F, _I]: ...
+def point_segment_distance(points: npt.ArrayLike, a: npt.ArrayLike, b: npt.ArrayLike) -> _F: ...
+def point_capsule_distance(
+    points: npt.ArrayLike, a: npt.ArrayLike, b: npt.ArrayLike, radius: float
+) -> _F: ...
+def transform_points(transform: npt.ArrayLike, points: npt.ArrayLike) -> _F: ...
+def pose_to_matrix(position: npt.ArrayLike, quaternion: npt.ArrayLike) -> _F: ...
+def matrix_to_pose(transform: npt.ArrayLike) -> tuple[_F, _F]: ...
+def invert_transform(transform: npt.ArrayLike) -> _F: ...
+def world_to_base(
+    points: npt.ArrayLike, base_position: npt.ArrayLike, base_orientation: npt.ArrayLike
+) -> _F: ...
+def piecewise_reward(
+    d_goal: float,
+    joint_distances: npt.ArrayLike,
+    weights: Sequence[float],
+    safety_radius: float,
+    l1: float,
+    l2: float,
+) -> tuple[float, int]: ...
+def piecewise_reward_batch(
+    d_goal: npt.ArrayLike,
+    joint_distances: npt.ArrayLike,
+    weights: Sequence[float],
+    safety_radius: float,
+    l1: float,
+    l2: float,
+) -> tuple[_F, npt.NDArray[np.uint8]]: ...
+def obstacle_features(
+    joints: npt.ArrayLike,
+    base_transform: npt.ArrayLike,
+    cloud: npt.ArrayLike,
+    labels: npt.ArrayLike,
+    mate_links: npt.ArrayLike,
+    k_max: int,
+    weights: Sequence[float],
+    pad_value: float,
+) -> dict[str, Any]: ...
+def obstacle_features_batch(
+    joints: npt.ArrayLike,
+    base_transforms: npt.ArrayLike,
+    cloud: npt.ArrayLike,
+    labels: npt.ArrayLike,
+    offsets: npt.ArrayLike,
+    mate_links: npt.ArrayLike,
+    k_max: int,
+    weights: Sequence[float],
+    pad_value: float,
+) -> dict[str, Any]: ...

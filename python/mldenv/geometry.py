@@ -1,0 +1,317 @@
+"""Geometry of the MLDEnv obstacle pipeline, computed by mldenv's Rust core.
+
+This module is the only importer of :mod:`mldenv._core`. Every function accepts any real
+array-like of the right shape (float32 or float64, C- or Fortran-ordered, views, lists);
+a wrong shape, a NaN or inf, or an out-of-range parameter raises :class:`ValueError`
+naming the argument. Heavy work runs with the GIL released. Distances are in metres.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv import _core
+
+__all__ = [
+    "DEFAULT_LINK_SAMPLES",
+    "DEFAULT_REWARD_WEIGHTS",
+    "ObstacleFeatures",
+    "RewardCase",
+    "dbscan",
+    "invert_transform",
+    "matrix_to_pose",
+    "nearest_points",
+    "nearest_points_per_cluster",
+    "obstacle_features",
+    "obstacle_features_batch",
+    "piecewise_reward",
+    "piecewise_reward_batch",
+    "piecewise_reward_case",
+    "point_capsule_distance",
+    "point_segment_distance",
+    "pose_to_matrix",
+    "sample_link",
+    "sample_links",
+    "transform_points",
+    "world_to_base",
+]
+
+ArrayLike = npt.ArrayLike
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+#: Samples per mate link in the paper.
+DEFAULT_LINK_SAMPLES = 100
+#: The original code's weights of the 4 joint distances in ``D_min``.
+DEFAULT_REWARD_WEIGHTS: tuple[float, float, float, float] = (0.25, 0.25, 0.25, 0.25)
+
+
+class RewardCase(enum.IntEnum):
+    """Which branch of the paper's Eq. 1 produced a reward."""
+
+    GOAL = 0
+    """The tool is within ``l2`` of its goal: reward 2."""
+    UNSAFE = 1
+    """An obstacle lies strictly inside a joint's safety sphere: ``2 D_min - l1 - d/2``."""
+    FREE = 2
+    """Neither: ``-d/2``."""
+
+
+def dbscan(points: ArrayLike, eps: float, min_samples: int) -> IntArray:
+    """DBSCAN with exactly scikit-learn's semantics, on a parallel spatial grid.
+
+    Args:
+        points: (N, 3) coordinates, metres.
+        eps: neighbourhood radius, > 0; ``|p - q| <= eps`` makes neighbours.
+        min_samples: neighbours (the point itself included) that make a core point, >= 1.
+
+    Returns:
+        (N,) int64 labels: -1 for noise, ``0..K-1`` for clusters, numbered and assigned as
+        ``sklearn.cluster.DBSCAN(eps=eps, min_samples=min_samples).fit_predict`` does.
+    """
+    return _core.dbscan(points, eps, min_samples)
+
+
+def sample_link(start: ArrayLike, end: ArrayLike, n: int = DEFAULT_LINK_SAMPLES) -> FloatArray:
+    """``n`` points uniformly spaced on the segment from ``start`` to ``end``.
+
+    Args:
+        start: (3,) first joint position.
+        end: (3,) second joint position.
+        n: number of samples, >= 2; both endpoints are included.
+
+    Returns:
+        (n, 3) float64 points, ``start`` first and ``end`` last.
+    """
+    return _core.sample_link(start, end, n)
+
+
+def sample_links(starts: ArrayLike, ends: ArrayLike, n: int = DEFAULT_LINK_SAMPLES) -> FloatArray:
+    """:func:`sample_link` for L links at once: (L, 3) starts and ends to (L, n, 3)."""
+    return _core.sample_links(starts, ends, n)
+
+
+def nearest_points(
+    cloud: ArrayLike, queries: ArrayLike
+) -> tuple[FloatArray, FloatArray, IntArray]:
+    """The nearest cloud point to each query, in one fused pass over the cloud.
+
+    Args:
+        cloud: (N, 3) points, N >= 1.
+        queries: (Q, 3) query points (the arm's joints).
+
+    Returns:
+        ``(points (Q, 3), distances (Q,), indices (Q,))``; the lowest index wins a tie.
+    """
+    return _core.nearest_points(cloud, queries)
+
+
+def nearest_points_per_cluster(
+    cloud: ArrayLike, labels: ArrayLike, queries: ArrayLike
+) -> tuple[FloatArray, FloatArray, IntArray]:
+    """:func:`nearest_points` within each cluster of DBSCAN ``labels``.
+
+    Args:
+        cloud: (N, 3) points.
+        labels: (N,) integer labels, -1 for noise (skipped), clusters numbered ``0..K-1``
+            without gaps.
+        queries: (Q, 3) query points.
+
+    Returns:
+        ``(points (K, Q, 3), distances (K, Q), indices (K, Q))``.
+    """
+    return _core.nearest_points_per_cluster(cloud, labels, queries)
+
+
+def point_segment_distance(points: ArrayLike, a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """Distance of each of (N, 3) points to the segment ``a``-``b`` (parry3d, single
+    precision: about 1e-6 m at cell scale). Returns (N,)."""
+    return _core.point_segment_distance(points, a, b)
+
+
+def point_capsule_distance(
+    points: ArrayLike, a: ArrayLike, b: ArrayLike, radius: float
+) -> FloatArray:
+    """Signed distance of each of (N, 3) points to the capsule of ``radius`` around the
+    segment ``a``-``b``: negative inside, zero on the surface. Returns (N,)."""
+    return _core.point_capsule_distance(points, a, b, radius)
+
+
+def transform_points(transform: ArrayLike, points: ArrayLike) -> FloatArray:
+    """Applies a rigid (4, 4) homogeneous transform to (N, 3) points.
+
+    The transform must be rigid (orthonormal rotation with det +1, last row
+    ``[0, 0, 0, 1]``): a scale or shear would silently change distances.
+    """
+    return _core.transform_points(transform, points)
+
+
+def pose_to_matrix(position: ArrayLike, quaternion: ArrayLike) -> FloatArray:
+    """The (4, 4) matrix of a PyBullet pose: ``position`` (3,) and ``quaternion`` (4,)
+    in PyBullet's ``[x, y, z, w]`` order (normalised here)."""
+    return _core.pose_to_matrix(position, quaternion)
+
+
+def matrix_to_pose(transform: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """The PyBullet pose ``(position (3,), quaternion [x, y, z, w] (4,))`` of a rigid
+    (4, 4) matrix."""
+    return _core.matrix_to_pose(transform)
+
+
+def invert_transform(transform: ArrayLike) -> FloatArray:
+    """The inverse of a rigid (4, 4) transform."""
+    return _core.invert_transform(transform)
+
+
+def world_to_base(
+    points: ArrayLike, base_position: ArrayLike, base_orientation: ArrayLike
+) -> FloatArray:
+    """World-frame (N, 3) points in the frame of a robot base at PyBullet pose
+    ``(base_position (3,), base_orientation [x, y, z, w] (4,))``."""
+    return _core.world_to_base(points, base_position, base_orientation)
+
+
+def piecewise_reward_case(
+    d_goal: float,
+    joint_distances: ArrayLike,
+    weights: Sequence[float] = DEFAULT_REWARD_WEIGHTS,
+    safety_radius: float = 0.4,
+    l1: float = 5.0,
+    l2: float = 0.15,
+) -> tuple[float, RewardCase]:
+    """The paper's Eq. 1 and the branch that fired.
+
+    ``2`` if ``d_goal <= l2``; else ``2 * D_min - l1 - d_goal / 2`` if some joint distance
+    is strictly below ``safety_radius``; else ``-d_goal / 2``; ``D_min = sum(w_i * d_i)``.
+
+    Args:
+        d_goal: distance of the tool to its goal, >= 0, metres.
+        joint_distances: (4,) distance of each of the 4 joints to its nearest obstacle
+            point, >= 0; ``inf`` where there is no obstacle.
+        weights: (4,) weights of ``D_min``, >= 0.
+        safety_radius: radius of the sphere around each joint, > 0, metres.
+        l1: penalty while an obstacle is inside a sphere.
+        l2: goal tolerance, >= 0, metres.
+    """
+    reward, case = _core.piecewise_reward(
+        d_goal, joint_distances, weights, safety_radius, l1, l2
+    )
+    return reward, RewardCase(case)
+
+
+def piecewise_reward(
+    d_goal: float,
+    joint_distances: ArrayLike,
+    weights: Sequence[float] = DEFAULT_REWARD_WEIGHTS,
+    safety_radius: float = 0.4,
+    l1: float = 5.0,
+    l2: float = 0.15,
+) -> float:
+    """The paper's Eq. 1; see :func:`piecewise_reward_case` for the arguments."""
+    return piecewise_reward_case(d_goal, joint_distances, weights, safety_radius, l1, l2)[0]
+
+
+def piecewise_reward_batch(
+    d_goal: ArrayLike,
+    joint_distances: ArrayLike,
+    weights: Sequence[float] = DEFAULT_REWARD_WEIGHTS,
+    safety_radius: float = 0.4,
+    l1: float = 5.0,
+    l2: float = 0.15,
+) -> tuple[FloatArray, npt.NDArray[np.uint8]]:
+    """Eq. 1 over B environments: ``d_goal`` (B,) and ``joint_distances`` (B, 4) to
+    ``(rewards (B,), cases (B,))``, cases valued as :class:`RewardCase`."""
+    return _core.piecewise_reward_batch(
+        d_goal, joint_distances, weights, safety_radius, l1, l2
+    )
+
+
+class ObstacleFeatures(NamedTuple):
+    """The obstacle state of one step (leading batch axis B for the batched call).
+
+    Slots hold obstacles ordered by ``D_min`` descending, the closest last (the order the
+    paper's LSTM reads them in), then padding; ``mask`` tells which slots are real.
+    """
+
+    points: FloatArray
+    """(K_max, 4, 3): per slot, the point nearest to each joint, in the base frame."""
+    distances: FloatArray
+    """(K_max, 4): the distances of those points to the joints."""
+    d_min: FloatArray
+    """(K_max,): weighted distance ``D_min`` per slot."""
+    mask: npt.NDArray[np.bool_]
+    """(K_max,): whether the slot holds an obstacle."""
+    sources: IntArray
+    """(K_max,): cluster ``c`` as ``c``, mate link ``l`` as ``n_clusters + l``, -1 empty."""
+    joint_min_distances: FloatArray
+    """(4,): per joint, the distance to the nearest obstacle point of *all* obstacles
+    (``inf`` if none), the reward's ``d_i``."""
+    n_obstacles: IntArray
+    """(): obstacles before truncation to K_max."""
+
+
+def obstacle_features(
+    joints: ArrayLike,
+    base_transform: ArrayLike,
+    cloud: ArrayLike,
+    labels: ArrayLike,
+    mate_links: ArrayLike,
+    k_max: int = 8,
+    weights: Sequence[float] = DEFAULT_REWARD_WEIGHTS,
+    pad_value: float = 0.0,
+) -> ObstacleFeatures:
+    """The per-step obstacle pipeline of the paper, in one call.
+
+    Args:
+        joints: (4, 3) world positions of the master's 4 joints (upper arm, forearm,
+            wrist 1, tool).
+        base_transform: (4, 4) pose of the master's base in the world.
+        cloud: (N, 3) world points of the person (N may be 0).
+        labels: (N,) DBSCAN labels of ``cloud``; -1 (noise) is ignored, each cluster is an
+            obstacle.
+        mate_links: (L, M, 3) the mate arm's sampled links (L may be 0); each link is an
+            obstacle.
+        k_max: slots in the output, >= 1; the closest ``k_max`` obstacles are kept.
+        weights: (4,) weights of ``D_min``.
+        pad_value: value of the points and distances in empty slots.
+    """
+    out = _core.obstacle_features(
+        joints, base_transform, cloud, labels, mate_links, k_max, weights, pad_value
+    )
+    return ObstacleFeatures(**out)
+
+
+def obstacle_features_batch(
+    joints: ArrayLike,
+    base_transforms: ArrayLike,
+    cloud: ArrayLike,
+    labels: ArrayLike,
+    offsets: ArrayLike,
+    mate_links: ArrayLike,
+    k_max: int = 8,
+    weights: Sequence[float] = DEFAULT_REWARD_WEIGHTS,
+    pad_value: float = 0.0,
+) -> ObstacleFeatures:
+    """:func:`obstacle_features` for B environments at once, in parallel.
+
+    Args:
+        joints: (B, 4, 3).
+        base_transforms: (B, 4, 4).
+        cloud: (N, 3) the clouds of all environments stacked.
+        labels: (N,) their labels, numbered per environment.
+        offsets: (B + 1,) environment ``b`` owns rows ``offsets[b]:offsets[b + 1]``.
+        mate_links: (B, L, M, 3).
+        k_max, weights, pad_value: as in :func:`obstacle_features`.
+
+    Returns:
+        :class:`ObstacleFeatures` with a leading axis B on every field.
+    """
+    out = _core.obstacle_features_batch(
+        joints, base_transforms, cloud, labels, offsets, mate_links, k_max, weights, pad_value
+    )
+    return ObstacleFeatures(**out)

@@ -1,0 +1,714 @@
+//! The binding layer: converts and validates Python arguments, runs the pure kernels with
+//! the GIL released, and hands results to NumPy without copying them.
+
+use crate::error::GeometryError;
+use crate::features::{self, FeatureInput, FeatureParams, ObstacleFeatures};
+use crate::reward::{self, RewardParams};
+use crate::{dbscan as dbscan_kernel, frames, nearest, sampling};
+use nalgebra::Isometry3;
+use numpy::ndarray::{Array, Dimension, IntoDimension};
+use numpy::{
+    dtype, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayDyn,
+    PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+impl From<GeometryError> for PyErr {
+    fn from(e: GeometryError) -> PyErr {
+        PyValueError::new_err(e.to_string())
+    }
+}
+
+fn value_error(msg: impl Into<String>) -> PyErr {
+    PyValueError::new_err(msg.into())
+}
+
+/// A float64 view of a Python array-like: borrowed from NumPy when it already is a
+/// C-contiguous float64 array, copied otherwise (float32, integers, Fortran order, views).
+enum Floats<'py> {
+    Borrowed(PyReadonlyArrayDyn<'py, f64>),
+    Owned(Vec<f64>),
+}
+
+struct FloatArray<'py> {
+    data: Floats<'py>,
+    shape: Vec<usize>,
+}
+
+impl FloatArray<'_> {
+    fn values(&self) -> &[f64] {
+        match &self.data {
+            // Only C-contiguous arrays are kept borrowed, so the slice always exists.
+            Floats::Borrowed(a) => a.as_slice().unwrap_or(&[]),
+            Floats::Owned(v) => v,
+        }
+    }
+}
+
+fn as_ndarray<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyUntypedArray>> {
+    let np = obj.py().import("numpy")?;
+    let arr = np
+        .call_method1("asarray", (obj,))
+        .map_err(|e| value_error(format!("{name} must be array-like: {e}")))?;
+    arr.cast_into::<PyUntypedArray>()
+        .map_err(|_| value_error(format!("{name} must be array-like")))
+}
+
+fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<FloatArray<'py>> {
+    let arr = as_ndarray(obj, name)?;
+    let py = obj.py();
+    let shape = arr.shape().to_vec();
+    let dt = arr.dtype();
+    let kind = dt.kind() as char;
+    if !matches!(kind, 'f' | 'i' | 'u') || dt.itemsize() > 8 {
+        return Err(value_error(format!(
+            "{name} must hold real numbers (float32 or float64), got dtype {}",
+            dt.str()?
+        )));
+    }
+    let data = if dt.is_equiv_to(&dtype::<f64>(py)) {
+        let a = arr.cast_into::<PyArrayDyn<f64>>()?.readonly();
+        if a.is_c_contiguous() {
+            Floats::Borrowed(a)
+        } else {
+            Floats::Owned(a.as_array().iter().copied().collect())
+        }
+    } else if dt.is_equiv_to(&dtype::<f32>(py)) {
+        let a = arr.cast_into::<PyArrayDyn<f32>>()?.readonly();
+        Floats::Owned(a.as_array().iter().map(|&v| f64::from(v)).collect())
+    } else {
+        let np = py.import("numpy")?;
+        let a = arr
+            .call_method1("astype", (np.getattr("float64")?,))?
+            .cast_into::<PyArrayDyn<f64>>()?
+            .readonly();
+        Floats::Owned(a.as_array().iter().copied().collect())
+    };
+    Ok(FloatArray { data, shape })
+}
+
+fn int_array(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<i64>, Vec<usize>)> {
+    let arr = as_ndarray(obj, name)?;
+    let dt = arr.dtype();
+    if !matches!(dt.kind() as char, 'i' | 'u') {
+        return Err(value_error(format!(
+            "{name} must hold integers, got dtype {}",
+            dt.str()?
+        )));
+    }
+    let shape = arr.shape().to_vec();
+    let np = obj.py().import("numpy")?;
+    let a = arr
+        .call_method1("astype", (np.getattr("int64")?,))?
+        .cast_into::<PyArrayDyn<i64>>()?
+        .readonly();
+    Ok((a.as_array().iter().copied().collect(), shape))
+}
+
+/// Describes `expected` (None = any size) like `(N, 3)`.
+fn shape_text(expected: &[Option<usize>], names: &[&str]) -> String {
+    let dims: Vec<String> = expected
+        .iter()
+        .zip(names)
+        .map(|(e, n)| e.map_or_else(|| n.to_string(), |v| v.to_string()))
+        .collect();
+    if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    }
+}
+
+fn check_shape(
+    name: &'static str,
+    shape: &[usize],
+    expected: &[Option<usize>],
+    names: &[&str],
+) -> PyResult<()> {
+    let ok = shape.len() == expected.len()
+        && shape
+            .iter()
+            .zip(expected)
+            .all(|(s, e)| e.is_none_or(|e| *s == e));
+    if ok {
+        Ok(())
+    } else {
+        Err(GeometryError::shape(name, shape_text(expected, names), shape).into())
+    }
+}
+
+fn floats_shaped<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &'static str,
+    expected: &[Option<usize>],
+    names: &[&str],
+) -> PyResult<FloatArray<'py>> {
+    let a = float_array(obj, name)?;
+    check_shape(name, &a.shape, expected, names)?;
+    Ok(a)
+}
+
+fn points_arg<'py>(obj: &Bound<'py, PyAny>, name: &'static str) -> PyResult<FloatArray<'py>> {
+    floats_shaped(obj, name, &[None, Some(3)], &["N", "3"])
+}
+
+fn vec3_arg(obj: &Bound<'_, PyAny>, name: &'static str) -> PyResult<[f64; 3]> {
+    let a = floats_shaped(obj, name, &[Some(3)], &["3"])?;
+    let v = a.values();
+    crate::error::check_finite(name, v)?;
+    Ok([v[0], v[1], v[2]])
+}
+
+fn isometry_arg(obj: &Bound<'_, PyAny>, name: &'static str) -> PyResult<Isometry3<f64>> {
+    let a = floats_shaped(obj, name, &[Some(4), Some(4)], &["4", "4"])?;
+    let mut m = [0.0; 16];
+    m.copy_from_slice(a.values());
+    frames::isometry_from_matrix(&m).map_err(|e| match e {
+        GeometryError::Range { what, .. } => value_error(format!("{name} {what}")),
+        GeometryError::NonFinite { index, .. } => {
+            GeometryError::NonFinite { arg: name, index }.into()
+        }
+        other => other.into(),
+    })
+}
+
+fn weights_arg(obj: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
+    let a = floats_shaped(obj, "weights", &[Some(4)], &["4"])?;
+    let v = a.values();
+    Ok([v[0], v[1], v[2], v[3]])
+}
+
+fn to_numpy<'py, D: Dimension, T: numpy::Element>(
+    py: Python<'py>,
+    shape: impl IntoDimension<Dim = D>,
+    data: Vec<T>,
+) -> PyResult<Bound<'py, numpy::PyArray<T, D>>> {
+    Array::from_shape_vec(shape, data)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|e| value_error(format!("internal shape error: {e}")))
+}
+
+fn nearest_arrays(near: &[nearest::Nearest], cloud: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<i64>) {
+    let mut pts = Vec::new();
+    let mut dist = Vec::new();
+    let mut idx = Vec::new();
+    for n in near {
+        for (&i, &d) in n.indices.iter().zip(&n.distances) {
+            pts.extend_from_slice(&cloud[3 * i..3 * i + 3]);
+            dist.push(d);
+            idx.push(i as i64);
+        }
+    }
+    (pts, dist, idx)
+}
+
+/// `sklearn.cluster.DBSCAN(eps, min_samples).fit_predict(points)`: (N,) int64 labels.
+#[pyfunction]
+#[pyo3(signature = (points, eps, min_samples))]
+fn dbscan<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    eps: f64,
+    min_samples: i64,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let pts = points_arg(points, "points")?;
+    if min_samples < 1 {
+        return Err(value_error(format!(
+            "min_samples must be >= 1, got {min_samples}"
+        )));
+    }
+    let v = pts.values();
+    let labels = py.detach(|| dbscan_kernel::dbscan(v, eps, min_samples as usize))?;
+    Ok(labels.into_pyarray(py))
+}
+
+fn link_count(n: i64) -> PyResult<usize> {
+    if n < 2 {
+        return Err(value_error(format!(
+            "n must be >= 2 to include both endpoints, got {n}"
+        )));
+    }
+    Ok(n as usize)
+}
+
+/// `n` points from `start` to `end`, both included: (n, 3).
+#[pyfunction]
+#[pyo3(signature = (start, end, n = 100))]
+fn sample_link<'py>(
+    py: Python<'py>,
+    start: &Bound<'py, PyAny>,
+    end: &Bound<'py, PyAny>,
+    n: i64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let n = link_count(n)?;
+    let pts = sampling::sample_link(vec3_arg(start, "start")?, vec3_arg(end, "end")?, n)?;
+    to_numpy(py, (n, 3), pts)
+}
+
+/// `n` points per link for L links: (L, n, 3).
+#[pyfunction]
+#[pyo3(signature = (starts, ends, n = 100))]
+fn sample_links<'py>(
+    py: Python<'py>,
+    starts: &Bound<'py, PyAny>,
+    ends: &Bound<'py, PyAny>,
+    n: i64,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let n = link_count(n)?;
+    let s = points_arg(starts, "starts")?;
+    let l = s.shape[0];
+    let e = floats_shaped(ends, "ends", &[Some(l), Some(3)], &["L", "3"])?;
+    let (sv, ev) = (s.values(), e.values());
+    let pts = py.detach(|| sampling::sample_links(sv, ev, n))?;
+    to_numpy(py, (l, n, 3), pts)
+}
+
+/// Two 1-D arrays returned together.
+type ArrayPair<'py, A, B> = (Bound<'py, PyArray1<A>>, Bound<'py, PyArray1<B>>);
+
+type NearestResult<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<i64>>,
+);
+
+/// The nearest cloud point of each query: points (Q, 3), distances (Q,), indices (Q,).
+#[pyfunction]
+fn nearest_points<'py>(
+    py: Python<'py>,
+    cloud: &Bound<'py, PyAny>,
+    queries: &Bound<'py, PyAny>,
+) -> PyResult<NearestResult<'py>> {
+    let c = points_arg(cloud, "cloud")?;
+    let q = points_arg(queries, "queries")?;
+    let nq = q.shape[0];
+    let (cv, qv) = (c.values(), q.values());
+    let near = py.detach(|| nearest::nearest_points(cv, qv))?;
+    let (pts, dist, idx) = nearest_arrays(std::slice::from_ref(&near), cv);
+    Ok((
+        to_numpy(py, (nq, 3), pts)?,
+        dist.into_pyarray(py),
+        idx.into_pyarray(py),
+    ))
+}
+
+type ClusterNearestResult<'py> = (
+    Bound<'py, PyArray3<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<i64>>,
+);
+
+/// Per cluster of `labels`, the nearest point of each query: (K, Q, 3), (K, Q), (K, Q).
+#[pyfunction]
+fn nearest_points_per_cluster<'py>(
+    py: Python<'py>,
+    cloud: &Bound<'py, PyAny>,
+    labels: &Bound<'py, PyAny>,
+    queries: &Bound<'py, PyAny>,
+) -> PyResult<ClusterNearestResult<'py>> {
+    let c = points_arg(cloud, "cloud")?;
+    let (labs, lshape) = int_array(labels, "labels")?;
+    check_shape("labels", &lshape, &[Some(c.shape[0])], &["N"])?;
+    let q = points_arg(queries, "queries")?;
+    let nq = q.shape[0];
+    let (cv, qv) = (c.values(), q.values());
+    let near = py.detach(|| nearest::nearest_points_per_cluster(cv, &labs, qv))?;
+    let k = near.len();
+    let (pts, dist, idx) = nearest_arrays(&near, cv);
+    Ok((
+        to_numpy(py, (k, nq, 3), pts)?,
+        to_numpy(py, (k, nq), dist)?,
+        to_numpy(py, (k, nq), idx)?,
+    ))
+}
+
+/// Distance of each point to the segment `a`-`b` (parry3d): (N,).
+#[pyfunction]
+fn point_segment_distance<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let p = points_arg(points, "points")?;
+    let (a, b) = (vec3_arg(a, "a")?, vec3_arg(b, "b")?);
+    let v = p.values();
+    Ok(py
+        .detach(|| nearest::point_segment_distances(v, a, b))?
+        .into_pyarray(py))
+}
+
+/// Signed distance of each point to the capsule `a`-`b` of `radius`: (N,), < 0 inside.
+#[pyfunction]
+fn point_capsule_distance<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    radius: f64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let p = points_arg(points, "points")?;
+    let (a, b) = (vec3_arg(a, "a")?, vec3_arg(b, "b")?);
+    let v = p.values();
+    Ok(py
+        .detach(|| nearest::point_capsule_distances(v, a, b, radius))?
+        .into_pyarray(py))
+}
+
+/// Applies a rigid (4, 4) transform to (N, 3) points.
+#[pyfunction]
+fn transform_points<'py>(
+    py: Python<'py>,
+    transform: &Bound<'py, PyAny>,
+    points: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let iso = isometry_arg(transform, "transform")?;
+    let p = points_arg(points, "points")?;
+    let n = p.shape[0];
+    let v = p.values();
+    let out = py.detach(|| -> Result<Vec<f64>, GeometryError> {
+        crate::error::check_finite("points", v)?;
+        Ok(frames::transform_points(&iso, v))
+    })?;
+    to_numpy(py, (n, 3), out)
+}
+
+fn pose_arg(
+    position: &Bound<'_, PyAny>,
+    quaternion: &Bound<'_, PyAny>,
+) -> PyResult<Isometry3<f64>> {
+    let p = vec3_arg(position, "position")?;
+    let q = floats_shaped(quaternion, "quaternion", &[Some(4)], &["4"])?;
+    let qv = q.values();
+    Ok(frames::isometry_from_pose(p, [qv[0], qv[1], qv[2], qv[3]])?)
+}
+
+fn matrix_out<'py>(py: Python<'py>, iso: &Isometry3<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    to_numpy(py, (4, 4), frames::isometry_to_matrix(iso).to_vec())
+}
+
+/// The (4, 4) matrix of a PyBullet pose: position (3,) and `[x, y, z, w]` quaternion (4,).
+#[pyfunction]
+fn pose_to_matrix<'py>(
+    py: Python<'py>,
+    position: &Bound<'py, PyAny>,
+    quaternion: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    matrix_out(py, &pose_arg(position, quaternion)?)
+}
+
+/// The PyBullet pose of a rigid (4, 4) matrix: position (3,), `[x, y, z, w]` quaternion (4,).
+#[pyfunction]
+fn matrix_to_pose<'py>(
+    py: Python<'py>,
+    transform: &Bound<'py, PyAny>,
+) -> PyResult<ArrayPair<'py, f64, f64>> {
+    let iso = isometry_arg(transform, "transform")?;
+    let t = iso.translation.vector;
+    Ok((
+        vec![t[0], t[1], t[2]].into_pyarray(py),
+        frames::rotation_to_xyzw(&iso.rotation)
+            .to_vec()
+            .into_pyarray(py),
+    ))
+}
+
+/// The inverse of a rigid (4, 4) transform.
+#[pyfunction]
+fn invert_transform<'py>(
+    py: Python<'py>,
+    transform: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    matrix_out(py, &isometry_arg(transform, "transform")?.inverse())
+}
+
+/// World points (N, 3) in the frame of a base at PyBullet pose (position, quaternion).
+#[pyfunction]
+fn world_to_base<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    base_position: &Bound<'py, PyAny>,
+    base_orientation: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let inv = frames::world_to_frame(&pose_arg(base_position, base_orientation)?);
+    let p = points_arg(points, "points")?;
+    let n = p.shape[0];
+    let v = p.values();
+    let out = py.detach(|| -> Result<Vec<f64>, GeometryError> {
+        crate::error::check_finite("points", v)?;
+        Ok(frames::transform_points(&inv, v))
+    })?;
+    to_numpy(py, (n, 3), out)
+}
+
+fn reward_params(
+    weights: &Bound<'_, PyAny>,
+    safety_radius: f64,
+    l1: f64,
+    l2: f64,
+) -> PyResult<RewardParams> {
+    let p = RewardParams {
+        weights: weights_arg(weights)?,
+        safety_radius,
+        l1,
+        l2,
+    };
+    p.validate()?;
+    Ok(p)
+}
+
+/// Eq. 1 of the paper: (reward, case) with case 0 goal, 1 unsafe, 2 free.
+#[pyfunction]
+#[pyo3(signature = (d_goal, joint_distances, weights, safety_radius, l1, l2))]
+fn piecewise_reward(
+    d_goal: f64,
+    joint_distances: &Bound<'_, PyAny>,
+    weights: &Bound<'_, PyAny>,
+    safety_radius: f64,
+    l1: f64,
+    l2: f64,
+) -> PyResult<(f64, u8)> {
+    let params = reward_params(weights, safety_radius, l1, l2)?;
+    let d = floats_shaped(joint_distances, "joint_distances", &[Some(4)], &["4"])?;
+    let v = d.values();
+    let (r, c) = reward::piecewise_reward(d_goal, &[v[0], v[1], v[2], v[3]], &params)?;
+    Ok((r, c as u8))
+}
+
+/// Eq. 1 over B environments: rewards (B,) float64 and cases (B,) uint8.
+#[pyfunction]
+#[pyo3(signature = (d_goal, joint_distances, weights, safety_radius, l1, l2))]
+fn piecewise_reward_batch<'py>(
+    py: Python<'py>,
+    d_goal: &Bound<'py, PyAny>,
+    joint_distances: &Bound<'py, PyAny>,
+    weights: &Bound<'py, PyAny>,
+    safety_radius: f64,
+    l1: f64,
+    l2: f64,
+) -> PyResult<ArrayPair<'py, f64, u8>> {
+    let params = reward_params(weights, safety_radius, l1, l2)?;
+    let g = floats_shaped(d_goal, "d_goal", &[None], &["B"])?;
+    let b = g.shape[0];
+    let d = floats_shaped(
+        joint_distances,
+        "joint_distances",
+        &[Some(b), Some(4)],
+        &["B", "4"],
+    )?;
+    let rows: Vec<[f64; 4]> = d
+        .values()
+        .chunks_exact(4)
+        .map(|r| [r[0], r[1], r[2], r[3]])
+        .collect();
+    let gv = g.values();
+    let (r, c) = py.detach(|| reward::piecewise_reward_batch(gv, &rows, &params))?;
+    let c: Vec<u8> = c.into_iter().map(|c| c as u8).collect();
+    Ok((r.into_pyarray(py), c.into_pyarray(py)))
+}
+
+fn feature_params(
+    k_max: i64,
+    weights: &Bound<'_, PyAny>,
+    pad_value: f64,
+) -> PyResult<FeatureParams> {
+    if k_max < 1 {
+        return Err(value_error(format!("k_max must be >= 1, got {k_max}")));
+    }
+    Ok(FeatureParams {
+        k_max: k_max as usize,
+        weights: weights_arg(weights)?,
+        pad_value,
+    })
+}
+
+fn joints_from(v: &[f64]) -> [[f64; 3]; 4] {
+    let mut j = [[0.0; 3]; 4];
+    for (row, src) in j.iter_mut().zip(v.chunks_exact(3)) {
+        row.copy_from_slice(src);
+    }
+    j
+}
+
+/// Writes the features of `b` environments into a dict of arrays with leading shape `lead`.
+fn features_dict<'py>(
+    py: Python<'py>,
+    feats: Vec<ObstacleFeatures>,
+    lead: &[usize],
+    k_max: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let mut points = Vec::new();
+    let mut distances = Vec::new();
+    let mut d_min = Vec::new();
+    let mut mask = Vec::new();
+    let mut sources = Vec::new();
+    let mut joint_min = Vec::new();
+    let mut counts = Vec::new();
+    for f in feats {
+        points.extend(f.points);
+        distances.extend(f.distances);
+        d_min.extend(f.d_min);
+        mask.extend(f.mask);
+        sources.extend(f.sources);
+        joint_min.extend(f.joint_min_distances);
+        counts.push(f.n_obstacles as i64);
+    }
+    let dims = |tail: &[usize]| -> Vec<usize> { lead.iter().chain(tail).copied().collect() };
+    let d = PyDict::new(py);
+    d.set_item("points", to_numpy(py, dims(&[k_max, 4, 3]), points)?)?;
+    d.set_item("distances", to_numpy(py, dims(&[k_max, 4]), distances)?)?;
+    d.set_item("d_min", to_numpy(py, dims(&[k_max]), d_min)?)?;
+    d.set_item("mask", to_numpy(py, dims(&[k_max]), mask)?)?;
+    d.set_item("sources", to_numpy(py, dims(&[k_max]), sources)?)?;
+    d.set_item("joint_min_distances", to_numpy(py, dims(&[4]), joint_min)?)?;
+    d.set_item("n_obstacles", to_numpy(py, dims(&[]), counts)?)?;
+    Ok(d)
+}
+
+/// The obstacle state of one step (see `mldenv.geometry.obstacle_features`).
+#[pyfunction]
+#[pyo3(signature = (joints, base_transform, cloud, labels, mate_links, k_max, weights, pad_value))]
+#[allow(clippy::too_many_arguments)]
+fn obstacle_features<'py>(
+    py: Python<'py>,
+    joints: &Bound<'py, PyAny>,
+    base_transform: &Bound<'py, PyAny>,
+    cloud: &Bound<'py, PyAny>,
+    labels: &Bound<'py, PyAny>,
+    mate_links: &Bound<'py, PyAny>,
+    k_max: i64,
+    weights: &Bound<'py, PyAny>,
+    pad_value: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let params = feature_params(k_max, weights, pad_value)?;
+    let j = floats_shaped(joints, "joints", &[Some(4), Some(3)], &["4", "3"])?;
+    let base = isometry_arg(base_transform, "base_transform")?;
+    let c = points_arg(cloud, "cloud")?;
+    let (labs, lshape) = int_array(labels, "labels")?;
+    check_shape("labels", &lshape, &[Some(c.shape[0])], &["N"])?;
+    let m = floats_shaped(
+        mate_links,
+        "mate_links",
+        &[None, None, Some(3)],
+        &["L", "M", "3"],
+    )?;
+    if m.shape[0] > 0 && m.shape[1] == 0 {
+        return Err(value_error(
+            "mate_links must have at least one sample per link (M >= 1)",
+        ));
+    }
+    let input = FeatureInput {
+        joints: joints_from(j.values()),
+        world_to_base: base.inverse(),
+        cloud: c.values(),
+        labels: &labs,
+        mate_links: m.values(),
+        samples_per_link: m.shape[1].max(1),
+    };
+    let f = py.detach(|| features::obstacle_features(&input, &params))?;
+    features_dict(py, vec![f], &[], params.k_max)
+}
+
+/// The obstacle state of B environments at once; the clouds are stacked in `cloud` and
+/// environment `b` owns rows `offsets[b]..offsets[b + 1]`.
+#[pyfunction]
+#[pyo3(signature = (joints, base_transforms, cloud, labels, offsets, mate_links, k_max, weights, pad_value))]
+#[allow(clippy::too_many_arguments)]
+fn obstacle_features_batch<'py>(
+    py: Python<'py>,
+    joints: &Bound<'py, PyAny>,
+    base_transforms: &Bound<'py, PyAny>,
+    cloud: &Bound<'py, PyAny>,
+    labels: &Bound<'py, PyAny>,
+    offsets: &Bound<'py, PyAny>,
+    mate_links: &Bound<'py, PyAny>,
+    k_max: i64,
+    weights: &Bound<'py, PyAny>,
+    pad_value: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let params = feature_params(k_max, weights, pad_value)?;
+    let j = floats_shaped(
+        joints,
+        "joints",
+        &[None, Some(4), Some(3)],
+        &["B", "4", "3"],
+    )?;
+    let b = j.shape[0];
+    let t = floats_shaped(
+        base_transforms,
+        "base_transforms",
+        &[Some(b), Some(4), Some(4)],
+        &["B", "4", "4"],
+    )?;
+    let c = points_arg(cloud, "cloud")?;
+    let n = c.shape[0];
+    let (labs, lshape) = int_array(labels, "labels")?;
+    check_shape("labels", &lshape, &[Some(n)], &["N"])?;
+    let (offs, oshape) = int_array(offsets, "offsets")?;
+    check_shape("offsets", &oshape, &[Some(b + 1)], &["B + 1"])?;
+    let monotone = offs.first() == Some(&0)
+        && offs.last() == Some(&(n as i64))
+        && offs.windows(2).all(|w| w[0] <= w[1]);
+    if !monotone {
+        return Err(value_error(format!(
+            "offsets must rise from 0 to the cloud's {n} rows, got {offs:?}"
+        )));
+    }
+    let m = floats_shaped(
+        mate_links,
+        "mate_links",
+        &[Some(b), None, None, Some(3)],
+        &["B", "L", "M", "3"],
+    )?;
+    let (links, samples) = (m.shape[1], m.shape[2]);
+    if links > 0 && samples == 0 {
+        return Err(value_error(
+            "mate_links must have at least one sample per link (M >= 1)",
+        ));
+    }
+    let mut inputs = Vec::with_capacity(b);
+    let (jv, tv, cv, mv) = (j.values(), t.values(), c.values(), m.values());
+    for e in 0..b {
+        let mut mat = [0.0; 16];
+        mat.copy_from_slice(&tv[16 * e..16 * e + 16]);
+        let base = frames::isometry_from_matrix(&mat)
+            .map_err(|err| value_error(format!("base_transforms[{e}]: {err}")))?;
+        let (lo, hi) = (offs[e] as usize, offs[e + 1] as usize);
+        let per = links * samples * 3;
+        inputs.push(FeatureInput {
+            joints: joints_from(&jv[12 * e..12 * e + 12]),
+            world_to_base: base.inverse(),
+            cloud: &cv[3 * lo..3 * hi],
+            labels: &labs[lo..hi],
+            mate_links: &mv[per * e..per * (e + 1)],
+            samples_per_link: samples.max(1),
+        });
+    }
+    let f = py.detach(|| features::obstacle_features_batch(&inputs, &params))?;
+    features_dict(py, f, &[b], params.k_max)
+}
+
+/// The native core of mldenv; use it through `mldenv.geometry`.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(dbscan, m)?)?;
+    m.add_function(wrap_pyfunction!(sample_link, m)?)?;
+    m.add_function(wrap_pyfunction!(sample_links, m)?)?;
+    m.add_function(wrap_pyfunction!(nearest_points, m)?)?;
+    m.add_function(wrap_pyfunction!(nearest_points_per_cluster, m)?)?;
+    m.add_function(wrap_pyfunction!(point_segment_distance, m)?)?;
+    m.add_function(wrap_pyfunction!(point_capsule_distance, m)?)?;
+    m.add_function(wrap_pyfunction!(transform_points, m)?)?;
+    m.add_function(wrap_pyfunction!(pose_to_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(matrix_to_pose, m)?)?;
+    m.add_function(wrap_pyfunction!(invert_transform, m)?)?;
+    m.add_function(wrap_pyfunction!(world_to_base, m)?)?;
+    m.add_function(wrap_pyfunction!(piecewise_reward, m)?)?;
+    m.add_function(wrap_pyfunction!(piecewise_reward_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(obstacle_features, m)?)?;
+    m.add_function(wrap_pyfunction!(obstacle_features_batch, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,257 @@
+//! Rigid frame transforms of point sets.
+//!
+//! PyBullet writes quaternions as `[x, y, z, w]`, nalgebra as `w + xi + yj + zk`;
+//! [`rotation_from_xyzw`] is the only place that converts between them.
+
+use crate::error::{check_finite, GeometryError, Result};
+use nalgebra::{Isometry3, Matrix3, Matrix4, Quaternion, Translation3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+
+/// Tolerance on `R^T R = I` and `det R = 1` when a 4x4 matrix is read as a rigid transform.
+pub const ORTHONORMAL_TOL: f64 = 1e-6;
+
+/// Points per rayon task: below this a single thread beats the fork-join cost.
+const PAR_CHUNK_POINTS: usize = 16_384;
+
+/// The unit rotation of a PyBullet `[x, y, z, w]` quaternion, normalised.
+///
+/// Fails on a non-finite or (near-)zero quaternion, which names no rotation.
+pub fn rotation_from_xyzw(q: [f64; 4]) -> Result<UnitQuaternion<f64>> {
+    check_finite("quaternion", &q)?;
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if norm < 1e-12 {
+        return Err(GeometryError::range(
+            "quaternion",
+            "must have a non-zero norm, got [0, 0, 0, 0]",
+        ));
+    }
+    Ok(UnitQuaternion::from_quaternion(Quaternion::new(
+        q[3], q[0], q[1], q[2],
+    )))
+}
+
+/// The `[x, y, z, w]` quaternion of a rotation, as PyBullet writes it.
+pub fn rotation_to_xyzw(r: &UnitQuaternion<f64>) -> [f64; 4] {
+    let q = r.quaternion();
+    [q.i, q.j, q.k, q.w]
+}
+
+/// The transform of a PyBullet pose: `position` and `[x, y, z, w]` orientation.
+pub fn isometry_from_pose(position: [f64; 3], quaternion_xyzw: [f64; 4]) -> Result<Isometry3<f64>> {
+    check_finite("position", &position)?;
+    let rotation = rotation_from_xyzw(quaternion_xyzw)?;
+    Ok(Isometry3::from_parts(
+        Translation3::new(position[0], position[1], position[2]),
+        rotation,
+    ))
+}
+
+/// Reads a row-major 4x4 matrix as a rigid transform.
+///
+/// Fails unless the last row is `[0, 0, 0, 1]` and the upper 3x3 block is a proper rotation
+/// (orthonormal with determinant +1, to [`ORTHONORMAL_TOL`]); a scale or shear would make the
+/// distances the reward reads silently wrong.
+pub fn isometry_from_matrix(m: &[f64; 16]) -> Result<Isometry3<f64>> {
+    check_finite("transform", m)?;
+    let m = Matrix4::from_row_slice(m);
+    let last = m.row(3);
+    if (last[0].abs() + last[1].abs() + last[2].abs() + (last[3] - 1.0).abs()) > ORTHONORMAL_TOL {
+        return Err(GeometryError::range(
+            "transform",
+            format!(
+                "must have last row [0, 0, 0, 1], got [{}, {}, {}, {}]",
+                last[0], last[1], last[2], last[3]
+            ),
+        ));
+    }
+    let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+    let err = (r.transpose() * r - Matrix3::identity()).abs().max();
+    let det = r.determinant();
+    if err > ORTHONORMAL_TOL || (det - 1.0).abs() > ORTHONORMAL_TOL {
+        return Err(GeometryError::range(
+            "transform",
+            format!(
+                "must be rigid (orthonormal rotation, det +1): |R^T R - I| = {err:.3e}, det = {det:.6}"
+            ),
+        ));
+    }
+    let rotation = UnitQuaternion::from_matrix(&r);
+    let t = m.fixed_view::<3, 1>(0, 3);
+    Ok(Isometry3::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        rotation,
+    ))
+}
+
+/// The row-major 4x4 matrix of a transform.
+pub fn isometry_to_matrix(iso: &Isometry3<f64>) -> [f64; 16] {
+    let m = iso.to_homogeneous();
+    let mut out = [0.0; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            out[r * 4 + c] = m[(r, c)];
+        }
+    }
+    out
+}
+
+/// The transform that takes world coordinates into the frame of a body whose pose in the
+/// world is `base`: the inverse of the pose.
+pub fn world_to_frame(base: &Isometry3<f64>) -> Isometry3<f64> {
+    base.inverse()
+}
+
+/// Applies `iso` to `points` (rows of `[x, y, z]`), writing into `out` of the same length.
+///
+/// Parallel over chunks for large clouds. Panics only if the lengths differ, which the
+/// callers rule out.
+pub fn transform_points_into(iso: &Isometry3<f64>, points: &[f64], out: &mut [f64]) {
+    assert_eq!(points.len(), out.len());
+    let r = iso.rotation.to_rotation_matrix().into_inner();
+    let t = iso.translation.vector;
+    // Plain scalar arithmetic on the matrix entries lets the compiler keep them in registers
+    // and vectorise over points, which nalgebra's per-point Point3 products do not.
+    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    let (tx, ty, tz) = (t[0], t[1], t[2]);
+    let apply = |src: &[f64], dst: &mut [f64]| {
+        for (p, o) in src.chunks_exact(3).zip(dst.chunks_exact_mut(3)) {
+            let (x, y, z) = (p[0], p[1], p[2]);
+            o[0] = r00 * x + r01 * y + r02 * z + tx;
+            o[1] = r10 * x + r11 * y + r12 * z + ty;
+            o[2] = r20 * x + r21 * y + r22 * z + tz;
+        }
+    };
+    if points.len() < 3 * PAR_CHUNK_POINTS {
+        apply(points, out);
+    } else {
+        points
+            .par_chunks(3 * PAR_CHUNK_POINTS)
+            .zip(out.par_chunks_mut(3 * PAR_CHUNK_POINTS))
+            .for_each(|(src, dst)| apply(src, dst));
+    }
+}
+
+/// Applies `iso` to `points` (rows of `[x, y, z]`) and returns the new rows.
+pub fn transform_points(iso: &Isometry3<f64>, points: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; points.len()];
+    transform_points_into(iso, points, &mut out);
+    out
+}
+
+/// Applies `iso` to one point.
+pub fn transform_point(iso: &Isometry3<f64>, p: [f64; 3]) -> [f64; 3] {
+    let v = iso * nalgebra::Point3::from(Vector3::new(p[0], p[1], p[2]));
+    [v.x, v.y, v.z]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
+    }
+
+    #[test]
+    fn quarter_turn_about_z_from_xyzw() {
+        let s = (0.5f64).sqrt();
+        let iso = isometry_from_pose([1.0, 2.0, 3.0], [0.0, 0.0, s, s]).unwrap();
+        let p = transform_point(&iso, [1.0, 0.0, 0.0]);
+        assert!(close(&p, &[1.0, 3.0, 3.0], 1e-12), "{p:?}");
+        assert!(close(
+            &rotation_to_xyzw(&iso.rotation),
+            &[0.0, 0.0, s, s],
+            1e-12
+        ));
+    }
+
+    #[test]
+    fn unnormalised_quaternion_is_normalised_and_zero_rejected() {
+        let a = rotation_from_xyzw([0.0, 0.0, 2.0, 2.0]).unwrap();
+        let b = rotation_from_xyzw([0.0, 0.0, 1.0, 1.0]).unwrap();
+        assert!(a.angle_to(&b) < 1e-12);
+        assert!(rotation_from_xyzw([0.0; 4]).is_err());
+        assert!(rotation_from_xyzw([f64::NAN, 0.0, 0.0, 1.0]).is_err());
+    }
+
+    #[test]
+    fn matrix_round_trip_and_rejection() {
+        let iso = Isometry3::new(
+            Vector3::new(0.3, -1.0, 2.0),
+            Vector3::new(0.1, FRAC_PI_2, -0.4),
+        );
+        let m = isometry_to_matrix(&iso);
+        let back = isometry_from_matrix(&m).unwrap();
+        assert!(close(&isometry_to_matrix(&back), &m, 1e-12));
+
+        let mut scaled = m;
+        scaled[0] *= 2.0;
+        assert!(isometry_from_matrix(&scaled).is_err());
+        let mut bad_row = m;
+        bad_row[12] = 0.5;
+        assert!(isometry_from_matrix(&bad_row)
+            .unwrap_err()
+            .to_string()
+            .contains("last row"));
+        let mut mirrored = isometry_to_matrix(&Isometry3::identity());
+        mirrored[0] = -1.0;
+        assert!(isometry_from_matrix(&mirrored)
+            .unwrap_err()
+            .to_string()
+            .contains("det"));
+    }
+
+    #[test]
+    fn world_to_frame_takes_base_origin_to_zero() {
+        let base = isometry_from_pose([2.0, 0.0, 0.5], [0.0, 0.0, 1.0, 0.0]).unwrap();
+        let inv = world_to_frame(&base);
+        assert!(close(
+            &transform_point(&inv, [2.0, 0.0, 0.5]),
+            &[0.0; 3],
+            1e-12
+        ));
+        // The base faces -x after a half turn: a point 1 m in front in the world is +x locally.
+        assert!(close(
+            &transform_point(&inv, [1.0, 0.0, 0.5]),
+            &[1.0, 0.0, 0.0],
+            1e-12
+        ));
+    }
+
+    #[test]
+    fn parallel_and_serial_paths_agree() {
+        let iso = Isometry3::new(Vector3::new(0.1, 0.2, 0.3), Vector3::new(0.7, -0.2, 1.1));
+        let n = 3 * PAR_CHUNK_POINTS + 5;
+        let pts: Vec<f64> = (0..3 * n)
+            .map(|i| ((i * 7919) % 1000) as f64 / 100.0)
+            .collect();
+        let fast = transform_points(&iso, &pts);
+        for (i, p) in pts.chunks(3).enumerate() {
+            let q = transform_point(&iso, [p[0], p[1], p[2]]);
+            assert!(close(&fast[3 * i..3 * i + 3], &q, 1e-12));
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn inverse_undoes_and_distances_are_kept(
+            t in prop::array::uniform3(-10.0f64..10.0),
+            axis in prop::array::uniform3(-3.0f64..3.0),
+            pts in prop::collection::vec(prop::array::uniform3(-5.0f64..5.0), 2..20),
+        ) {
+            let iso = Isometry3::new(Vector3::from(t), Vector3::from(axis));
+            let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+            let moved = transform_points(&iso, &flat);
+            let back = transform_points(&world_to_frame(&iso), &moved);
+            prop_assert!(close(&back, &flat, 1e-9));
+            let d = |v: &[f64], i: usize, j: usize| {
+                ((v[3*i]-v[3*j]).powi(2) + (v[3*i+1]-v[3*j+1]).powi(2) + (v[3*i+2]-v[3*j+2]).powi(2)).sqrt()
+            };
+            prop_assert!((d(&flat, 0, 1) - d(&moved, 0, 1)).abs() < 1e-9);
+        }
+    }
+}

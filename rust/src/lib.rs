@@ -1,0 +1,18 @@
+//! mldenv's geometry core: the performance-critical kernels of the MLDEnv obstacle pipeline.
+//!
+//! Every kernel is plain Rust over slices and nalgebra types, with no Python in it; the
+//! optional `python` feature adds the one binding module that maturin builds into
+//! `mldenv._core`.
+
+pub mod dbscan;
+pub mod error;
+pub mod features;
+pub mod frames;
+pub mod nearest;
+pub mod reward;
+pub mod sampling;
+
+#[cfg(feature = "python")]
+mod bindings;
+
+pub use error::{GeometryError, Result};
