@@ -6,6 +6,26 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+__all__ = [
+    "__version__",
+    "dbscan",
+    "invert_transform",
+    "matrix_to_pose",
+    "nearest_points",
+    "nearest_points_per_cluster",
+    "obstacle_features",
+    "obstacle_features_batch",
+    "piecewise_reward",
+    "piecewise_reward_batch",
+    "point_capsule_distance",
+    "point_segment_distance",
+    "pose_to_matrix",
+    "sample_link",
+    "sample_links",
+    "transform_points",
+    "world_to_base",
+]
+
 __version__: str
 
 _F = npt.NDArray[np.float64]

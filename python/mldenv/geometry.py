@@ -72,7 +72,15 @@ def dbscan(points: ArrayLike, eps: float, min_samples: int) -> IntArray:
 
     Returns:
         (N,) int64 labels: -1 for noise, ``0..K-1`` for clusters, numbered and assigned as
-        ``sklearn.cluster.DBSCAN(eps=eps, min_samples=min_samples).fit_predict`` does.
+        ``sklearn.cluster.DBSCAN(eps=eps, min_samples=min_samples).fit_predict`` does, with
+        distances summed coordinate by coordinate as its KD-tree sums them. (For inputs of
+        11 points or fewer scikit-learn's default search switches to the expanded formula
+        ``|x|^2 - 2 x.y + |y|^2``, which can round a pair at exactly ``eps`` the other way.)
+
+    Raises:
+        ValueError: points not (N, 3), not finite or beyond 1e150 m; ``eps`` not finite
+            and > 0, or so small against the cloud's extent that the grid would need more
+            than 2^50 cells per axis; ``min_samples < 1``.
     """
     return _core.dbscan(points, eps, min_samples)
 
@@ -96,9 +104,7 @@ def sample_links(starts: ArrayLike, ends: ArrayLike, n: int = DEFAULT_LINK_SAMPL
     return _core.sample_links(starts, ends, n)
 
 
-def nearest_points(
-    cloud: ArrayLike, queries: ArrayLike
-) -> tuple[FloatArray, FloatArray, IntArray]:
+def nearest_points(cloud: ArrayLike, queries: ArrayLike) -> tuple[FloatArray, FloatArray, IntArray]:
     """The nearest cloud point to each query, in one fused pass over the cloud.
 
     Args:
@@ -198,9 +204,7 @@ def piecewise_reward_case(
         l1: penalty while an obstacle is inside a sphere.
         l2: goal tolerance, >= 0, metres.
     """
-    reward, case = _core.piecewise_reward(
-        d_goal, joint_distances, weights, safety_radius, l1, l2
-    )
+    reward, case = _core.piecewise_reward(d_goal, joint_distances, weights, safety_radius, l1, l2)
     return reward, RewardCase(case)
 
 
@@ -226,9 +230,7 @@ def piecewise_reward_batch(
 ) -> tuple[FloatArray, npt.NDArray[np.uint8]]:
     """Eq. 1 over B environments: ``d_goal`` (B,) and ``joint_distances`` (B, 4) to
     ``(rewards (B,), cases (B,))``, cases valued as :class:`RewardCase`."""
-    return _core.piecewise_reward_batch(
-        d_goal, joint_distances, weights, safety_radius, l1, l2
-    )
+    return _core.piecewise_reward_batch(d_goal, joint_distances, weights, safety_radius, l1, l2)
 
 
 class ObstacleFeatures(NamedTuple):

@@ -157,7 +157,7 @@ fn points_arg<'py>(obj: &Bound<'py, PyAny>, name: &'static str) -> PyResult<Floa
 fn vec3_arg(obj: &Bound<'_, PyAny>, name: &'static str) -> PyResult<[f64; 3]> {
     let a = floats_shaped(obj, name, &[Some(3)], &["3"])?;
     let v = a.values();
-    crate::error::check_finite(name, v)?;
+    crate::error::check_coordinates(name, v)?;
     Ok([v[0], v[1], v[2]])
 }
 
@@ -225,9 +225,10 @@ fn dbscan<'py>(
 }
 
 fn link_count(n: i64) -> PyResult<usize> {
-    if n < 2 {
+    let max = sampling::MAX_LINK_SAMPLES as i64;
+    if !(2..=max).contains(&n) {
         return Err(value_error(format!(
-            "n must be >= 2 to include both endpoints, got {n}"
+            "n must be in 2..={max} (both endpoints included), got {n}"
         )));
     }
     Ok(n as usize)
@@ -369,20 +370,28 @@ fn transform_points<'py>(
     let n = p.shape[0];
     let v = p.values();
     let out = py.detach(|| -> Result<Vec<f64>, GeometryError> {
-        crate::error::check_finite("points", v)?;
+        crate::error::check_coordinates("points", v)?;
         Ok(frames::transform_points(&iso, v))
     })?;
     to_numpy(py, (n, 3), out)
 }
 
+/// A PyBullet pose from a position and an `[x, y, z, w]` quaternion, errors said of the
+/// Python argument names given.
 fn pose_arg(
     position: &Bound<'_, PyAny>,
     quaternion: &Bound<'_, PyAny>,
+    names: (&'static str, &'static str),
 ) -> PyResult<Isometry3<f64>> {
-    let p = vec3_arg(position, "position")?;
-    let q = floats_shaped(quaternion, "quaternion", &[Some(4)], &["4"])?;
+    let p = vec3_arg(position, names.0)?;
+    let q = floats_shaped(quaternion, names.1, &[Some(4)], &["4"])?;
     let qv = q.values();
-    Ok(frames::isometry_from_pose(p, [qv[0], qv[1], qv[2], qv[3]])?)
+    let rotation = frames::rotation_from_xyzw([qv[0], qv[1], qv[2], qv[3]])
+        .map_err(|e| e.with_arg(names.1))?;
+    Ok(Isometry3::from_parts(
+        nalgebra::Translation3::new(p[0], p[1], p[2]),
+        rotation,
+    ))
 }
 
 fn matrix_out<'py>(py: Python<'py>, iso: &Isometry3<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
@@ -396,7 +405,10 @@ fn pose_to_matrix<'py>(
     position: &Bound<'py, PyAny>,
     quaternion: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    matrix_out(py, &pose_arg(position, quaternion)?)
+    matrix_out(
+        py,
+        &pose_arg(position, quaternion, ("position", "quaternion"))?,
+    )
 }
 
 /// The PyBullet pose of a rigid (4, 4) matrix: position (3,), `[x, y, z, w]` quaternion (4,).
@@ -432,12 +444,17 @@ fn world_to_base<'py>(
     base_position: &Bound<'py, PyAny>,
     base_orientation: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let inv = frames::world_to_frame(&pose_arg(base_position, base_orientation)?);
+    let pose = pose_arg(
+        base_position,
+        base_orientation,
+        ("base_position", "base_orientation"),
+    )?;
+    let inv = frames::world_to_frame(&pose);
     let p = points_arg(points, "points")?;
     let n = p.shape[0];
     let v = p.values();
     let out = py.detach(|| -> Result<Vec<f64>, GeometryError> {
-        crate::error::check_finite("points", v)?;
+        crate::error::check_coordinates("points", v)?;
         Ok(frames::transform_points(&inv, v))
     })?;
     to_numpy(py, (n, 3), out)

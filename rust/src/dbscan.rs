@@ -12,7 +12,7 @@
 //! core without a distance computed; core cells are joined by a closest-pair test with early
 //! exit, through a lock-free union-find so rayon can run every phase in parallel.
 
-use crate::error::{check_finite, check_rows, GeometryError, Result};
+use crate::error::{check_coordinates, check_rows, GeometryError, Result};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -281,7 +281,7 @@ fn validate(points: &[f64], eps: f64, min_samples: usize) -> Result<usize> {
             format!("must hold fewer than 2^32 - 1 points, got {n}"),
         ));
     }
-    check_finite("points", points)?;
+    check_coordinates("points", points)?;
     Ok(n)
 }
 

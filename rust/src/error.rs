@@ -21,6 +21,18 @@ pub enum GeometryError {
 }
 
 impl GeometryError {
+    /// The same error, said of argument `arg` (a binding whose Python name differs from the
+    /// kernel's).
+    pub fn with_arg(self, arg: &'static str) -> Self {
+        match self {
+            GeometryError::Shape { expected, got, .. } => {
+                GeometryError::Shape { arg, expected, got }
+            }
+            GeometryError::NonFinite { index, .. } => GeometryError::NonFinite { arg, index },
+            GeometryError::Range { what, .. } => GeometryError::Range { arg, what },
+        }
+    }
+
     pub(crate) fn range(arg: &'static str, what: impl Into<String>) -> Self {
         GeometryError::Range {
             arg,
@@ -64,16 +76,60 @@ impl std::error::Error for GeometryError {}
 pub type Result<T> = std::result::Result<T, GeometryError>;
 
 /// Fails with [`GeometryError::NonFinite`] at the first NaN or infinity in `values`.
+///
+/// The scan tests exponent bits with an integer OR-reduction, which vectorises, so checking
+/// a cloud costs a fraction of any kernel that reads it; the position is searched only on
+/// failure.
 pub fn check_finite(arg: &'static str, values: &[f64]) -> Result<()> {
-    match values.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(GeometryError::NonFinite { arg, index }),
-        None => Ok(()),
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    let any_bad = values.chunks(1024).any(|c| {
+        c.iter()
+            .fold(0u64, |acc, v| acc | u64::from(v.to_bits() & EXP == EXP))
+            != 0
+    });
+    if !any_bad {
+        return Ok(());
     }
+    let index = values.iter().position(|v| !v.is_finite()).unwrap_or(0);
+    Err(GeometryError::NonFinite { arg, index })
+}
+
+/// Largest coordinate magnitude accepted, metres: far beyond any cell, and small enough that
+/// squared distances between accepted points never overflow.
+pub const MAX_COORDINATE: f64 = 1e150;
+
+/// Fails unless every value is finite with magnitude at most [`MAX_COORDINATE`].
+///
+/// One vectorisable pass compares the bits of `|v|` (NaN and inf compare above every finite
+/// number); the culprit is searched only on failure.
+pub fn check_coordinates(arg: &'static str, values: &[f64]) -> Result<()> {
+    const ABS: u64 = !(1u64 << 63);
+    let limit = MAX_COORDINATE.to_bits();
+    let any_bad = values.chunks(1024).any(|c| {
+        c.iter()
+            .fold(0u64, |acc, v| acc | u64::from(v.to_bits() & ABS > limit))
+            != 0
+    });
+    if !any_bad {
+        return Ok(());
+    }
+    check_finite(arg, values)?;
+    let index = values
+        .iter()
+        .position(|v| v.abs() > MAX_COORDINATE)
+        .unwrap_or(0);
+    Err(GeometryError::range(
+        arg,
+        format!(
+            "must have coordinates within +-{MAX_COORDINATE:e} m, got {:e} at flat index {index}",
+            values[index]
+        ),
+    ))
 }
 
 /// Fails unless `values.len()` is a multiple of `width`, reading `values` as rows of `width`.
 pub fn check_rows(arg: &'static str, values: &[f64], width: usize) -> Result<usize> {
-    if values.len() % width != 0 {
+    if !values.len().is_multiple_of(width) {
         return Err(GeometryError::range(
             arg,
             format!(
@@ -113,6 +169,23 @@ mod tests {
             check_finite("x", &[0.0, f64::NAN, f64::INFINITY]),
             Err(GeometryError::NonFinite { arg: "x", index: 1 })
         );
+    }
+
+    #[test]
+    fn coordinates_must_be_finite_and_bounded() {
+        assert!(check_coordinates("p", &[0.0, -1e150, 1e150]).is_ok());
+        let e = check_coordinates("p", &[0.0, 2e150]).unwrap_err();
+        assert!(e.to_string().contains("flat index 1"), "{e}");
+        assert_eq!(
+            check_coordinates("p", &[f64::NEG_INFINITY]),
+            Err(GeometryError::NonFinite { arg: "p", index: 0 })
+        );
+        let renamed = GeometryError::NonFinite {
+            arg: "position",
+            index: 2,
+        }
+        .with_arg("base_position");
+        assert!(renamed.to_string().starts_with("base_position"));
     }
 
     #[test]

@@ -9,7 +9,7 @@
 //! `k_max` closest are kept, but the per-joint minimum distances (what the reward reads)
 //! cover every obstacle.
 
-use crate::error::{check_finite, check_rows, GeometryError, Result};
+use crate::error::{check_coordinates, check_rows, GeometryError, Result};
 use crate::frames::transform_point;
 use crate::nearest::{count_clusters, per_cluster_unchecked, Nearest};
 use crate::reward::weighted_distance;
@@ -101,7 +101,7 @@ pub struct ObstacleFeatures {
 
 fn validate_input(inp: &FeatureInput) -> Result<usize> {
     for j in &inp.joints {
-        check_finite("joints", j)?;
+        check_coordinates("joints", j)?;
     }
     let n = check_rows("cloud", inp.cloud, 3)?;
     if inp.labels.len() != n {
@@ -111,7 +111,7 @@ fn validate_input(inp: &FeatureInput) -> Result<usize> {
             &[inp.labels.len()],
         ));
     }
-    check_finite("cloud", inp.cloud)?;
+    check_coordinates("cloud", inp.cloud)?;
     if inp.samples_per_link == 0 {
         return Err(GeometryError::range(
             "mate_links",
@@ -119,7 +119,7 @@ fn validate_input(inp: &FeatureInput) -> Result<usize> {
         ));
     }
     check_rows("mate_links", inp.mate_links, 3 * inp.samples_per_link)?;
-    check_finite("mate_links", inp.mate_links)?;
+    check_coordinates("mate_links", inp.mate_links)?;
     count_clusters(inp.labels)
 }
 

@@ -4,8 +4,11 @@
 //! [`rotation_from_xyzw`] is the only place that converts between them.
 
 use crate::error::{check_finite, GeometryError, Result};
-use nalgebra::{Isometry3, Matrix3, Matrix4, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix4, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3,
+};
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// Tolerance on `R^T R = I` and `det R = 1` when a 4x4 matrix is read as a rigid transform.
 pub const ORTHONORMAL_TOL: f64 = 1e-6;
@@ -18,16 +21,17 @@ const PAR_CHUNK_POINTS: usize = 16_384;
 /// Fails on a non-finite or (near-)zero quaternion, which names no rotation.
 pub fn rotation_from_xyzw(q: [f64; 4]) -> Result<UnitQuaternion<f64>> {
     check_finite("quaternion", &q)?;
-    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-    if norm < 1e-12 {
+    // Scaling by the largest component first keeps the norm from overflowing.
+    let scale = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let norm = scale * q.iter().map(|v| (v / scale).powi(2)).sum::<f64>().sqrt();
+    if scale == 0.0 || norm < 1e-12 {
         return Err(GeometryError::range(
             "quaternion",
             "must have a non-zero norm, got [0, 0, 0, 0]",
         ));
     }
-    Ok(UnitQuaternion::from_quaternion(Quaternion::new(
-        q[3], q[0], q[1], q[2],
-    )))
+    let [x, y, z, w] = q.map(|v| v / scale);
+    Ok(UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)))
 }
 
 /// The `[x, y, z, w]` quaternion of a rotation, as PyBullet writes it.
@@ -75,7 +79,9 @@ pub fn isometry_from_matrix(m: &[f64; 16]) -> Result<Isometry3<f64>> {
             ),
         ));
     }
-    let rotation = UnitQuaternion::from_matrix(&r);
+    // The closed-form conversion: nalgebra's iterative `from_matrix` starts at the identity
+    // and stalls on exact half turns, which `r` (validated above) may well be.
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
     let t = m.fixed_view::<3, 1>(0, 3);
     Ok(Isometry3::from_parts(
         Translation3::new(t[0], t[1], t[2]),
@@ -101,12 +107,11 @@ pub fn world_to_frame(base: &Isometry3<f64>) -> Isometry3<f64> {
     base.inverse()
 }
 
-/// Applies `iso` to `points` (rows of `[x, y, z]`), writing into `out` of the same length.
+/// Applies `iso` to `points` (rows of `[x, y, z]`) and returns the new rows.
 ///
-/// Parallel over chunks for large clouds. Panics only if the lengths differ, which the
-/// callers rule out.
-pub fn transform_points_into(iso: &Isometry3<f64>, points: &[f64], out: &mut [f64]) {
-    assert_eq!(points.len(), out.len());
+/// The output is written once into uninitialised memory (zero-filling a large cloud first
+/// costs as much as transforming it), in parallel chunks for large clouds.
+pub fn transform_points(iso: &Isometry3<f64>, points: &[f64]) -> Vec<f64> {
     let r = iso.rotation.to_rotation_matrix().into_inner();
     let t = iso.translation.vector;
     // Plain scalar arithmetic on the matrix entries lets the compiler keep them in registers
@@ -115,28 +120,28 @@ pub fn transform_points_into(iso: &Isometry3<f64>, points: &[f64], out: &mut [f6
     let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
     let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
     let (tx, ty, tz) = (t[0], t[1], t[2]);
-    let apply = |src: &[f64], dst: &mut [f64]| {
+    let apply = |src: &[f64], dst: &mut [MaybeUninit<f64>]| {
         for (p, o) in src.chunks_exact(3).zip(dst.chunks_exact_mut(3)) {
             let (x, y, z) = (p[0], p[1], p[2]);
-            o[0] = r00 * x + r01 * y + r02 * z + tx;
-            o[1] = r10 * x + r11 * y + r12 * z + ty;
-            o[2] = r20 * x + r21 * y + r22 * z + tz;
+            o[0].write(r00 * x + r01 * y + r02 * z + tx);
+            o[1].write(r10 * x + r11 * y + r12 * z + ty);
+            o[2].write(r20 * x + r21 * y + r22 * z + tz);
         }
     };
-    if points.len() < 3 * PAR_CHUNK_POINTS {
-        apply(points, out);
+    let n = points.len() - points.len() % 3;
+    let mut out = Vec::with_capacity(n);
+    let dst = &mut out.spare_capacity_mut()[..n];
+    if n < 3 * PAR_CHUNK_POINTS {
+        apply(&points[..n], dst);
     } else {
-        points
+        points[..n]
             .par_chunks(3 * PAR_CHUNK_POINTS)
-            .zip(out.par_chunks_mut(3 * PAR_CHUNK_POINTS))
+            .zip(dst.par_chunks_mut(3 * PAR_CHUNK_POINTS))
             .for_each(|(src, dst)| apply(src, dst));
     }
-}
-
-/// Applies `iso` to `points` (rows of `[x, y, z]`) and returns the new rows.
-pub fn transform_points(iso: &Isometry3<f64>, points: &[f64]) -> Vec<f64> {
-    let mut out = vec![0.0; points.len()];
-    transform_points_into(iso, points, &mut out);
+    // SAFETY: `apply` wrote every one of the first `n` elements: the chunks of `dst` and of
+    // `points[..n]` pair up one to one and each row writes its three outputs.
+    unsafe { out.set_len(n) };
     out
 }
 
@@ -176,6 +181,8 @@ mod tests {
         assert!(a.angle_to(&b) < 1e-12);
         assert!(rotation_from_xyzw([0.0; 4]).is_err());
         assert!(rotation_from_xyzw([f64::NAN, 0.0, 0.0, 1.0]).is_err());
+        let huge = rotation_from_xyzw([0.0, 0.0, 1e200, 1e200]).unwrap();
+        assert!(huge.angle_to(&b) < 1e-12);
     }
 
     #[test]
@@ -203,6 +210,28 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("det"));
+    }
+
+    #[test]
+    fn exact_half_turns_survive_the_matrix_round_trip() {
+        // Regression: nalgebra's iterative from_matrix returned about the identity here.
+        let flip = [
+            -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ];
+        let iso = isometry_from_matrix(&flip).unwrap();
+        assert!(close(
+            &transform_point(&iso, [1.0, 2.0, 3.0]),
+            &[-1.0, 2.0, -3.0],
+            1e-12
+        ));
+        let s = 1.0 / 3.0f64.sqrt();
+        let turn = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::new(s, s, s)),
+            std::f64::consts::PI,
+        );
+        let m = isometry_to_matrix(&Isometry3::from_parts(Translation3::identity(), turn));
+        let back = isometry_from_matrix(&m).unwrap();
+        assert!(back.rotation.angle_to(&turn) < 1e-9);
     }
 
     #[test]

@@ -5,14 +5,12 @@
 //! point is read once, its squared distance to each query computed in vectorisable blocks,
 //! and the argmin searched only in the rare block that improves a running minimum.
 
-use crate::error::{check_finite, check_rows, GeometryError, Result};
+use crate::error::{check_coordinates, check_rows, GeometryError, Result};
 use parry3d::math::Point;
 use parry3d::query::PointQuery;
 use parry3d::shape::Segment;
 use rayon::prelude::*;
 
-/// Points per block of the fused pass: small enough to stay in L1 with the distances.
-const BLOCK: usize = 256;
 /// Points per rayon task.
 const PAR_CHUNK: usize = 32_768;
 
@@ -54,54 +52,311 @@ impl Best {
     }
 }
 
-/// Scans `cloud` (rows of 3, the first row being global index `offset`) into `best`.
-fn scan(cloud: &[f64], offset: usize, queries: &[[f64; 3]], best: &mut Best) {
-    let mut d2 = [0.0f64; BLOCK];
-    for (b, block) in cloud.chunks(3 * BLOCK).enumerate() {
-        let m = block.len() / 3;
-        for (k, q) in queries.iter().enumerate() {
-            let mut lowest = f64::INFINITY;
-            for (j, p) in block.chunks_exact(3).enumerate() {
-                let dx = p[0] - q[0];
-                let dy = p[1] - q[1];
-                let dz = p[2] - q[2];
-                let v = dx * dx + dy * dy + dz * dz;
-                d2[j] = v;
-                lowest = if v < lowest { v } else { lowest };
-            }
-            if lowest < best.d2[k] {
-                let j = d2[..m].iter().position(|&v| v == lowest).unwrap_or(0);
-                best.d2[k] = lowest;
-                best.idx[k] = offset + b * BLOCK + j;
-            }
+/// Queries handled together: each point is loaded once per group, and the group's running
+/// minima stay in registers.
+const GROUP: usize = 4;
+
+/// Nearest point per query of a group: squared distance and global index, plus whether the
+/// points were all finite (a NaN or inf makes the NaN-sticky accumulator non-zero; huge but
+/// finite coordinates may too, so the caller confirms with a real check).
+struct GroupScan {
+    d2: [f64; GROUP],
+    idx: [usize; GROUP],
+    finite: bool,
+}
+
+impl GroupScan {
+    fn new() -> Self {
+        GroupScan {
+            d2: [f64::INFINITY; GROUP],
+            idx: [usize::MAX; GROUP],
+            finite: true,
+        }
+    }
+
+    /// Keeps the smaller distance, the lower index on a tie.
+    fn offer(&mut self, k: usize, d2: f64, idx: usize) {
+        if d2 < self.d2[k] || (d2 == self.d2[k] && idx < self.idx[k]) {
+            self.d2[k] = d2;
+            self.idx[k] = idx;
         }
     }
 }
 
+/// Squared distance, summed x, y, z in that order: every path below computes exactly this,
+/// so they agree bit for bit (and with NumPy's `((p - q) ** 2).sum(-1)`).
+#[inline(always)]
+fn d2(p: &[f64], q: &[f64; 3]) -> f64 {
+    let dx = p[0] - q[0];
+    let dy = p[1] - q[1];
+    let dz = p[2] - q[2];
+    dx * dx + dy * dy + dz * dz
+}
+
+/// The plain loop: rows of `pts` from global index `base`, into `out`.
+fn group_scalar(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut GroupScan) {
+    let mut acc = 0.0;
+    for (j, p) in pts.chunks_exact(3).enumerate() {
+        for (k, qk) in q.iter().enumerate() {
+            let v = d2(p, qk);
+            if k == 0 {
+                acc += v * 0.0;
+            }
+            if v < out.d2[k] {
+                out.d2[k] = v;
+                out.idx[k] = base + j;
+            }
+        }
+    }
+    out.finite &= acc == 0.0;
+}
+
+/// AVX-512: 8 points per register, de-interleaved from x y z rows with two permutes per
+/// coordinate; each lane keeps its first minimum and its index under a compare mask.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn group_avx512(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut GroupScan) {
+    use std::arch::x86_64::*;
+    let qx: [__m512d; GROUP] = std::array::from_fn(|k| _mm512_set1_pd(q[k][0]));
+    let qy: [__m512d; GROUP] = std::array::from_fn(|k| _mm512_set1_pd(q[k][1]));
+    let qz: [__m512d; GROUP] = std::array::from_fn(|k| _mm512_set1_pd(q[k][2]));
+    // Row-major 8 points span three registers a | b | c; pick x, y, z from a and b, then c.
+    let x_ab = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0);
+    let x_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
+    let y_ab = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0);
+    let y_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
+    let z_ab = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0);
+    let z_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
+    let zero = _mm512_setzero_pd();
+    let mut acc = zero;
+    let mut mins = [_mm512_set1_pd(f64::INFINITY); GROUP];
+    let mut at = [_mm512_set1_epi64(-1); GROUP];
+    let mut cur = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+    let step = _mm512_set1_epi64(8);
+    let packs = pts.chunks_exact(24);
+    let rest = packs.remainder();
+    for pack in packs {
+        // SAFETY: a pack holds exactly 24 contiguous f64, the three unaligned loads' span.
+        let (a, b, c) = unsafe {
+            let p = pack.as_ptr();
+            (
+                _mm512_loadu_pd(p),
+                _mm512_loadu_pd(p.add(8)),
+                _mm512_loadu_pd(p.add(16)),
+            )
+        };
+        let x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, x_ab, b), x_c, c);
+        let y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, y_ab, b), y_c, c);
+        let z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, z_ab, b), z_c, c);
+        for k in 0..GROUP {
+            let dx = _mm512_sub_pd(x, qx[k]);
+            let dy = _mm512_sub_pd(y, qy[k]);
+            let dz = _mm512_sub_pd(z, qz[k]);
+            let v = _mm512_add_pd(
+                _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
+                _mm512_mul_pd(dz, dz),
+            );
+            if k == 0 {
+                acc = _mm512_add_pd(acc, _mm512_mul_pd(v, zero));
+            }
+            let better = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(v, mins[k]);
+            mins[k] = _mm512_mask_mov_pd(mins[k], better, v);
+            at[k] = _mm512_mask_mov_epi64(at[k], better, cur);
+        }
+        cur = _mm512_add_epi64(cur, step);
+    }
+    let mut lanes_acc = [0.0f64; 8];
+    // SAFETY: the arrays have room for the 8 lanes each unaligned store writes.
+    unsafe { _mm512_storeu_pd(lanes_acc.as_mut_ptr(), acc) };
+    out.finite &= lanes_acc.iter().all(|&v| v == 0.0);
+    for k in 0..GROUP {
+        let mut m = [0.0f64; 8];
+        let mut a = [0i64; 8];
+        // SAFETY: as above.
+        unsafe {
+            _mm512_storeu_pd(m.as_mut_ptr(), mins[k]);
+            _mm512_storeu_epi64(a.as_mut_ptr(), at[k]);
+        }
+        for l in 0..8 {
+            if a[l] >= 0 {
+                out.offer(k, m[l], base + a[l] as usize);
+            }
+        }
+    }
+    let done = (pts.len() - rest.len()) / 3;
+    group_scalar(rest, base + done, q, out);
+}
+
+/// AVX2: 4 points per register, de-interleaved with blends and permutes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn group_avx2(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut GroupScan) {
+    use std::arch::x86_64::*;
+    let qx: [__m256d; GROUP] = std::array::from_fn(|k| _mm256_set1_pd(q[k][0]));
+    let qy: [__m256d; GROUP] = std::array::from_fn(|k| _mm256_set1_pd(q[k][1]));
+    let qz: [__m256d; GROUP] = std::array::from_fn(|k| _mm256_set1_pd(q[k][2]));
+    let zero = _mm256_setzero_pd();
+    let mut acc = zero;
+    let mut mins = [_mm256_set1_pd(f64::INFINITY); GROUP];
+    // Indices ride along as f64, exact below 2^53.
+    let mut at = [_mm256_set1_pd(-1.0); GROUP];
+    let mut cur = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
+    let step = _mm256_set1_pd(4.0);
+    let packs = pts.chunks_exact(12);
+    let rest = packs.remainder();
+    for pack in packs {
+        // SAFETY: a pack holds exactly 12 contiguous f64, the three unaligned loads' span.
+        let (a, b, c) = unsafe {
+            let p = pack.as_ptr();
+            (
+                _mm256_loadu_pd(p),
+                _mm256_loadu_pd(p.add(4)),
+                _mm256_loadu_pd(p.add(8)),
+            )
+        };
+        // a = x0 y0 z0 x1, b = y1 z1 x2 y2, c = z2 x3 y3 z3.
+        let x = _mm256_permute4x64_pd::<0b01_10_11_00>(_mm256_blend_pd::<0b0010>(
+            _mm256_blend_pd::<0b0100>(a, b),
+            c,
+        ));
+        let y = _mm256_permute4x64_pd::<0b10_11_00_01>(_mm256_blend_pd::<0b0100>(
+            _mm256_blend_pd::<0b1001>(a, b),
+            c,
+        ));
+        let z = _mm256_permute4x64_pd::<0b11_00_01_10>(_mm256_blend_pd::<0b1001>(
+            _mm256_blend_pd::<0b0010>(a, b),
+            c,
+        ));
+        for k in 0..GROUP {
+            let dx = _mm256_sub_pd(x, qx[k]);
+            let dy = _mm256_sub_pd(y, qy[k]);
+            let dz = _mm256_sub_pd(z, qz[k]);
+            let v = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                _mm256_mul_pd(dz, dz),
+            );
+            if k == 0 {
+                acc = _mm256_add_pd(acc, _mm256_mul_pd(v, zero));
+            }
+            let better = _mm256_cmp_pd::<_CMP_LT_OQ>(v, mins[k]);
+            mins[k] = _mm256_blendv_pd(mins[k], v, better);
+            at[k] = _mm256_blendv_pd(at[k], cur, better);
+        }
+        cur = _mm256_add_pd(cur, step);
+    }
+    let mut lanes_acc = [0.0f64; 4];
+    // SAFETY: the arrays have room for the 4 lanes each unaligned store writes.
+    unsafe { _mm256_storeu_pd(lanes_acc.as_mut_ptr(), acc) };
+    out.finite &= lanes_acc.iter().all(|&v| v == 0.0);
+    for k in 0..GROUP {
+        let mut m = [0.0f64; 4];
+        let mut a = [0.0f64; 4];
+        // SAFETY: as above.
+        unsafe {
+            _mm256_storeu_pd(m.as_mut_ptr(), mins[k]);
+            _mm256_storeu_pd(a.as_mut_ptr(), at[k]);
+        }
+        for l in 0..4 {
+            if a[l] >= 0.0 {
+                out.offer(k, m[l], base + a[l] as usize);
+            }
+        }
+    }
+    let done = (pts.len() - rest.len()) / 3;
+    group_scalar(rest, base + done, q, out);
+}
+
+/// The widest vector unit of this CPU, detected once (the wheel targets baseline x86-64).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Simd {
+    Scalar,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+fn detect_simd() -> Simd {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return Simd::Avx512;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Simd::Avx2;
+        }
+    }
+    Simd::Scalar
+}
+
+fn scan_group(simd: Simd, pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut GroupScan) {
+    match simd {
+        // SAFETY: `detect_simd` chose the variant only after detecting its CPU features.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512 => unsafe { group_avx512(pts, base, q, out) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 => unsafe { group_avx2(pts, base, q, out) },
+        Simd::Scalar => group_scalar(pts, base, q, out),
+    }
+}
+
+/// Scans `cloud` (rows of 3, the first row being global index `offset`) into `best`;
+/// returns false if the cloud may hold a NaN or inf.
+fn scan_with(
+    simd: Simd,
+    cloud: &[f64],
+    offset: usize,
+    queries: &[[f64; 3]],
+    best: &mut Best,
+) -> bool {
+    let mut finite = true;
+    for (g, group) in queries.chunks(GROUP).enumerate() {
+        // A short last group repeats its final query; the repeats are not recorded.
+        let q: [[f64; 3]; GROUP] = std::array::from_fn(|i| group[i.min(group.len() - 1)]);
+        let mut out = GroupScan::new();
+        scan_group(simd, cloud, offset, &q, &mut out);
+        finite &= out.finite;
+        for k in 0..group.len() {
+            let slot = g * GROUP + k;
+            best.d2[slot] = out.d2[k];
+            best.idx[slot] = out.idx[k];
+        }
+    }
+    finite
+}
+
+fn scan(cloud: &[f64], offset: usize, queries: &[[f64; 3]], best: &mut Best) -> bool {
+    scan_with(detect_simd(), cloud, offset, queries, best)
+}
+
 fn validate_queries(queries: &[f64]) -> Result<Vec<[f64; 3]>> {
     check_rows("queries", queries, 3)?;
-    check_finite("queries", queries)?;
+    check_coordinates("queries", queries)?;
     Ok(queries
         .chunks_exact(3)
         .map(|q| [q[0], q[1], q[2]])
         .collect())
 }
 
-fn scan_all(cloud: &[f64], queries: &[[f64; 3]]) -> Best {
+fn scan_all(cloud: &[f64], queries: &[[f64; 3]]) -> (Best, bool) {
     if cloud.len() < 3 * PAR_CHUNK {
         let mut best = Best::new(queries.len());
-        scan(cloud, 0, queries, &mut best);
-        return best;
+        let finite = scan(cloud, 0, queries, &mut best);
+        return (best, finite);
     }
     cloud
         .par_chunks(3 * PAR_CHUNK)
         .enumerate()
         .map(|(c, chunk)| {
             let mut best = Best::new(queries.len());
-            scan(chunk, c * PAR_CHUNK, queries, &mut best);
-            best
+            let finite = scan(chunk, c * PAR_CHUNK, queries, &mut best);
+            (best, finite)
         })
-        .reduce(|| Best::new(queries.len()), Best::merge)
+        .reduce(
+            || (Best::new(queries.len()), true),
+            |a, b| (a.0.merge(b.0), a.1 && b.1),
+        )
 }
 
 /// For each query (rows of `[x, y, z]`) the nearest point of `cloud` (rows of `[x, y, z]`).
@@ -115,9 +370,11 @@ pub fn nearest_points(cloud: &[f64], queries: &[f64]) -> Result<Nearest> {
             "must hold at least one point, got 0",
         ));
     }
-    check_finite("cloud", cloud)?;
     let queries = validate_queries(queries)?;
-    let best = scan_all(cloud, &queries);
+    let (best, finite) = scan_all(cloud, &queries);
+    if !finite {
+        check_coordinates("cloud", cloud)?;
+    }
     Ok(Nearest {
         indices: best.idx,
         distances: best.d2.iter().map(|d| d.sqrt()).collect(),
@@ -125,12 +382,19 @@ pub fn nearest_points(cloud: &[f64], queries: &[f64]) -> Result<Nearest> {
 }
 
 /// Number of clusters in DBSCAN-style `labels` (-1 noise, `0..K`), checking that every label
-/// is >= -1 and that no cluster id in `0..K` is missing.
+/// is >= -1 and that no cluster id in `0..K` is missing (so K <= N, which bounds the work).
 pub fn count_clusters(labels: &[i64]) -> Result<usize> {
     if let Some(bad) = labels.iter().find(|&&l| l < -1) {
         return Err(GeometryError::range(
             "labels",
             format!("must be -1 (noise) or a cluster id >= 0, got {bad}"),
+        ));
+    }
+    let n = labels.len() as i64;
+    if let Some(bad) = labels.iter().find(|&&l| l >= n) {
+        return Err(GeometryError::range(
+            "labels",
+            format!("must number clusters 0..K without gaps, so below the {n} points; got {bad}"),
         ));
     }
     let k = labels.iter().max().map_or(0, |&m| (m + 1) as usize);
@@ -164,7 +428,7 @@ pub fn nearest_points_per_cluster(
             &[labels.len()],
         ));
     }
-    check_finite("cloud", cloud)?;
+    check_coordinates("cloud", cloud)?;
     let queries = validate_queries(queries)?;
     let k = count_clusters(labels)?;
     Ok(per_cluster_unchecked(cloud, labels, k, &queries))
@@ -228,9 +492,9 @@ fn segment(a: [f64; 3], b: [f64; 3]) -> Segment {
 /// closed-form projection (single precision: about 1e-6 m at cell scale).
 pub fn point_segment_distances(points: &[f64], a: [f64; 3], b: [f64; 3]) -> Result<Vec<f64>> {
     check_rows("points", points, 3)?;
-    check_finite("points", points)?;
-    check_finite("a", &a)?;
-    check_finite("b", &b)?;
+    check_coordinates("points", points)?;
+    check_coordinates("a", &a)?;
+    check_coordinates("b", &b)?;
     let seg = segment(a, b);
     Ok(points
         .par_chunks_exact(3)
@@ -302,6 +566,40 @@ mod tests {
     }
 
     #[test]
+    fn every_simd_path_equals_the_scalar_one() {
+        let mut paths = vec![Simd::Scalar];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                paths.push(Simd::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                paths.push(Simd::Avx512);
+            }
+        }
+        // A coarse lattice makes exact ties common; odd sizes exercise the remainders.
+        let mut cloud: Vec<f64> = pseudo_cloud(1003, 9)
+            .iter()
+            .map(|v| (v * 4.0).round() / 4.0)
+            .collect();
+        let queries: Vec<[f64; 3]> = (0..7).map(|i| [0.25 * i as f64 - 0.75, 0.5, 0.0]).collect();
+        let run = |simd: Simd, cloud: &[f64]| {
+            let mut best = Best::new(queries.len());
+            let finite = scan_with(simd, cloud, 5, &queries, &mut best);
+            (best.d2, best.idx, finite)
+        };
+        let want = run(Simd::Scalar, &cloud);
+        assert!(want.2);
+        for &p in &paths {
+            assert_eq!(run(p, &cloud), want, "{p:?}");
+        }
+        cloud[3 * 700 + 1] = f64::NAN;
+        for &p in &paths {
+            assert!(!run(p, &cloud).2, "{p:?} missed a NaN");
+        }
+    }
+
+    #[test]
     fn ties_go_to_the_lowest_index() {
         let cloud = [1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0.0];
         let got = nearest_points(&cloud, &[0.0; 3]).unwrap();
@@ -315,11 +613,26 @@ mod tests {
         let cloud = [0.0; 6];
         assert!(nearest_points_per_cluster(&cloud, &[0], &[0.0; 3]).is_err());
         assert!(nearest_points_per_cluster(&cloud, &[-2, 0], &[0.0; 3]).is_err());
-        let gap = nearest_points_per_cluster(&cloud, &[0, 2], &[0.0; 3]).unwrap_err();
+        let gap = nearest_points_per_cluster(&[0.0; 9], &[0, 2, 2], &[0.0; 3]).unwrap_err();
         assert!(gap.to_string().contains("cluster 1 has no points"), "{gap}");
         assert!(nearest_points_per_cluster(&cloud, &[-1, -1], &[0.0; 3])
             .unwrap()
             .is_empty());
+    }
+
+    #[test]
+    fn overflowing_and_absurd_inputs_are_errors_not_panics() {
+        // Regression: a squared distance of inf never beat the initial inf, leaving no index.
+        let e = nearest_points(&[1e200, 0.0, 0.0], &[0.0; 3]).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("cloud must have coordinates within"),
+            "{e}"
+        );
+        assert!(nearest_points(&[0.0; 3], &[0.0, f64::NAN, 0.0]).is_err());
+        // Regression: a huge label sized a buffer by its value.
+        let e = nearest_points_per_cluster(&[0.0; 6], &[0, 1 << 62], &[0.0; 3]).unwrap_err();
+        assert!(e.to_string().contains("below the 2 points"), "{e}");
     }
 
     #[test]

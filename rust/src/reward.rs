@@ -93,6 +93,15 @@ fn check_inputs(d_goal: f64, joint_distances: &[f64; 4]) -> Result<()> {
             format!("must be >= 0 (or +inf for no obstacle), got {joint_distances:?}"),
         ));
     }
+    // Any obstacle is at a finite distance from every joint: a mix of finite and inf values
+    // cannot come from a scene and would make D_min infinite or NaN.
+    let infinite = joint_distances.iter().filter(|d| d.is_infinite()).count();
+    if infinite != 0 && infinite != 4 {
+        return Err(GeometryError::range(
+            "joint_distances",
+            format!("must be all finite or all +inf (no obstacle), got {joint_distances:?}"),
+        ));
+    }
     Ok(())
 }
 
@@ -219,6 +228,8 @@ mod tests {
         assert!(e.to_string().starts_with("d_goal"));
         let e = piecewise_reward(1.0, &[1.0, -0.1, 1.0, 1.0], &P).unwrap_err();
         assert!(e.to_string().starts_with("joint_distances"));
+        let mixed = [0.1, f64::INFINITY, f64::INFINITY, f64::INFINITY];
+        assert!(piecewise_reward(1.0, &mixed, &P).is_err());
         let bad = RewardParams {
             safety_radius: 0.0,
             ..P

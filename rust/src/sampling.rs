@@ -1,16 +1,22 @@
 //! Points on the centre line of a link, as the paper rebuilds the mate arm's long links.
 
-use crate::error::{check_finite, GeometryError, Result};
+use crate::error::{check_coordinates, GeometryError, Result};
 use rayon::prelude::*;
 
 /// Samples per link in the paper.
 pub const DEFAULT_LINK_SAMPLES: usize = 100;
 
+/// Most samples per link: a million points on one link is already far past any use, and a
+/// bound keeps an absurd `n` an error rather than an allocation failure.
+pub const MAX_LINK_SAMPLES: usize = 1_000_000;
+/// Most samples over a batch of links.
+pub const MAX_TOTAL_SAMPLES: usize = 100_000_000;
+
 fn check_count(n: usize) -> Result<()> {
-    if n < 2 {
+    if !(2..=MAX_LINK_SAMPLES).contains(&n) {
         return Err(GeometryError::range(
             "n",
-            format!("must be >= 2 to include both endpoints, got {n}"),
+            format!("must be in 2..={MAX_LINK_SAMPLES} (both endpoints included), got {n}"),
         ));
     }
     Ok(())
@@ -31,8 +37,8 @@ fn fill_link(start: &[f64], end: &[f64], out: &mut [f64]) {
 /// `n` points uniformly spaced from `start` to `end`, both included: rows of `[x, y, z]`.
 pub fn sample_link(start: [f64; 3], end: [f64; 3], n: usize) -> Result<Vec<f64>> {
     check_count(n)?;
-    check_finite("start", &start)?;
-    check_finite("end", &end)?;
+    check_coordinates("start", &start)?;
+    check_coordinates("end", &end)?;
     let mut out = vec![0.0; 3 * n];
     fill_link(&start, &end, &mut out);
     Ok(out)
@@ -42,7 +48,7 @@ pub fn sample_link(start: [f64; 3], end: [f64; 3], n: usize) -> Result<Vec<f64>>
 /// the result is L blocks of `n` rows, link by link.
 pub fn sample_links(starts: &[f64], ends: &[f64], n: usize) -> Result<Vec<f64>> {
     check_count(n)?;
-    if starts.len() != ends.len() || starts.len() % 3 != 0 {
+    if starts.len() != ends.len() || !starts.len().is_multiple_of(3) {
         return Err(GeometryError::range(
             "ends",
             format!(
@@ -52,8 +58,17 @@ pub fn sample_links(starts: &[f64], ends: &[f64], n: usize) -> Result<Vec<f64>> 
             ),
         ));
     }
-    check_finite("starts", starts)?;
-    check_finite("ends", ends)?;
+    if (starts.len() / 3).saturating_mul(n) > MAX_TOTAL_SAMPLES {
+        return Err(GeometryError::range(
+            "n",
+            format!(
+                "times the {} links must be at most {MAX_TOTAL_SAMPLES} samples, got n = {n}",
+                starts.len() / 3
+            ),
+        ));
+    }
+    check_coordinates("starts", starts)?;
+    check_coordinates("ends", ends)?;
     let mut out = vec![0.0; starts.len() * n];
     out.par_chunks_mut(3 * n)
         .zip(starts.par_chunks(3).zip(ends.par_chunks(3)))
@@ -82,6 +97,8 @@ mod tests {
         let pts = sample_link([1.0, 2.0, 3.0], [1.0, 2.0, 3.0], 2).unwrap();
         assert_eq!(pts, vec![1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
         assert!(sample_link([0.0; 3], [1.0; 3], 1).is_err());
+        assert!(sample_link([0.0; 3], [1.0; 3], 1 << 61).is_err());
+        assert!(sample_links(&[0.0; 3000], &[1.0; 3000], 200_000).is_err());
         assert!(sample_link([0.0; 3], [f64::NAN, 0.0, 0.0], 5).is_err());
         assert!(sample_links(&[0.0; 6], &[0.0; 3], 5).is_err());
     }

@@ -1,0 +1,61 @@
+# mldenv: every target sets up what it needs, so on a fresh machine `make test` and
+# `make main` are all it takes. `make help` lists the targets.
+
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.deps-stamp
+BUILD_STAMP := $(VENV)/.build-stamp
+RUST_SOURCES := $(shell find rust/src -name '*.rs') Cargo.toml
+PY_SOURCES := $(shell find python/mldenv -name '*.py' -o -name '*.pyi')
+
+.DEFAULT_GOAL := help
+.PHONY: help setup build-dev test test-rust test-python lint bench bench-rust bench-python main clean
+
+help: ## Show this help
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-14s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "maturin>=1.7,<2"
+	touch $@
+
+setup: $(STAMP) ## Create the virtual environment with maturin
+
+$(BUILD_STAMP): $(STAMP) $(RUST_SOURCES) $(PY_SOURCES)
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --extras test,lint,bench
+	touch $@
+
+build-dev: $(BUILD_STAMP) ## Build the extension (release) into the venv, with test, lint and bench extras
+
+test: test-rust test-python ## Run every test: cargo test, then pytest
+
+test-rust: ## Unit and property tests of the Rust kernels
+	cargo test
+
+test-python: $(BUILD_STAMP) ## Oracle, bad-input and binding tests
+	$(PY) -m pytest
+
+lint: $(BUILD_STAMP) ## rustfmt, clippy (with and without the binding), ruff, mypy, stubtest
+	cargo fmt --check
+	cargo clippy --all-targets -- -D warnings
+	cargo clippy --features python --all-targets -- -D warnings
+	$(VENV)/bin/ruff check python tests
+	$(VENV)/bin/ruff format --check python tests
+	$(VENV)/bin/mypy
+	$(PY) -m mypy.stubtest mldenv._core
+
+bench: bench-rust bench-python ## Every benchmark
+
+bench-rust: ## criterion benchmarks of the kernels at 2k / 20k / 100k points
+	cargo bench --bench geometry
+
+bench-python: $(BUILD_STAMP) ## mldenv against scikit-learn, dbscan, open3d, SciPy and NumPy; writes BENCHMARKS.md
+	-$(PY) -m pip install --quiet open3d
+	$(PY) -m mldenv.bench geometry --output BENCHMARKS.md
+
+main: bench-python ## The main job (until the environment lands: the geometry benchmark)
+
+clean: ## Remove the venv and build outputs
+	rm -rf $(VENV) target
