@@ -10,43 +10,27 @@
 //! The grid follows Gan & Tao (2015) and Wang et al. (2020): cells of side `eps / sqrt(3)`,
 //! so that points sharing a cell are neighbours; a cell holding `min_samples` points is all
 //! core without a distance computed; core cells are joined by a closest-pair test with early
-//! exit, through a lock-free union-find so rayon can run every phase in parallel.
+//! exit, through a lock-free union-find so rayon can run every phase in parallel. Cell
+//! bounding boxes prune whole cells out of (or into) a neighbourhood before any point is
+//! compared, and touching cells are joined before farther ones, so that most far pairs are
+//! found already connected.
 
 use crate::error::{check_coordinates, check_rows, GeometryError, Result};
 use rayon::prelude::*;
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 use std::sync::atomic::{AtomicU32, Ordering};
 
 /// Label of a point in no cluster.
 pub const NOISE: i64 = -1;
 
-/// Cells per axis beyond which cell coordinates could lose integer precision in `f64`.
-const MAX_CELLS_PER_AXIS: f64 = (1u64 << 50) as f64;
+/// Cells per axis at most: three axes' cell coordinates then fit one `u128` key.
+const MAX_CELLS_PER_AXIS: f64 = (1u64 << 40) as f64;
 
-/// A multiplicative hasher for integer cell keys: the default SipHash costs more than the
-/// distance tests it guards.
-#[derive(Default)]
-struct CellHasher(u64);
+/// Cells per rayon task when building neighbour lists.
+const CELL_CHUNK: usize = 1024;
 
-impl Hasher for CellHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.write_u64(u64::from(*b));
-        }
-    }
-    fn write_i64(&mut self, v: i64) {
-        self.write_u64(v as u64);
-    }
-    fn write_u64(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-}
-
-type ColumnMap = HashMap<[i64; 2], (u32, u32), BuildHasherDefault<CellHasher>>;
+/// Relative slack on box-distance pruning: a box test only ever skips work when rounding
+/// cannot make the skipped pairs' own distance tests come out the other way.
+const PRUNE_SLACK: f64 = 1e-12;
 
 /// Union-find over `u32` ids, safe to use from many threads at once: a root only ever
 /// changes by compare-and-swap to a smaller id, so parents point downwards and finds
@@ -108,6 +92,60 @@ fn dist2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     dx * dx + dy * dy + dz * dz
 }
 
+/// Axis-aligned bounding box of a cell's points.
+#[derive(Clone, Copy)]
+struct Aabb {
+    lo: [f64; 3],
+    hi: [f64; 3],
+}
+
+impl Aabb {
+    fn of(pts: &[[f64; 3]]) -> Aabb {
+        let mut b = Aabb {
+            lo: pts[0],
+            hi: pts[0],
+        };
+        for p in pts {
+            for k in 0..3 {
+                b.lo[k] = b.lo[k].min(p[k]);
+                b.hi[k] = b.hi[k].max(p[k]);
+            }
+        }
+        b
+    }
+
+    /// Squared distance from `p` to the box (0 inside).
+    fn min_d2(&self, p: &[f64; 3]) -> f64 {
+        (0..3)
+            .map(|k| (self.lo[k] - p[k]).max(p[k] - self.hi[k]).max(0.0).powi(2))
+            .sum()
+    }
+
+    /// Squared distance from `p` to the farthest corner of the box.
+    fn max_d2(&self, p: &[f64; 3]) -> f64 {
+        (0..3)
+            .map(|k| {
+                (p[k] - self.lo[k])
+                    .abs()
+                    .max((self.hi[k] - p[k]).abs())
+                    .powi(2)
+            })
+            .sum()
+    }
+
+    /// Squared distance between two boxes (0 when they overlap).
+    fn gap_d2(&self, o: &Aabb) -> f64 {
+        (0..3)
+            .map(|k| {
+                (o.lo[k] - self.hi[k])
+                    .max(self.lo[k] - o.hi[k])
+                    .max(0.0)
+                    .powi(2)
+            })
+            .sum()
+    }
+}
+
 /// The grid: points sorted by cell, cells sorted by key, and each cell's neighbour cells.
 struct Grid {
     /// Coordinates in cell order.
@@ -116,6 +154,9 @@ struct Grid {
     orig: Vec<u32>,
     /// Cell `c` holds sorted points `start[c]..start[c + 1]`.
     start: Vec<u32>,
+    /// Integer coordinates of each cell.
+    coords: Vec<[i64; 3]>,
+    boxes: Vec<Aabb>,
     /// Whether every pair in the cell is within eps, checked on its bounding box (rounding
     /// included), so the shortcuts below never trust geometry alone.
     tight: Vec<bool>,
@@ -133,6 +174,11 @@ impl Grid {
         &self.nbrs[self.nbr_start[c] as usize..self.nbr_start[c + 1] as usize]
     }
 
+    /// Whether two cells touch (offsets of at most one cell on every axis).
+    fn touching(&self, a: usize, b: usize) -> bool {
+        (0..3).all(|k| (self.coords[a][k] - self.coords[b][k]).abs() <= 1)
+    }
+
     fn build(points: &[f64], n: usize, eps: f64, eps2: f64) -> Result<Grid> {
         // Slightly under eps / sqrt(3) so a cell's diagonal stays within eps despite rounding;
         // `tight` below still checks it.
@@ -145,119 +191,150 @@ impl Grid {
                 hi[k] = hi[k].max(p[k]);
             }
         }
+        // Cell coordinates start at 2, so every neighbour offset of -2..=2 stays >= 0 and the
+        // linear key of a neighbour is the cell's key plus a constant.
+        let mut dims = [0u128; 3];
         for k in 0..3 {
-            if (hi[k] - lo[k]) / side > MAX_CELLS_PER_AXIS {
+            let cells = (hi[k] - lo[k]) / side;
+            if cells > MAX_CELLS_PER_AXIS {
                 return Err(GeometryError::range(
                     "eps",
                     format!(
                         "is too small for the extent of points: {eps} against a span of {} \
-                         (more than 2^50 grid cells per axis)",
+                         (more than 2^40 grid cells per axis)",
                         hi[k] - lo[k]
                     ),
                 ));
             }
+            dims[k] = cells.floor() as u128 + 5;
         }
-        let keys: Vec<[i64; 3]> = points
-            .par_chunks_exact(3)
-            .map(|p| {
-                [
-                    ((p[0] - lo[0]) / side).floor() as i64,
-                    ((p[1] - lo[1]) / side).floor() as i64,
-                    ((p[2] - lo[2]) / side).floor() as i64,
-                ]
-            })
-            .collect();
-        let mut order: Vec<u32> = (0..n as u32).collect();
-        order.par_sort_unstable_by_key(|&i| (keys[i as usize], i));
+        let linear = |c: [i64; 3]| -> u128 {
+            (c[0] as u128 * dims[1] + c[1] as u128) * dims[2] + c[2] as u128
+        };
+        let cell_of = |p: &[f64]| -> [i64; 3] {
+            std::array::from_fn(|k| ((p[k] - lo[k]) / side).floor() as i64 + 2)
+        };
 
-        let pts: Vec<[f64; 3]> = order
+        let mut keyed: Vec<(u128, u32)> = points
+            .par_chunks_exact(3)
+            .enumerate()
+            .map(|(i, p)| (linear(cell_of(p)), i as u32))
+            .collect();
+        keyed.par_sort_unstable();
+
+        let orig: Vec<u32> = keyed.par_iter().map(|&(_, i)| i).collect();
+        let pts: Vec<[f64; 3]> = orig
             .par_iter()
             .map(|&i| {
                 let i = 3 * i as usize;
                 [points[i], points[i + 1], points[i + 2]]
             })
             .collect();
-
-        let mut start = Vec::new();
-        let mut cell_keys: Vec<[i64; 3]> = Vec::new();
-        for (s, &i) in order.iter().enumerate() {
-            let k = keys[i as usize];
-            if cell_keys.last() != Some(&k) {
-                cell_keys.push(k);
-                start.push(s as u32);
-            }
-        }
+        let mut start: Vec<u32> = (0..n)
+            .filter(|&s| s == 0 || keyed[s].0 != keyed[s - 1].0)
+            .map(|s| s as u32)
+            .collect();
+        let cell_keys: Vec<u128> = start.iter().map(|&s| keyed[s as usize].0).collect();
         start.push(n as u32);
         let n_cells = cell_keys.len();
+        drop(keyed);
 
-        // Cells are sorted by (x, y, z): each (x, y) column is one contiguous run.
-        let mut columns = ColumnMap::default();
-        let mut c = 0;
-        while c < n_cells {
-            let col = [cell_keys[c][0], cell_keys[c][1]];
-            let mut e = c + 1;
-            while e < n_cells && cell_keys[e][0] == col[0] && cell_keys[e][1] == col[1] {
-                e += 1;
-            }
-            columns.insert(col, (c as u32, e as u32));
-            c = e;
-        }
-
-        let tight: Vec<bool> = (0..n_cells)
-            .into_par_iter()
-            .map(|c| {
-                let cell = &pts[start[c] as usize..start[c + 1] as usize];
-                let mut lo = cell[0];
-                let mut hi = cell[0];
-                for p in cell {
-                    for k in 0..3 {
-                        lo[k] = lo[k].min(p[k]);
-                        hi[k] = hi[k].max(p[k]);
-                    }
-                }
-                // Rounded subtraction, squaring and addition are monotone, so no pair in the
-                // cell can have a larger rounded distance than its bounding box's diagonal.
-                dist2(&hi, &lo) <= eps2
+        let coords: Vec<[i64; 3]> = start[..n_cells]
+            .iter()
+            .map(|&s| {
+                let p = &pts[s as usize];
+                cell_of(p)
             })
             .collect();
-
-        let lists: Vec<Vec<u32>> = (0..n_cells)
+        let boxes: Vec<Aabb> = (0..n_cells)
             .into_par_iter()
-            .map(|c| {
-                let [x, y, z] = cell_keys[c];
-                let mut out = Vec::new();
-                for dx in -2..=2 {
-                    for dy in -2..=2 {
-                        if let Some(&(s, e)) = columns.get(&[x + dx, y + dy]) {
-                            let col = &cell_keys[s as usize..e as usize];
-                            let from = col.partition_point(|k| k[2] < z - 2);
-                            for (j, k) in col[from..].iter().enumerate() {
-                                if k[2] > z + 2 {
-                                    break;
-                                }
-                                out.push(s + (from + j) as u32);
-                            }
+            .map(|c| Aabb::of(&pts[start[c] as usize..start[c + 1] as usize]))
+            .collect();
+        // Rounded subtraction, squaring and addition are monotone, so no pair in the cell can
+        // have a larger rounded distance than its bounding box's diagonal.
+        let tight: Vec<bool> = boxes.iter().map(|b| dist2(&b.hi, &b.lo) <= eps2).collect();
+
+        // Neighbours by a merge sweep per offset: a neighbour column's key window is the
+        // cell's key plus a constant, so one cursor per offset only moves forward.
+        let offsets: Vec<u128> = (0..5u128)
+            .flat_map(|dx| (0..5u128).map(move |dy| (dx, dy)))
+            .map(|(dx, dy)| (dx * dims[1] + dy) * dims[2])
+            .collect();
+        let back = (2 * dims[1] + 2) * dims[2] + 2;
+        let lists: Vec<(Vec<u32>, Vec<u32>)> = (0..n_cells)
+            .into_par_iter()
+            .step_by(CELL_CHUNK)
+            .map(|first| {
+                let last = (first + CELL_CHUNK).min(n_cells);
+                let lo_key = |c: usize, o: u128| cell_keys[c] + o - back;
+                let mut cursors: Vec<usize> = offsets
+                    .iter()
+                    .map(|&o| cell_keys.partition_point(|&k| k < lo_key(first, o)))
+                    .collect();
+                let mut nbrs = Vec::new();
+                let mut counts = Vec::with_capacity(last - first);
+                for c in first..last {
+                    let before = nbrs.len();
+                    for (cur, &o) in cursors.iter_mut().zip(&offsets) {
+                        let lo = lo_key(c, o);
+                        while *cur < n_cells && cell_keys[*cur] < lo {
+                            *cur += 1;
+                        }
+                        let mut q = *cur;
+                        while q < n_cells && cell_keys[q] <= lo + 4 {
+                            nbrs.push(q as u32);
+                            q += 1;
                         }
                     }
+                    counts.push((nbrs.len() - before) as u32);
                 }
-                out
+                (nbrs, counts)
             })
             .collect();
         let mut nbr_start = Vec::with_capacity(n_cells + 1);
-        let mut nbrs = Vec::with_capacity(lists.iter().map(Vec::len).sum());
+        let mut nbrs = Vec::with_capacity(lists.iter().map(|l| l.0.len()).sum());
         nbr_start.push(0u32);
-        for l in &lists {
-            nbrs.extend_from_slice(l);
-            nbr_start.push(nbrs.len() as u32);
+        for (list, counts) in lists {
+            nbrs.extend_from_slice(&list);
+            for c in counts {
+                nbr_start.push(nbr_start.last().copied().unwrap_or(0) + c);
+            }
         }
         Ok(Grid {
             pts,
-            orig: order,
+            orig,
             start,
+            coords,
+            boxes,
             tight,
             nbr_start,
             nbrs,
         })
+    }
+
+    /// Whether sorted point `i` of cell `c` has `min_samples` neighbours.
+    fn is_core(&self, c: usize, i: usize, eps2: f64, min_samples: usize) -> bool {
+        let p = &self.pts[i];
+        let mut count = 0usize;
+        for &nb in self.neighbours(c) {
+            let b = &self.boxes[nb as usize];
+            if b.min_d2(p) > eps2 * (1.0 + PRUNE_SLACK) {
+                continue;
+            }
+            let cell = self.cell(nb);
+            if (nb as usize == c && self.tight[c]) || b.max_d2(p) <= eps2 * (1.0 - PRUNE_SLACK) {
+                count += cell.len();
+            } else {
+                count += self.pts[cell]
+                    .iter()
+                    .filter(|q| dist2(p, q) <= eps2)
+                    .count();
+            }
+            if count >= min_samples {
+                return true;
+            }
+        }
+        false
     }
 }
 
@@ -296,81 +373,93 @@ pub fn dbscan(points: &[f64], eps: f64, min_samples: usize) -> Result<Vec<i64>> 
     let g = Grid::build(points, n, eps, eps2)?;
     let n_cells = g.start.len() - 1;
 
-    // Core points, cell by cell.
-    let core_per_cell: Vec<Vec<bool>> = (0..n_cells)
+    // Core points, in sorted order; a full tight cell is all core without a distance.
+    let core: Vec<bool> = (0..n_cells)
         .into_par_iter()
-        .map(|c| {
-            let range = g.cell(c as u32);
-            if g.tight[c] && range.len() >= min_samples {
-                return vec![true; range.len()];
-            }
-            range
-                .map(|i| {
-                    let p = &g.pts[i];
-                    let mut count = 0usize;
-                    for &nb in g.neighbours(c) {
-                        if nb as usize == c && g.tight[c] {
-                            count += g.cell(nb).len();
-                        } else {
-                            count += g.pts[g.cell(nb)]
-                                .iter()
-                                .filter(|q| dist2(p, q) <= eps2)
-                                .count();
-                        }
-                        if count >= min_samples {
-                            return true;
-                        }
-                    }
-                    false
-                })
-                .collect()
+        .with_min_len(64)
+        .flat_map_iter(|c| {
+            let g = &g;
+            let dense = g.tight[c] && g.cell(c as u32).len() >= min_samples;
+            g.cell(c as u32)
+                .map(move |i| dense || g.is_core(c, i, eps2, min_samples))
         })
         .collect();
-    let core: Vec<bool> = core_per_cell.into_iter().flatten().collect();
     let has_core: Vec<bool> = (0..n_cells)
         .map(|c| core[g.cell(c as u32)].iter().any(|&b| b))
         .collect();
 
-    // Connect core points: within a cell, then across neighbouring cells.
+    // Connect core points: within each cell, then touching cells, then the farther ones
+    // (by then mostly joined already, and skipped on one find).
     let uf = AtomicUnionFind::new(n);
+    let cores = |c: usize| g.cell(c as u32).filter(|&i| core[i]);
     (0..n_cells).into_par_iter().for_each(|c| {
         if !has_core[c] {
             return;
         }
-        let cores: Vec<usize> = g.cell(c as u32).filter(|&i| core[i]).collect();
+        let mut it = cores(c);
+        let first = it.next().unwrap_or(0) as u32;
         if g.tight[c] {
-            for &i in &cores[1..] {
-                uf.union(cores[0] as u32, i as u32);
-            }
+            it.for_each(|i| uf.union(first, i as u32));
         } else {
-            for (a, &i) in cores.iter().enumerate() {
-                for &j in &cores[a + 1..] {
+            for i in cores(c) {
+                for j in cores(c).filter(|&j| j > i) {
                     if dist2(&g.pts[i], &g.pts[j]) <= eps2 {
                         uf.union(i as u32, j as u32);
                     }
                 }
             }
         }
-        for &nb in g.neighbours(c) {
-            let nb = nb as usize;
-            if nb <= c || !has_core[nb] {
+    });
+    let join = |c: usize, nb: usize| {
+        let both_tight = g.tight[c] && g.tight[nb];
+        let (bc, bn) = (&g.boxes[c], &g.boxes[nb]);
+        if bc.gap_d2(bn) > eps2 * (1.0 + PRUNE_SLACK) {
+            return;
+        }
+        for i in cores(c) {
+            if bn.min_d2(&g.pts[i]) > eps2 * (1.0 + PRUNE_SLACK) {
                 continue;
             }
-            let both_tight = g.tight[c] && g.tight[nb];
-            'pairs: for &i in &cores {
-                for j in g.cell(nb as u32).filter(|&j| core[j]) {
-                    if uf.find(i as u32) == uf.find(j as u32) {
-                        if both_tight {
-                            break 'pairs;
-                        }
-                        continue;
+            for j in cores(nb) {
+                if uf.find(i as u32) == uf.find(j as u32) {
+                    if both_tight {
+                        return;
                     }
-                    if dist2(&g.pts[i], &g.pts[j]) <= eps2 {
-                        uf.union(i as u32, j as u32);
-                        if both_tight {
-                            break 'pairs;
-                        }
+                    continue;
+                }
+                if dist2(&g.pts[i], &g.pts[j]) <= eps2 {
+                    uf.union(i as u32, j as u32);
+                    if both_tight {
+                        return;
                     }
+                }
+            }
+        }
+    };
+    (0..n_cells).into_par_iter().for_each(|c| {
+        if has_core[c] {
+            for &nb in g.neighbours(c) {
+                let nb = nb as usize;
+                if nb > c && has_core[nb] && g.touching(c, nb) {
+                    join(c, nb);
+                }
+            }
+        }
+    });
+    // Touching cells have joined most of what will join. A snapshot of each cell's root lets
+    // the far pass skip pairs already connected without touching the union-find; a stale
+    // snapshot only costs a redundant check, since sets merge and never split.
+    let root: Vec<u32> = (0..n_cells)
+        .into_par_iter()
+        .map(|c| cores(c).next().map_or(u32::MAX, |i| uf.find(i as u32)))
+        .collect();
+    (0..n_cells).into_par_iter().for_each(|c| {
+        if has_core[c] {
+            for &nb in g.neighbours(c) {
+                let nb = nb as usize;
+                let joined = g.tight[c] && g.tight[nb] && root[c] == root[nb];
+                if nb > c && has_core[nb] && !joined && !g.touching(c, nb) {
+                    join(c, nb);
                 }
             }
         }
@@ -400,12 +489,16 @@ pub fn dbscan(points: &[f64], eps: f64, min_samples: usize) -> Result<Vec<i64>> 
     let border: Vec<(usize, i64)> = (0..n_cells)
         .into_par_iter()
         .flat_map_iter(|c| {
-            let (g, core, sorted_label) = (&g, &core, &sorted_label);
+            let (g, core, has_core, sorted_label) = (&g, &core, &has_core, &sorted_label);
             g.cell(c as u32).filter(|&i| !core[i]).filter_map(move |i| {
                 let p = &g.pts[i];
                 let mut best = i64::MAX;
                 for &nb in g.neighbours(c) {
-                    for j in g.cell(nb) {
+                    let nb = nb as usize;
+                    if !has_core[nb] || g.boxes[nb].min_d2(p) > eps2 * (1.0 + PRUNE_SLACK) {
+                        continue;
+                    }
+                    for j in g.cell(nb as u32) {
                         if core[j] && sorted_label[j] < best && dist2(p, &g.pts[j]) <= eps2 {
                             best = sorted_label[j];
                         }
@@ -540,7 +633,7 @@ mod tests {
             .starts_with("min_samples"));
         assert!(dbscan(&[0.0, f64::INFINITY, 0.0], 0.1, 1).is_err());
         assert!(dbscan(&[0.0; 4], 0.1, 1).is_err());
-        assert!(dbscan(&[0.0, 0.0, 0.0, 1e300, 0.0, 0.0], 1e-300, 1).is_err());
+        assert!(dbscan(&[0.0, 0.0, 0.0, 1e100, 0.0, 0.0], 1e-90, 1).is_err());
     }
 
     #[test]
