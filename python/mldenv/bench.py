@@ -39,9 +39,15 @@ class Row:
     note: str = ""
 
 
+#: Pause before each contender: OpenMP and parlay worker threads of the previous one spin
+#: for a while after returning and would steal the cores from the next.
+SETTLE_S = 0.3
+
+
 def _median_time(fn: Callable[[], Any], repeat: int, budget_s: float) -> float:
     """Median wall time of ``fn`` over ``repeat`` runs after one warm-up, fewer runs once
     ``budget_s`` is spent (slow peers at 100k points take seconds per run)."""
+    time.sleep(SETTLE_S)
     fn()
     times = []
     start = time.perf_counter()

@@ -22,8 +22,45 @@ use std::sync::atomic::{AtomicU32, Ordering};
 /// Label of a point in no cluster.
 pub const NOISE: i64 = -1;
 
-/// Cells per axis at most: three axes' cell coordinates then fit one `u128` key.
-const MAX_CELLS_PER_AXIS: f64 = (1u64 << 40) as f64;
+/// Cells per axis at most: a linear cell key then fits 96 bits, leaving 32 for the point
+/// index in one `u128` sort key.
+const MAX_CELLS_PER_AXIS: f64 = ((1u64 << 32) - 8) as f64;
+
+/// An unsigned integer wide enough for `cell key << 32 | point index`: `u64` when the grid
+/// has fewer than 2^32 cells (the usual case, and the fast one), `u128` otherwise.
+trait SortKey:
+    Copy
+    + Ord
+    + Send
+    + Sync
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Shl<u32, Output = Self>
+    + std::ops::Shr<u32, Output = Self>
+    + std::ops::BitOr<Output = Self>
+{
+    fn of(v: u64) -> Self;
+    fn low32(self) -> u32;
+}
+
+impl SortKey for u64 {
+    fn of(v: u64) -> Self {
+        v
+    }
+    fn low32(self) -> u32 {
+        self as u32
+    }
+}
+
+impl SortKey for u128 {
+    fn of(v: u64) -> Self {
+        u128::from(v)
+    }
+    fn low32(self) -> u32 {
+        self as u32
+    }
+}
 
 /// Cells per rayon task when building neighbour lists.
 const CELL_CHUNK: usize = 1024;
@@ -106,9 +143,9 @@ impl Aabb {
             hi: pts[0],
         };
         for p in pts {
-            for k in 0..3 {
-                b.lo[k] = b.lo[k].min(p[k]);
-                b.hi[k] = b.hi[k].max(p[k]);
+            for (k, v) in p.iter().enumerate() {
+                b.lo[k] = b.lo[k].min(*v);
+                b.hi[k] = b.hi[k].max(*v);
             }
         }
         b
@@ -143,6 +180,19 @@ impl Aabb {
                     .powi(2)
             })
             .sum()
+    }
+}
+
+/// Where the grid lies: its origin, cell side and cells per axis (2 of padding each side).
+struct Frame {
+    lo: [f64; 3],
+    side: f64,
+    dims: [u64; 3],
+}
+
+impl Frame {
+    fn cell_of(&self, p: &[f64]) -> [i64; 3] {
+        std::array::from_fn(|k| ((p[k] - self.lo[k]) / self.side).floor() as i64 + 2)
     }
 }
 
@@ -193,7 +243,7 @@ impl Grid {
         }
         // Cell coordinates start at 2, so every neighbour offset of -2..=2 stays >= 0 and the
         // linear key of a neighbour is the cell's key plus a constant.
-        let mut dims = [0u128; 3];
+        let mut dims = [0u64; 3];
         for k in 0..3 {
             let cells = (hi[k] - lo[k]) / side;
             if cells > MAX_CELLS_PER_AXIS {
@@ -201,28 +251,35 @@ impl Grid {
                     "eps",
                     format!(
                         "is too small for the extent of points: {eps} against a span of {} \
-                         (more than 2^40 grid cells per axis)",
+                         (more than 2^32 grid cells per axis)",
                         hi[k] - lo[k]
                     ),
                 ));
             }
-            dims[k] = cells.floor() as u128 + 5;
+            dims[k] = cells.floor() as u64 + 5;
         }
-        let linear = |c: [i64; 3]| -> u128 {
-            (c[0] as u128 * dims[1] + c[1] as u128) * dims[2] + c[2] as u128
-        };
-        let cell_of = |p: &[f64]| -> [i64; 3] {
-            std::array::from_fn(|k| ((p[k] - lo[k]) / side).floor() as i64 + 2)
-        };
+        let total = dims.iter().fold(1u128, |a, &d| a * u128::from(d));
+        let frame = Frame { lo, side, dims };
+        if total < 1 << 32 {
+            Self::build_keyed::<u64>(points, n, eps2, &frame)
+        } else {
+            Self::build_keyed::<u128>(points, n, eps2, &frame)
+        }
+    }
 
-        let mut keyed: Vec<(u128, u32)> = points
+    fn build_keyed<K: SortKey>(points: &[f64], n: usize, eps2: f64, f: &Frame) -> Result<Grid> {
+        let dims = f.dims.map(K::of);
+        let linear = |c: [i64; 3]| -> K {
+            (K::of(c[0] as u64) * dims[1] + K::of(c[1] as u64)) * dims[2] + K::of(c[2] as u64)
+        };
+        let mut keyed: Vec<K> = points
             .par_chunks_exact(3)
             .enumerate()
-            .map(|(i, p)| (linear(cell_of(p)), i as u32))
+            .map(|(i, p)| linear(f.cell_of(p)) << 32 | K::of(i as u64))
             .collect();
         keyed.par_sort_unstable();
 
-        let orig: Vec<u32> = keyed.par_iter().map(|&(_, i)| i).collect();
+        let orig: Vec<u32> = keyed.par_iter().map(|&k| k.low32()).collect();
         let pts: Vec<[f64; 3]> = orig
             .par_iter()
             .map(|&i| {
@@ -231,20 +288,17 @@ impl Grid {
             })
             .collect();
         let mut start: Vec<u32> = (0..n)
-            .filter(|&s| s == 0 || keyed[s].0 != keyed[s - 1].0)
+            .filter(|&s| s == 0 || keyed[s] >> 32 != keyed[s - 1] >> 32)
             .map(|s| s as u32)
             .collect();
-        let cell_keys: Vec<u128> = start.iter().map(|&s| keyed[s as usize].0).collect();
+        let cell_keys: Vec<K> = start.iter().map(|&s| keyed[s as usize] >> 32).collect();
         start.push(n as u32);
         let n_cells = cell_keys.len();
         drop(keyed);
 
         let coords: Vec<[i64; 3]> = start[..n_cells]
             .iter()
-            .map(|&s| {
-                let p = &pts[s as usize];
-                cell_of(p)
-            })
+            .map(|&s| f.cell_of(&pts[s as usize]))
             .collect();
         let boxes: Vec<Aabb> = (0..n_cells)
             .into_par_iter()
@@ -256,17 +310,18 @@ impl Grid {
 
         // Neighbours by a merge sweep per offset: a neighbour column's key window is the
         // cell's key plus a constant, so one cursor per offset only moves forward.
-        let offsets: Vec<u128> = (0..5u128)
-            .flat_map(|dx| (0..5u128).map(move |dy| (dx, dy)))
-            .map(|(dx, dy)| (dx * dims[1] + dy) * dims[2])
+        let offsets: Vec<K> = (0..5u64)
+            .flat_map(|dx| (0..5u64).map(move |dy| (dx, dy)))
+            .map(|(dx, dy)| (K::of(dx) * dims[1] + K::of(dy)) * dims[2])
             .collect();
-        let back = (2 * dims[1] + 2) * dims[2] + 2;
+        let (two, four) = (K::of(2), K::of(4));
+        let back = (two * dims[1] + two) * dims[2] + two;
         let lists: Vec<(Vec<u32>, Vec<u32>)> = (0..n_cells)
             .into_par_iter()
             .step_by(CELL_CHUNK)
             .map(|first| {
                 let last = (first + CELL_CHUNK).min(n_cells);
-                let lo_key = |c: usize, o: u128| cell_keys[c] + o - back;
+                let lo_key = |c: usize, o: K| cell_keys[c] + o - back;
                 let mut cursors: Vec<usize> = offsets
                     .iter()
                     .map(|&o| cell_keys.partition_point(|&k| k < lo_key(first, o)))
@@ -281,7 +336,7 @@ impl Grid {
                             *cur += 1;
                         }
                         let mut q = *cur;
-                        while q < n_cells && cell_keys[q] <= lo + 4 {
+                        while q < n_cells && cell_keys[q] <= lo + four {
                             nbrs.push(q as u32);
                             q += 1;
                         }
