@@ -94,7 +94,7 @@ fn bench_transform(c: &mut Criterion) {
         let pts = scene(n, 13);
         g.throughput(Throughput::Elements(n as u64));
         g.bench_with_input(BenchmarkId::from_parameter(n), &pts, |b, p| {
-            b.iter(|| transform_points(&iso, black_box(p)))
+            b.iter(|| transform_points(&iso, black_box(p)).unwrap())
         });
     }
     g.finish();

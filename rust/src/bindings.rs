@@ -57,6 +57,17 @@ fn as_ndarray<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, P
 }
 
 fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<FloatArray<'py>> {
+    // The common case, a float64 ndarray, skips `numpy.asarray` and its Python call.
+    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
+        let a = a.readonly();
+        let shape = a.shape().to_vec();
+        let data = if a.is_c_contiguous() {
+            Floats::Borrowed(a)
+        } else {
+            Floats::Owned(a.as_array().iter().copied().collect())
+        };
+        return Ok(FloatArray { data, shape });
+    }
     let arr = as_ndarray(obj, name)?;
     let py = obj.py();
     let shape = arr.shape().to_vec();
@@ -369,10 +380,7 @@ fn transform_points<'py>(
     let p = points_arg(points, "points")?;
     let n = p.shape[0];
     let v = p.values();
-    let out = py.detach(|| -> Result<Vec<f64>, GeometryError> {
-        crate::error::check_coordinates("points", v)?;
-        Ok(frames::transform_points(&iso, v))
-    })?;
+    let out = py.detach(|| frames::transform_points(&iso, v))?;
     to_numpy(py, (n, 3), out)
 }
 
@@ -453,10 +461,7 @@ fn world_to_base<'py>(
     let p = points_arg(points, "points")?;
     let n = p.shape[0];
     let v = p.values();
-    let out = py.detach(|| -> Result<Vec<f64>, GeometryError> {
-        crate::error::check_coordinates("points", v)?;
-        Ok(frames::transform_points(&inv, v))
-    })?;
+    let out = py.detach(|| frames::transform_points(&inv, v))?;
     to_numpy(py, (n, 3), out)
 }
 

@@ -75,19 +75,42 @@ impl std::error::Error for GeometryError {}
 /// Result of a kernel.
 pub type Result<T> = std::result::Result<T, GeometryError>;
 
+/// Whether some `|v|` has a bit pattern above `limit` (a non-negative f64's bits): NaN and
+/// inf lie above every finite number.
+///
+/// `limit - bits(|v|)` goes negative exactly when `|v|` exceeds `limit`, so OR-ing the
+/// differences and testing the sign is a branch-free loop of integer subtract and OR that
+/// the compiler vectorises, where a float compare with early exit stays scalar.
+#[inline(always)]
+fn any_abs_above_portable(values: &[f64], limit: f64) -> bool {
+    const ABS: u64 = !(1u64 << 63);
+    let limit = limit.to_bits() as i64;
+    let acc = values.iter().fold(0i64, |acc, v| {
+        acc | limit.wrapping_sub((v.to_bits() & ABS) as i64)
+    });
+    acc < 0
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn any_abs_above_avx2(values: &[f64], limit: f64) -> bool {
+    any_abs_above_portable(values, limit)
+}
+
+fn any_abs_above(values: &[f64], limit: f64) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was just detected.
+        return unsafe { any_abs_above_avx2(values, limit) };
+    }
+    any_abs_above_portable(values, limit)
+}
+
 /// Fails with [`GeometryError::NonFinite`] at the first NaN or infinity in `values`.
 ///
-/// The scan tests exponent bits with an integer OR-reduction, which vectorises, so checking
-/// a cloud costs a fraction of any kernel that reads it; the position is searched only on
-/// failure.
+/// One vectorised pass; the position is searched only on failure.
 pub fn check_finite(arg: &'static str, values: &[f64]) -> Result<()> {
-    const EXP: u64 = 0x7ff0_0000_0000_0000;
-    let any_bad = values.chunks(1024).any(|c| {
-        c.iter()
-            .fold(0u64, |acc, v| acc | u64::from(v.to_bits() & EXP == EXP))
-            != 0
-    });
-    if !any_bad {
+    if !any_abs_above(values, f64::MAX) {
         return Ok(());
     }
     let index = values.iter().position(|v| !v.is_finite()).unwrap_or(0);
@@ -99,18 +122,8 @@ pub fn check_finite(arg: &'static str, values: &[f64]) -> Result<()> {
 pub const MAX_COORDINATE: f64 = 1e150;
 
 /// Fails unless every value is finite with magnitude at most [`MAX_COORDINATE`].
-///
-/// One vectorisable pass compares the bits of `|v|` (NaN and inf compare above every finite
-/// number); the culprit is searched only on failure.
 pub fn check_coordinates(arg: &'static str, values: &[f64]) -> Result<()> {
-    const ABS: u64 = !(1u64 << 63);
-    let limit = MAX_COORDINATE.to_bits();
-    let any_bad = values.chunks(1024).any(|c| {
-        c.iter()
-            .fold(0u64, |acc, v| acc | u64::from(v.to_bits() & ABS > limit))
-            != 0
-    });
-    if !any_bad {
+    if !any_abs_above(values, MAX_COORDINATE) {
         return Ok(());
     }
     check_finite(arg, values)?;
@@ -186,6 +199,26 @@ mod tests {
         }
         .with_arg("base_position");
         assert!(renamed.to_string().starts_with("base_position"));
+    }
+
+    #[test]
+    fn the_vectorised_scan_sees_every_kind_of_bad_value() {
+        for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for at in [0, 5, 1023, 1024, 4099] {
+                let mut v = vec![-1.5; 4100];
+                v[at] = bad;
+                assert_eq!(
+                    check_finite("v", &v),
+                    Err(GeometryError::NonFinite {
+                        arg: "v",
+                        index: at
+                    })
+                );
+            }
+        }
+        assert!(check_finite("v", &[f64::MAX, -f64::MAX, f64::MIN_POSITIVE, -0.0]).is_ok());
+        assert!(check_coordinates("v", &[-1e150, 1e150, 0.0]).is_ok());
+        assert!(check_coordinates("v", &[0.0, -1.0000000000000002e150]).is_err());
     }
 
     #[test]

@@ -3,7 +3,10 @@
 //! PyBullet writes quaternions as `[x, y, z, w]`, nalgebra as `w + xi + yj + zk`;
 //! [`rotation_from_xyzw`] is the only place that converts between them.
 
-use crate::error::{check_finite, GeometryError, Result};
+use crate::error::{
+    check_coordinates, check_finite, check_rows, GeometryError, Result, MAX_COORDINATE,
+};
+use crate::simd::{detect_simd, Simd};
 use nalgebra::{
     Isometry3, Matrix3, Matrix4, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3,
 };
@@ -13,8 +16,9 @@ use std::mem::MaybeUninit;
 /// Tolerance on `R^T R = I` and `det R = 1` when a 4x4 matrix is read as a rigid transform.
 pub const ORTHONORMAL_TOL: f64 = 1e-6;
 
-/// Points per rayon task: below this a single thread beats the fork-join cost.
-const PAR_CHUNK_POINTS: usize = 16_384;
+/// Points per rayon task: a vectorised pass over fewer points takes less time than waking
+/// the pool's threads.
+const PAR_CHUNK_POINTS: usize = 131_072;
 
 /// The unit rotation of a PyBullet `[x, y, z, w]` quaternion, normalised.
 ///
@@ -107,42 +111,158 @@ pub fn world_to_frame(base: &Isometry3<f64>) -> Isometry3<f64> {
     base.inverse()
 }
 
+/// A rigid transform as the rows `[r0 r1 r2 t]` of its 3x4 matrix.
+type Rows = [[f64; 4]; 3];
+
+fn rows_of(iso: &Isometry3<f64>) -> Rows {
+    let r = iso.rotation.to_rotation_matrix().into_inner();
+    let t = iso.translation.vector;
+    std::array::from_fn(|i| [r[(i, 0)], r[(i, 1)], r[(i, 2)], t[i]])
+}
+
+/// Bits of `|v|` with the sign cleared.
+const ABS_BITS: u64 = !(1u64 << 63);
+
+/// `m . [x y z 1]` for each row of `src`, summed left to right (no fused multiply-add), the
+/// arithmetic every variant below repeats exactly. Returns false if an input is NaN, inf or
+/// beyond [`MAX_COORDINATE`], so the caller learns of a bad input without a pass of its own:
+/// `limit - bits(|v|)` goes negative exactly then, and the OR of those keeps the sign.
+fn apply_scalar(m: &Rows, src: &[f64], dst: &mut [MaybeUninit<f64>]) -> bool {
+    let limit = MAX_COORDINATE.to_bits() as i64;
+    let mut acc = 0i64;
+    for (p, o) in src.chunks_exact(3).zip(dst.chunks_exact_mut(3)) {
+        for v in p {
+            acc |= limit.wrapping_sub((v.to_bits() & ABS_BITS) as i64);
+        }
+        for (row, out) in m.iter().zip(o.iter_mut()) {
+            out.write(row[0] * p[0] + row[1] * p[1] + row[2] * p[2] + row[3]);
+        }
+    }
+    acc >= 0
+}
+
+/// AVX-512: 8 points per register, de-interleaved from and re-interleaved into x y z rows
+/// with two permutes per register.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn apply_avx512(m: &Rows, src: &[f64], dst: &mut [MaybeUninit<f64>]) -> bool {
+    use std::arch::x86_64::*;
+    let e = |i: usize, j: usize| _mm512_set1_pd(m[i][j]);
+    let (r00, r01, r02, t0) = (e(0, 0), e(0, 1), e(0, 2), e(0, 3));
+    let (r10, r11, r12, t1) = (e(1, 0), e(1, 1), e(1, 2), e(1, 3));
+    let (r20, r21, r22, t2) = (e(2, 0), e(2, 1), e(2, 2), e(2, 3));
+    // Rows of 8 points span three registers a | b | c (see nearest.rs for the gather side).
+    let x_ab = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0);
+    let x_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
+    let y_ab = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0);
+    let y_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
+    let z_ab = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0);
+    let z_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
+    // And back: a = X0 Y0 Z0 X1 Y1 Z1 X2 Y2, b = Z2 X3 Y3 Z3 X4 Y4 Z4 X5, c = Y5 Z5 X6 ...
+    let a_xy = _mm512_setr_epi64(0, 8, 0, 1, 9, 0, 2, 10);
+    let a_z = _mm512_setr_epi64(0, 1, 8, 3, 4, 9, 6, 7);
+    let b_xy = _mm512_setr_epi64(0, 3, 11, 0, 4, 12, 0, 5);
+    let b_z = _mm512_setr_epi64(10, 1, 2, 11, 4, 5, 12, 7);
+    let c_xy = _mm512_setr_epi64(13, 0, 6, 14, 0, 7, 15, 0);
+    let c_z = _mm512_setr_epi64(0, 13, 2, 3, 14, 5, 6, 15);
+    let limit = _mm512_set1_epi64(MAX_COORDINATE.to_bits() as i64);
+    let abs = _mm512_set1_epi64(ABS_BITS as i64);
+    let mut acc = _mm512_setzero_si512();
+    let packs = src.chunks_exact(24).zip(dst.chunks_exact_mut(24));
+    for (p, o) in packs {
+        // SAFETY: each pack is exactly 24 contiguous f64 in and 24 out, the span of the
+        // three unaligned loads and stores.
+        unsafe {
+            let ip = p.as_ptr();
+            let (a, b, c) = (
+                _mm512_loadu_pd(ip),
+                _mm512_loadu_pd(ip.add(8)),
+                _mm512_loadu_pd(ip.add(16)),
+            );
+            for r in [a, b, c] {
+                let bits = _mm512_and_si512(_mm512_castpd_si512(r), abs);
+                acc = _mm512_or_si512(acc, _mm512_sub_epi64(limit, bits));
+            }
+            let x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, x_ab, b), x_c, c);
+            let y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, y_ab, b), y_c, c);
+            let z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, z_ab, b), z_c, c);
+            let row = |r0, r1, r2, t| {
+                _mm512_add_pd(
+                    _mm512_add_pd(
+                        _mm512_add_pd(_mm512_mul_pd(r0, x), _mm512_mul_pd(r1, y)),
+                        _mm512_mul_pd(r2, z),
+                    ),
+                    t,
+                )
+            };
+            let (nx, ny, nz) = (
+                row(r00, r01, r02, t0),
+                row(r10, r11, r12, t1),
+                row(r20, r21, r22, t2),
+            );
+            let op = o.as_mut_ptr().cast::<f64>();
+            _mm512_storeu_pd(
+                op,
+                _mm512_permutex2var_pd(_mm512_permutex2var_pd(nx, a_xy, ny), a_z, nz),
+            );
+            _mm512_storeu_pd(
+                op.add(8),
+                _mm512_permutex2var_pd(_mm512_permutex2var_pd(nx, b_xy, ny), b_z, nz),
+            );
+            _mm512_storeu_pd(
+                op.add(16),
+                _mm512_permutex2var_pd(_mm512_permutex2var_pd(nx, c_xy, ny), c_z, nz),
+            );
+        }
+    }
+    let done = src.len() - src.len() % 24;
+    let mut lanes = [0i64; 8];
+    // SAFETY: `lanes` has room for the 8 i64 an unaligned store writes.
+    unsafe { _mm512_storeu_epi64(lanes.as_mut_ptr(), acc) };
+    let rest = apply_scalar(m, &src[done..], &mut dst[done..]);
+    rest && lanes.iter().all(|&v| v >= 0)
+}
+
+fn apply_with(simd: Simd, m: &Rows, src: &[f64], dst: &mut [MaybeUninit<f64>]) -> bool {
+    match simd {
+        // SAFETY: callers pass a level `detect_simd` found on this CPU.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512 => unsafe { apply_avx512(m, src, dst) },
+        _ => apply_scalar(m, src, dst),
+    }
+}
+
+fn transform_points_with(simd: Simd, iso: &Isometry3<f64>, points: &[f64]) -> Result<Vec<f64>> {
+    let n = check_rows("points", points, 3)? * 3;
+    let m = rows_of(iso);
+    let mut out = Vec::with_capacity(n);
+    let dst = &mut out.spare_capacity_mut()[..n];
+    let finite = if n < 3 * PAR_CHUNK_POINTS {
+        apply_with(simd, &m, points, dst)
+    } else {
+        points
+            .par_chunks(3 * PAR_CHUNK_POINTS)
+            .zip(dst.par_chunks_mut(3 * PAR_CHUNK_POINTS))
+            .map(|(src, dst)| apply_with(simd, &m, src, dst))
+            .reduce(|| true, |a, b| a && b)
+    };
+    // SAFETY: every variant writes each of the first `n` elements: the chunks of `dst` and
+    // of `points` pair up one to one and each row writes its three outputs.
+    unsafe { out.set_len(n) };
+    if !finite {
+        check_coordinates("points", points)?;
+    }
+    Ok(out)
+}
+
 /// Applies `iso` to `points` (rows of `[x, y, z]`) and returns the new rows.
 ///
 /// The output is written once into uninitialised memory (zero-filling a large cloud first
-/// costs as much as transforming it), in parallel chunks for large clouds.
-pub fn transform_points(iso: &Isometry3<f64>, points: &[f64]) -> Vec<f64> {
-    let r = iso.rotation.to_rotation_matrix().into_inner();
-    let t = iso.translation.vector;
-    // Plain scalar arithmetic on the matrix entries lets the compiler keep them in registers
-    // and vectorise over points, which nalgebra's per-point Point3 products do not.
-    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
-    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
-    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
-    let (tx, ty, tz) = (t[0], t[1], t[2]);
-    let apply = |src: &[f64], dst: &mut [MaybeUninit<f64>]| {
-        for (p, o) in src.chunks_exact(3).zip(dst.chunks_exact_mut(3)) {
-            let (x, y, z) = (p[0], p[1], p[2]);
-            o[0].write(r00 * x + r01 * y + r02 * z + tx);
-            o[1].write(r10 * x + r11 * y + r12 * z + ty);
-            o[2].write(r20 * x + r21 * y + r22 * z + tz);
-        }
-    };
-    let n = points.len() - points.len() % 3;
-    let mut out = Vec::with_capacity(n);
-    let dst = &mut out.spare_capacity_mut()[..n];
-    if n < 3 * PAR_CHUNK_POINTS {
-        apply(&points[..n], dst);
-    } else {
-        points[..n]
-            .par_chunks(3 * PAR_CHUNK_POINTS)
-            .zip(dst.par_chunks_mut(3 * PAR_CHUNK_POINTS))
-            .for_each(|(src, dst)| apply(src, dst));
-    }
-    // SAFETY: `apply` wrote every one of the first `n` elements: the chunks of `dst` and of
-    // `points[..n]` pair up one to one and each row writes its three outputs.
-    unsafe { out.set_len(n) };
-    out
+/// costs as much as transforming it), with the CPU's widest vector unit, in parallel only
+/// for clouds large enough to repay waking rayon's threads. Fails on NaN, inf or
+/// coordinates beyond 1e150, detected from the outputs in the same pass.
+pub fn transform_points(iso: &Isometry3<f64>, points: &[f64]) -> Result<Vec<f64>> {
+    transform_points_with(detect_simd(), iso, points)
 }
 
 /// Applies `iso` to one point.
@@ -252,13 +372,38 @@ mod tests {
     }
 
     #[test]
+    fn every_simd_path_equals_the_scalar_one() {
+        let iso = Isometry3::new(Vector3::new(0.1, -2.0, 0.3), Vector3::new(0.7, -0.2, 1.1));
+        // 1001 points: full packs of 8 plus a remainder.
+        let pts: Vec<f64> = (0..3003)
+            .map(|i| ((i * 7919) % 1013) as f64 / 97.0 - 5.0)
+            .collect();
+        let want = transform_points_with(Simd::Scalar, &iso, &pts).unwrap();
+        for simd in crate::simd::available_simd() {
+            assert_eq!(
+                transform_points_with(simd, &iso, &pts).unwrap(),
+                want,
+                "{simd:?}"
+            );
+            for bad in [f64::NAN, f64::INFINITY, 1e200] {
+                let mut p = pts.clone();
+                p[1500] = bad;
+                assert!(
+                    transform_points_with(simd, &iso, &p).is_err(),
+                    "{simd:?} {bad}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn parallel_and_serial_paths_agree() {
         let iso = Isometry3::new(Vector3::new(0.1, 0.2, 0.3), Vector3::new(0.7, -0.2, 1.1));
         let n = 3 * PAR_CHUNK_POINTS + 5;
         let pts: Vec<f64> = (0..3 * n)
             .map(|i| ((i * 7919) % 1000) as f64 / 100.0)
             .collect();
-        let fast = transform_points(&iso, &pts);
+        let fast = transform_points(&iso, &pts).unwrap();
         for (i, p) in pts.chunks(3).enumerate() {
             let q = transform_point(&iso, [p[0], p[1], p[2]]);
             assert!(close(&fast[3 * i..3 * i + 3], &q, 1e-12));
@@ -274,8 +419,8 @@ mod tests {
         ) {
             let iso = Isometry3::new(Vector3::from(t), Vector3::from(axis));
             let flat: Vec<f64> = pts.iter().flatten().copied().collect();
-            let moved = transform_points(&iso, &flat);
-            let back = transform_points(&world_to_frame(&iso), &moved);
+            let moved = transform_points(&iso, &flat).unwrap();
+            let back = transform_points(&world_to_frame(&iso), &moved).unwrap();
             prop_assert!(close(&back, &flat, 1e-9));
             let d = |v: &[f64], i: usize, j: usize| {
                 ((v[3*i]-v[3*j]).powi(2) + (v[3*i+1]-v[3*j+1]).powi(2) + (v[3*i+2]-v[3*j+2]).powi(2)).sqrt()

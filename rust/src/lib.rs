@@ -11,6 +11,7 @@ pub mod frames;
 pub mod nearest;
 pub mod reward;
 pub mod sampling;
+pub mod simd;
 
 #[cfg(feature = "python")]
 mod bindings;

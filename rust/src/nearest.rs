@@ -6,13 +6,17 @@
 //! and the argmin searched only in the rare block that improves a running minimum.
 
 use crate::error::{check_coordinates, check_rows, GeometryError, Result};
+use crate::simd::{detect_simd, Simd};
 use parry3d::math::Point;
 use parry3d::query::PointQuery;
 use parry3d::shape::Segment;
 use rayon::prelude::*;
 
-/// Points per rayon task.
+/// Points per rayon task in the per-cluster pass.
 const PAR_CHUNK: usize = 32_768;
+/// Clouds below this many points are scanned on the calling thread: the vectorised scan
+/// of fewer points takes less time than waking rayon's threads.
+const PAR_MIN_POINTS: usize = 65_536;
 
 /// The nearest cloud point of each query: its index in the cloud and its distance.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,8 +115,14 @@ fn group_scalar(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut Group
     out.finite &= acc == 0.0;
 }
 
+/// Points per block of the AVX-512 scan: minima are kept per block without indices, and
+/// only a block that beats the running best is searched again for its index.
+const BLOCK_POINTS: usize = 256;
+
 /// AVX-512: 8 points per register, de-interleaved from x y z rows with two permutes per
-/// coordinate; each lane keeps its first minimum and its index under a compare mask.
+/// coordinate. Lanes keep plain minima (one instruction per query and pack); a block that
+/// improves a query's best is rescanned with the same arithmetic for the first index that
+/// reaches it, so ties still go to the lowest index.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn group_avx512(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut GroupScan) {
@@ -129,62 +139,53 @@ fn group_avx512(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut Group
     let z_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
     let zero = _mm512_setzero_pd();
     let mut acc = zero;
-    let mut mins = [_mm512_set1_pd(f64::INFINITY); GROUP];
-    let mut at = [_mm512_set1_epi64(-1); GROUP];
-    let mut cur = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
-    let step = _mm512_set1_epi64(8);
-    let packs = pts.chunks_exact(24);
-    let rest = packs.remainder();
-    for pack in packs {
-        // SAFETY: a pack holds exactly 24 contiguous f64, the three unaligned loads' span.
-        let (a, b, c) = unsafe {
-            let p = pack.as_ptr();
-            (
-                _mm512_loadu_pd(p),
-                _mm512_loadu_pd(p.add(8)),
-                _mm512_loadu_pd(p.add(16)),
-            )
-        };
-        let x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, x_ab, b), x_c, c);
-        let y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, y_ab, b), y_c, c);
-        let z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, z_ab, b), z_c, c);
-        for k in 0..GROUP {
-            let dx = _mm512_sub_pd(x, qx[k]);
-            let dy = _mm512_sub_pd(y, qy[k]);
-            let dz = _mm512_sub_pd(z, qz[k]);
-            let v = _mm512_add_pd(
-                _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
-                _mm512_mul_pd(dz, dz),
-            );
-            if k == 0 {
-                acc = _mm512_add_pd(acc, _mm512_mul_pd(v, zero));
-            }
-            let better = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(v, mins[k]);
-            mins[k] = _mm512_mask_mov_pd(mins[k], better, v);
-            at[k] = _mm512_mask_mov_epi64(at[k], better, cur);
-        }
-        cur = _mm512_add_epi64(cur, step);
-    }
-    let mut lanes_acc = [0.0f64; 8];
-    // SAFETY: the arrays have room for the 8 lanes each unaligned store writes.
-    unsafe { _mm512_storeu_pd(lanes_acc.as_mut_ptr(), acc) };
-    out.finite &= lanes_acc.iter().all(|&v| v == 0.0);
-    for k in 0..GROUP {
-        let mut m = [0.0f64; 8];
-        let mut a = [0i64; 8];
-        // SAFETY: as above.
-        unsafe {
-            _mm512_storeu_pd(m.as_mut_ptr(), mins[k]);
-            _mm512_storeu_epi64(a.as_mut_ptr(), at[k]);
-        }
-        for l in 0..8 {
-            if a[l] >= 0 {
-                out.offer(k, m[l], base + a[l] as usize);
+    for (b, block) in pts.chunks(3 * BLOCK_POINTS).enumerate() {
+        let block_base = base + b * BLOCK_POINTS;
+        let packs = block.chunks_exact(24);
+        let rest = packs.remainder();
+        let mut mins = [_mm512_set1_pd(f64::INFINITY); GROUP];
+        for pack in packs {
+            // SAFETY: a pack holds exactly 24 contiguous f64, the three unaligned loads' span.
+            let (a, b, c) = unsafe {
+                let p = pack.as_ptr();
+                (
+                    _mm512_loadu_pd(p),
+                    _mm512_loadu_pd(p.add(8)),
+                    _mm512_loadu_pd(p.add(16)),
+                )
+            };
+            let x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, x_ab, b), x_c, c);
+            let y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, y_ab, b), y_c, c);
+            let z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, z_ab, b), z_c, c);
+            for k in 0..GROUP {
+                let dx = _mm512_sub_pd(x, qx[k]);
+                let dy = _mm512_sub_pd(y, qy[k]);
+                let dz = _mm512_sub_pd(z, qz[k]);
+                let v = _mm512_add_pd(
+                    _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
+                    _mm512_mul_pd(dz, dz),
+                );
+                if k == 0 {
+                    acc = _mm512_add_pd(acc, _mm512_mul_pd(v, zero));
+                }
+                mins[k] = _mm512_min_pd(v, mins[k]);
             }
         }
+        let vector_part = &block[..block.len() - rest.len()];
+        for (k, qk) in q.iter().enumerate() {
+            let m = _mm512_reduce_min_pd(mins[k]);
+            if m < out.d2[k] {
+                let j = vector_part
+                    .chunks_exact(3)
+                    .position(|p| d2(p, qk) == m)
+                    .unwrap_or(0);
+                out.d2[k] = m;
+                out.idx[k] = block_base + j;
+            }
+        }
+        group_scalar(rest, block_base + vector_part.len() / 3, q, out);
     }
-    let done = (pts.len() - rest.len()) / 3;
-    group_scalar(rest, base + done, q, out);
+    out.finite &= _mm512_reduce_add_pd(acc) == 0.0;
 }
 
 /// AVX2: 4 points per register, de-interleaved with blends and permutes.
@@ -266,29 +267,6 @@ fn group_avx2(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut GroupSc
     group_scalar(rest, base + done, q, out);
 }
 
-/// The widest vector unit of this CPU, detected once (the wheel targets baseline x86-64).
-#[derive(Clone, Copy, PartialEq, Eq, Debug)]
-enum Simd {
-    Scalar,
-    #[cfg(target_arch = "x86_64")]
-    Avx2,
-    #[cfg(target_arch = "x86_64")]
-    Avx512,
-}
-
-fn detect_simd() -> Simd {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return Simd::Avx512;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return Simd::Avx2;
-        }
-    }
-    Simd::Scalar
-}
-
 fn scan_group(simd: Simd, pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut GroupScan) {
     match simd {
         // SAFETY: `detect_simd` chose the variant only after detecting its CPU features.
@@ -340,17 +318,21 @@ fn validate_queries(queries: &[f64]) -> Result<Vec<[f64; 3]>> {
 }
 
 fn scan_all(cloud: &[f64], queries: &[[f64; 3]]) -> (Best, bool) {
-    if cloud.len() < 3 * PAR_CHUNK {
+    let n = cloud.len() / 3;
+    if n < PAR_MIN_POINTS {
         let mut best = Best::new(queries.len());
         let finite = scan(cloud, 0, queries, &mut best);
         return (best, finite);
     }
+    // One equal share per thread, a multiple of 8 points so every share but the last is
+    // whole vector packs: uneven shares leave a core idle at the end.
+    let share = n.div_ceil(rayon::current_num_threads()).div_ceil(8) * 8;
     cloud
-        .par_chunks(3 * PAR_CHUNK)
+        .par_chunks(3 * share)
         .enumerate()
         .map(|(c, chunk)| {
             let mut best = Best::new(queries.len());
-            let finite = scan(chunk, c * PAR_CHUNK, queries, &mut best);
+            let finite = scan(chunk, c * share, queries, &mut best);
             (best, finite)
         })
         .reduce(
@@ -555,7 +537,7 @@ mod tests {
 
     #[test]
     fn large_cloud_parallel_path_matches_brute_force() {
-        let cloud = pseudo_cloud(3 * PAR_CHUNK + 17, 3);
+        let cloud = pseudo_cloud(PAR_MIN_POINTS + 17, 3);
         let queries = [0.1, 0.2, 0.3, -1.0, 1.0, 0.5, 1.9, -1.9, 0.0, 0.0, 0.0, 0.0];
         let got = nearest_points(&cloud, &queries).unwrap();
         for (k, q) in queries.chunks(3).enumerate() {
@@ -567,16 +549,7 @@ mod tests {
 
     #[test]
     fn every_simd_path_equals_the_scalar_one() {
-        let mut paths = vec![Simd::Scalar];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                paths.push(Simd::Avx2);
-            }
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                paths.push(Simd::Avx512);
-            }
-        }
+        let paths = crate::simd::available_simd();
         // A coarse lattice makes exact ties common; odd sizes exercise the remainders.
         let mut cloud: Vec<f64> = pseudo_cloud(1003, 9)
             .iter()
