@@ -67,42 +67,69 @@ def _optional(name: str) -> Any | None:
         return None
 
 
-def _dbscan_cases(
-    cloud: npt.NDArray[np.float64], eps: float, repeat: int, budget: float
-) -> list[Row]:
-    case = f"dbscan n={len(cloud)} eps={eps}"
-    t_ours = _median_time(lambda: geometry.dbscan(cloud, eps, 5), repeat, budget)
-    rows = [Row(case, "mldenv", t_ours)]
-    ours = geometry.dbscan(cloud, eps, 5)
+@dataclass
+class Contender:
+    """One thing to time in one case: ``run`` is called repeatedly, ``note`` says how its
+    result compares with mldenv's."""
 
+    case: str
+    name: str
+    run: Callable[[], Any]
+    note: str = ""
+    # The `dbscan` package's worker threads keep spinning after it returns (about a third
+    # of a core, measured while the process slept), which would slow everything timed
+    # after it: such contenders are timed last, after every other case.
+    spins_after: bool = False
+
+
+def _dbscan_cases(cloud: npt.NDArray[np.float64], eps: float) -> list[Contender]:
     from sklearn.cluster import DBSCAN
 
+    case = f"dbscan n={len(cloud)} eps={eps}"
+    ours = geometry.dbscan(cloud, eps, 5)
     ref = DBSCAN(eps=eps, min_samples=5).fit_predict(cloud)
-    same = "labels identical" if np.array_equal(ours, ref) else "LABELS DIFFER"
-    t = _median_time(lambda: DBSCAN(eps=eps, min_samples=5).fit_predict(cloud), repeat, budget)
-    rows.append(Row(case, "scikit-learn DBSCAN", t, note=same))
-    t = _median_time(
-        lambda: DBSCAN(eps=eps, min_samples=5, n_jobs=-1).fit_predict(cloud), repeat, budget
-    )
-    rows.append(Row(case, "scikit-learn DBSCAN n_jobs=-1", t))
-
-    pkg = _optional("dbscan")
-    if pkg is not None:
-        theirs, _ = pkg.DBSCAN(cloud, eps=eps, min_samples=5)
-        ok = (theirs < 0) == (ours < 0)
-        note = f"noise set {'identical' if ok.all() else 'differs'}"
-        threads = os.environ["PARLAY_NUM_THREADS"]
-        t = _median_time(lambda: pkg.DBSCAN(cloud, eps=eps, min_samples=5), repeat, budget)
-        rows.append(Row(case, f"dbscan (Wang et al.) {threads} threads", t, note=note))
+    out = [
+        Contender(case, "mldenv", lambda: geometry.dbscan(cloud, eps, 5)),
+        Contender(
+            case,
+            "scikit-learn DBSCAN",
+            lambda: DBSCAN(eps=eps, min_samples=5).fit_predict(cloud),
+            "labels identical" if np.array_equal(ours, ref) else "LABELS DIFFER",
+        ),
+        Contender(
+            case,
+            "scikit-learn DBSCAN n_jobs=-1",
+            lambda: DBSCAN(eps=eps, min_samples=5, n_jobs=-1).fit_predict(cloud),
+        ),
+    ]
     o3d = _optional("open3d")
     if o3d is not None:
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud))
-        t = _median_time(lambda: pcd.cluster_dbscan(eps, 5), repeat, budget)
-        rows.append(Row(case, "open3d cluster_dbscan", t))
-    return rows
+        theirs = np.asarray(pcd.cluster_dbscan(eps, 5))
+        same = "identical" if np.array_equal(theirs < 0, ours < 0) else "differs"
+        out.append(
+            Contender(
+                case,
+                "open3d cluster_dbscan",
+                lambda: pcd.cluster_dbscan(eps, 5),
+                f"noise set {same}",
+            )
+        )
+    pkg = _optional("dbscan")
+    if pkg is not None:
+
+        def wang() -> Any:
+            return pkg.DBSCAN(cloud, eps=eps, min_samples=5)
+
+        theirs, _ = wang()
+        same = "identical" if np.array_equal(theirs < 0, ours < 0) else "differs"
+        threads = os.environ["PARLAY_NUM_THREADS"]
+        name = f"dbscan (Wang et al.) {threads} threads"
+        out.append(Contender(case, name, wang, f"noise set {same}", spins_after=True))
+    return out
 
 
-def _nearest_cases(cloud: npt.NDArray[np.float64], repeat: int, budget: float) -> list[Row]:
+def _nearest_cases(cloud: npt.NDArray[np.float64]) -> list[Contender]:
     from scipy.spatial import cKDTree
 
     case = f"nearest 4 joints n={len(cloud)}"
@@ -113,41 +140,31 @@ def _nearest_cases(cloud: npt.NDArray[np.float64], repeat: int, budget: float) -
         nearest: npt.NDArray[np.intp] = np.argmin(d2, axis=0)
         return nearest
 
-    def kdtree() -> Any:
-        return cKDTree(cloud).query(queries)
-
     tree = cKDTree(cloud)
     ours = geometry.nearest_points(cloud, queries)
-    note = "indices identical" if np.array_equal(ours[2], tree.query(queries)[1]) else "DIFFER"
-    t_ours = _median_time(lambda: geometry.nearest_points(cloud, queries), repeat * 20, budget)
+    same = "indices identical" if np.array_equal(ours[2], tree.query(queries)[1]) else "DIFFER"
     return [
-        Row(case, "mldenv", t_ours, note=f"{t_ours / len(cloud) * 1e9:.2f} ns per cloud point"),
-        Row(case, "NumPy matrix trick", _median_time(matrix_trick, repeat * 5, budget)),
-        Row(case, "SciPy cKDTree build + query", _median_time(kdtree, repeat, budget), note=note),
-        Row(
+        Contender(case, "mldenv", lambda: geometry.nearest_points(cloud, queries)),
+        Contender(
             case,
-            "SciPy cKDTree query only",
-            _median_time(lambda: tree.query(queries), repeat * 20, budget),
+            "NumPy matrix trick",
+            matrix_trick,
+            "same indices" if np.array_equal(matrix_trick(), ours[2]) else "other indices",
         ),
+        Contender(case, "SciPy cKDTree build + query", lambda: cKDTree(cloud).query(queries), same),
+        Contender(case, "SciPy cKDTree query only", lambda: tree.query(queries)),
     ]
 
 
-def _transform_cases(cloud: npt.NDArray[np.float64], repeat: int, budget: float) -> list[Row]:
+def _transform_cases(cloud: npt.NDArray[np.float64]) -> list[Contender]:
     case = f"transform n={len(cloud)}"
     m = geometry.pose_to_matrix([1.0, -0.5, 0.3], [0.1, 0.2, 0.3, 0.9])
     r, t = m[:3, :3], m[:3, 3]
     same = np.allclose(geometry.transform_points(m, cloud), cloud @ r.T + t, atol=1e-12)
     return [
-        Row(
-            case,
-            "mldenv",
-            _median_time(lambda: geometry.transform_points(m, cloud), repeat * 20, budget),
-        ),
-        Row(
-            case,
-            "NumPy points @ R.T + t",
-            _median_time(lambda: cloud @ r.T + t, repeat * 20, budget),
-            note="agrees" if same else "DIFFERS",
+        Contender(case, "mldenv", lambda: geometry.transform_points(m, cloud)),
+        Contender(
+            case, "NumPy points @ R.T + t", lambda: cloud @ r.T + t, "agrees" if same else "DIFFERS"
         ),
     ]
 
@@ -156,13 +173,24 @@ def run_geometry(
     sizes: list[int], eps_values: list[float], repeat: int, budget: float
 ) -> list[Row]:
     """All geometry cases; each row's ratio is its median over mldenv's in the same case."""
-    rows: list[Row] = []
+    contenders: list[Contender] = []
     for n in sizes:
         cloud = cell_cloud(n, seed=n)
         for eps in eps_values:
-            rows += _dbscan_cases(cloud, eps, repeat, budget)
-        rows += _nearest_cases(cloud, repeat, budget)
-        rows += _transform_cases(cloud, repeat, budget)
+            contenders += _dbscan_cases(cloud, eps)
+        contenders += _nearest_cases(cloud)
+        contenders += _transform_cases(cloud)
+    # Fast calls get more runs, so every median rests on enough samples.
+    order = [c for c in contenders if not c.spins_after] + [c for c in contenders if c.spins_after]
+    timed = {}
+    for c in order:
+        runs = repeat if c.case.startswith("dbscan") else repeat * 20
+        timed[id(c)] = _median_time(c.run, runs, budget)
+    rows = [Row(c.case, c.name, timed[id(c)], note=c.note) for c in contenders]
+    for r in rows:
+        if r.contender == "mldenv" and r.case.startswith("nearest"):
+            n = int(r.case.rsplit("=", 1)[1])
+            r.note = f"{r.median_s / n * 1e9:.2f} ns per cloud point"
     ours = {r.case: r.median_s for r in rows if r.contender == "mldenv"}
     for r in rows:
         r.ratio = r.median_s / ours[r.case]

@@ -16,9 +16,9 @@ use std::mem::MaybeUninit;
 /// Tolerance on `R^T R = I` and `det R = 1` when a 4x4 matrix is read as a rigid transform.
 pub const ORTHONORMAL_TOL: f64 = 1e-6;
 
-/// Points per rayon task: a vectorised pass over fewer points takes less time than waking
-/// the pool's threads.
-const PAR_CHUNK_POINTS: usize = 131_072;
+/// Clouds below this many points are transformed on the calling thread: a vectorised pass
+/// over fewer points takes less time than waking rayon's threads.
+const PAR_MIN_POINTS: usize = 65_536;
 
 /// The unit rotation of a PyBullet `[x, y, z, w]` quaternion, normalised.
 ///
@@ -237,12 +237,14 @@ fn transform_points_with(simd: Simd, iso: &Isometry3<f64>, points: &[f64]) -> Re
     let m = rows_of(iso);
     let mut out = Vec::with_capacity(n);
     let dst = &mut out.spare_capacity_mut()[..n];
-    let finite = if n < 3 * PAR_CHUNK_POINTS {
+    let finite = if n < 3 * PAR_MIN_POINTS {
         apply_with(simd, &m, points, dst)
     } else {
+        // One equal share per thread, whole vector packs of 8 points but the last.
+        let share = 3 * (n / 3).div_ceil(rayon::current_num_threads()).div_ceil(8) * 8;
         points
-            .par_chunks(3 * PAR_CHUNK_POINTS)
-            .zip(dst.par_chunks_mut(3 * PAR_CHUNK_POINTS))
+            .par_chunks(share)
+            .zip(dst.par_chunks_mut(share))
             .map(|(src, dst)| apply_with(simd, &m, src, dst))
             .reduce(|| true, |a, b| a && b)
     };
@@ -399,7 +401,7 @@ mod tests {
     #[test]
     fn parallel_and_serial_paths_agree() {
         let iso = Isometry3::new(Vector3::new(0.1, 0.2, 0.3), Vector3::new(0.7, -0.2, 1.1));
-        let n = 3 * PAR_CHUNK_POINTS + 5;
+        let n = PAR_MIN_POINTS + 5;
         let pts: Vec<f64> = (0..3 * n)
             .map(|i| ((i * 7919) % 1000) as f64 / 100.0)
             .collect();

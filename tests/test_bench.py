@@ -1,0 +1,37 @@
+"""The benchmark harness runs end to end and its ratios mean what the table says."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mldenv import bench
+
+
+def test_geometry_suite_runs_and_reports_ratios(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(bench, "SETTLE_S", 0.0)
+    rows = bench.run_geometry([600], [0.2], repeat=1, budget=1.0)
+    cases = {r.case for r in rows}
+    assert cases == {"dbscan n=600 eps=0.2", "nearest 4 joints n=600", "transform n=600"}
+    for r in rows:
+        assert r.median_s > 0
+        assert r.ratio is not None
+        if r.contender == "mldenv":
+            assert r.ratio == 1.0
+    notes = {(r.case, r.contender): r.note for r in rows}
+    assert notes[("dbscan n=600 eps=0.2", "scikit-learn DBSCAN")] == "labels identical"
+    assert notes[("transform n=600", "NumPy points @ R.T + t")] == "agrees"
+    assert notes[("nearest 4 joints n=600", "SciPy cKDTree build + query")] == "indices identical"
+    table = bench.format_table(rows)
+    assert table.count("\n") == len(rows) + 1
+
+
+def test_command_line_writes_the_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(bench, "SETTLE_S", 0.0)
+    out = tmp_path / "b.md"
+    argv = ["geometry", "--sizes", "300", "--eps", "0.2", "--repeat", "1", "--output", str(out)]
+    assert bench.main(argv) == 0
+    text = out.read_text()
+    assert "python -m mldenv.bench geometry --sizes 300" in text
+    assert "| dbscan n=300 eps=0.2 | mldenv |" in text
