@@ -51,9 +51,10 @@ bench: bench-rust bench-python ## Every benchmark
 bench-rust: ## criterion benchmarks of the kernels at 2k / 20k / 100k points
 	cargo bench --bench geometry
 
-bench-python: $(BUILD_STAMP) ## mldenv against scikit-learn, dbscan, open3d, SciPy and NumPy; writes BENCHMARKS.md
+bench-python: $(BUILD_STAMP) ## mldenv against scikit-learn, dbscan, open3d, SciPy and NumPy; writes bench-results/geometry.md
 	-$(PY) -m pip install --quiet open3d
-	$(PY) -m mldenv.bench geometry --output BENCHMARKS.md
+	mkdir -p bench-results
+	$(PY) -m mldenv.bench geometry --output bench-results/geometry.md
 
 main: bench-python ## The main job (until the environment lands: the geometry benchmark)
 

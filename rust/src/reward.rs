@@ -11,6 +11,9 @@
 use crate::error::{GeometryError, Result};
 use rayon::prelude::*;
 
+/// Batches below this size are computed on the calling thread.
+const PAR_MIN_BATCH: usize = 16_384;
+
 /// Which branch of Eq. 1 produced a reward.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]
@@ -160,11 +163,18 @@ pub fn piecewise_reward_batch(
     for (g, d) in d_goal.iter().zip(joint_distances) {
         check_inputs(*g, d)?;
     }
-    Ok(d_goal
-        .par_iter()
-        .zip(joint_distances.par_iter())
-        .map(|(g, d)| reward_unchecked(*g, d, params))
-        .unzip())
+    let one = |(g, d): (&f64, &[f64; 4])| reward_unchecked(*g, d, params);
+    // A reward is a few flops: below this many, waking rayon's threads costs more than
+    // the whole batch.
+    Ok(if d_goal.len() < PAR_MIN_BATCH {
+        d_goal.iter().zip(joint_distances).map(one).unzip()
+    } else {
+        d_goal
+            .par_iter()
+            .zip(joint_distances.par_iter())
+            .map(one)
+            .unzip()
+    })
 }
 
 #[cfg(test)]
@@ -239,6 +249,17 @@ mod tests {
             .to_string()
             .starts_with("safety_radius"));
         assert!(piecewise_reward_batch(&[1.0, 2.0], &[[1.0; 4]], &P).is_err());
+    }
+
+    #[test]
+    fn parallel_batches_equal_serial_ones() {
+        let n = PAR_MIN_BATCH + 7;
+        let g: Vec<f64> = (0..n).map(|i| (i % 300) as f64 / 100.0).collect();
+        let d: Vec<[f64; 4]> = (0..n).map(|i| [(i % 7) as f64 / 10.0; 4]).collect();
+        let (rs, cs) = piecewise_reward_batch(&g, &d, &P).unwrap();
+        for i in (0..n).step_by(97) {
+            assert_eq!((rs[i], cs[i]), piecewise_reward(g[i], &d[i], &P).unwrap());
+        }
     }
 
     proptest! {
