@@ -546,6 +546,27 @@ fn feature_params(
     })
 }
 
+/// The mate's link samples: shape `lead + (L, M, 3)`, at least one sample per link (`M` is
+/// read as 1 when there are no links, so the kernel's row arithmetic stays defined).
+fn mate_links_arg<'py>(obj: &Bound<'py, PyAny>, lead: &[usize]) -> PyResult<FloatArray<'py>> {
+    let mut expected: Vec<Option<usize>> = lead.iter().map(|&d| Some(d)).collect();
+    expected.extend([None, None, Some(3)]);
+    let names: &[&str] = if lead.is_empty() {
+        &["L", "M", "3"]
+    } else {
+        &["B", "L", "M", "3"]
+    };
+    let mut m = floats_shaped(obj, "mate_links", &expected, names)?;
+    let k = lead.len();
+    if m.shape[k] > 0 && m.shape[k + 1] == 0 {
+        return Err(value_error(
+            "mate_links must have at least one sample per link (M >= 1)",
+        ));
+    }
+    m.shape[k + 1] = m.shape[k + 1].max(1);
+    Ok(m)
+}
+
 fn joints_from(v: &[f64]) -> [[f64; 3]; 4] {
     let mut j = [[0.0; 3]; 4];
     for (row, src) in j.iter_mut().zip(v.chunks_exact(3)) {
@@ -610,24 +631,14 @@ fn obstacle_features<'py>(
     let c = points_arg(cloud, "cloud")?;
     let (labs, lshape) = int_array(labels, "labels")?;
     check_shape("labels", &lshape, &[Some(c.shape[0])], &["N"])?;
-    let m = floats_shaped(
-        mate_links,
-        "mate_links",
-        &[None, None, Some(3)],
-        &["L", "M", "3"],
-    )?;
-    if m.shape[0] > 0 && m.shape[1] == 0 {
-        return Err(value_error(
-            "mate_links must have at least one sample per link (M >= 1)",
-        ));
-    }
+    let m = mate_links_arg(mate_links, &[])?;
     let input = FeatureInput {
         joints: joints_from(j.values()),
         world_to_base: base.inverse(),
         cloud: c.values(),
         labels: &labs,
         mate_links: m.values(),
-        samples_per_link: m.shape[1].max(1),
+        samples_per_link: m.shape[1],
     };
     let f = py.detach(|| features::obstacle_features(&input, &params))?;
     features_dict(py, vec![f], &[], params.k_max)
@@ -678,18 +689,8 @@ fn obstacle_features_batch<'py>(
             "offsets must rise from 0 to the cloud's {n} rows, got {offs:?}"
         )));
     }
-    let m = floats_shaped(
-        mate_links,
-        "mate_links",
-        &[Some(b), None, None, Some(3)],
-        &["B", "L", "M", "3"],
-    )?;
+    let m = mate_links_arg(mate_links, &[b])?;
     let (links, samples) = (m.shape[1], m.shape[2]);
-    if links > 0 && samples == 0 {
-        return Err(value_error(
-            "mate_links must have at least one sample per link (M >= 1)",
-        ));
-    }
     let mut inputs = Vec::with_capacity(b);
     let (jv, tv, cv, mv) = (j.values(), t.values(), c.values(), m.values());
     for e in 0..b {
@@ -705,7 +706,7 @@ fn obstacle_features_batch<'py>(
             cloud: &cv[3 * lo..3 * hi],
             labels: &labs[lo..hi],
             mate_links: &mv[per * e..per * (e + 1)],
-            samples_per_link: samples.max(1),
+            samples_per_link: samples,
         });
     }
     let f = py.detach(|| features::obstacle_features_batch(&inputs, &params))?;

@@ -6,6 +6,8 @@
 use crate::error::{
     check_coordinates, check_finite, check_rows, GeometryError, Result, MAX_COORDINATE,
 };
+#[cfg(target_arch = "x86_64")]
+use crate::simd::avx512;
 use crate::simd::{detect_simd, Simd};
 use nalgebra::{
     Isometry3, Matrix3, Matrix4, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3,
@@ -141,8 +143,7 @@ fn apply_scalar(m: &Rows, src: &[f64], dst: &mut [MaybeUninit<f64>]) -> bool {
     acc >= 0
 }
 
-/// AVX-512: 8 points per register, de-interleaved from and re-interleaved into x y z rows
-/// with two permutes per register.
+/// AVX-512: 8 points per register, de-interleaved from and re-interleaved into x y z rows.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn apply_avx512(m: &Rows, src: &[f64], dst: &mut [MaybeUninit<f64>]) -> bool {
@@ -151,68 +152,39 @@ fn apply_avx512(m: &Rows, src: &[f64], dst: &mut [MaybeUninit<f64>]) -> bool {
     let (r00, r01, r02, t0) = (e(0, 0), e(0, 1), e(0, 2), e(0, 3));
     let (r10, r11, r12, t1) = (e(1, 0), e(1, 1), e(1, 2), e(1, 3));
     let (r20, r21, r22, t2) = (e(2, 0), e(2, 1), e(2, 2), e(2, 3));
-    // Rows of 8 points span three registers a | b | c (see nearest.rs for the gather side).
-    let x_ab = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0);
-    let x_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
-    let y_ab = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0);
-    let y_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
-    let z_ab = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0);
-    let z_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
-    // And back: a = X0 Y0 Z0 X1 Y1 Z1 X2 Y2, b = Z2 X3 Y3 Z3 X4 Y4 Z4 X5, c = Y5 Z5 X6 ...
-    let a_xy = _mm512_setr_epi64(0, 8, 0, 1, 9, 0, 2, 10);
-    let a_z = _mm512_setr_epi64(0, 1, 8, 3, 4, 9, 6, 7);
-    let b_xy = _mm512_setr_epi64(0, 3, 11, 0, 4, 12, 0, 5);
-    let b_z = _mm512_setr_epi64(10, 1, 2, 11, 4, 5, 12, 7);
-    let c_xy = _mm512_setr_epi64(13, 0, 6, 14, 0, 7, 15, 0);
-    let c_z = _mm512_setr_epi64(0, 13, 2, 3, 14, 5, 6, 15);
     let limit = _mm512_set1_epi64(MAX_COORDINATE.to_bits() as i64);
     let abs = _mm512_set1_epi64(ABS_BITS as i64);
     let mut acc = _mm512_setzero_si512();
     let packs = src.chunks_exact(24).zip(dst.chunks_exact_mut(24));
     for (p, o) in packs {
-        // SAFETY: each pack is exactly 24 contiguous f64 in and 24 out, the span of the
-        // three unaligned loads and stores.
-        unsafe {
-            let ip = p.as_ptr();
-            let (a, b, c) = (
-                _mm512_loadu_pd(ip),
-                _mm512_loadu_pd(ip.add(8)),
-                _mm512_loadu_pd(ip.add(16)),
-            );
-            for r in [a, b, c] {
-                let bits = _mm512_and_si512(_mm512_castpd_si512(r), abs);
-                acc = _mm512_or_si512(acc, _mm512_sub_epi64(limit, bits));
-            }
-            let x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, x_ab, b), x_c, c);
-            let y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, y_ab, b), y_c, c);
-            let z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, z_ab, b), z_c, c);
-            let row = |r0, r1, r2, t| {
+        // SAFETY: each pack is exactly 24 contiguous f64 in and 24 out.
+        let (a, b, c) = unsafe { avx512::load8(p.as_ptr()) };
+        for r in [a, b, c] {
+            let bits = _mm512_and_si512(_mm512_castpd_si512(r), abs);
+            acc = _mm512_or_si512(acc, _mm512_sub_epi64(limit, bits));
+        }
+        let (x, y, z) = avx512::deinterleave(a, b, c);
+        let row = |r0, r1, r2, t| {
+            _mm512_add_pd(
                 _mm512_add_pd(
-                    _mm512_add_pd(
-                        _mm512_add_pd(_mm512_mul_pd(r0, x), _mm512_mul_pd(r1, y)),
-                        _mm512_mul_pd(r2, z),
-                    ),
-                    t,
-                )
-            };
-            let (nx, ny, nz) = (
-                row(r00, r01, r02, t0),
-                row(r10, r11, r12, t1),
-                row(r20, r21, r22, t2),
-            );
-            let op = o.as_mut_ptr().cast::<f64>();
-            _mm512_storeu_pd(
-                op,
-                _mm512_permutex2var_pd(_mm512_permutex2var_pd(nx, a_xy, ny), a_z, nz),
-            );
-            _mm512_storeu_pd(
-                op.add(8),
-                _mm512_permutex2var_pd(_mm512_permutex2var_pd(nx, b_xy, ny), b_z, nz),
-            );
-            _mm512_storeu_pd(
-                op.add(16),
-                _mm512_permutex2var_pd(_mm512_permutex2var_pd(nx, c_xy, ny), c_z, nz),
-            );
+                    _mm512_add_pd(_mm512_mul_pd(r0, x), _mm512_mul_pd(r1, y)),
+                    _mm512_mul_pd(r2, z),
+                ),
+                t,
+            )
+        };
+        let (nx, ny, nz) = (
+            row(r00, r01, r02, t0),
+            row(r10, r11, r12, t1),
+            row(r20, r21, r22, t2),
+        );
+        let (a, b, c) = avx512::interleave(nx, ny, nz);
+        let op = o.as_mut_ptr().cast::<f64>();
+        // SAFETY: as above, 24 writable f64 from `op`.
+        unsafe {
+            _mm512_storeu_pd(op, a);
+            _mm512_storeu_pd(op.add(8), b);
+            _mm512_storeu_pd(op.add(16), c);
         }
     }
     let done = src.len() - src.len() % 24;

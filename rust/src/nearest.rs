@@ -6,6 +6,8 @@
 //! and the argmin searched only in the rare block that improves a running minimum.
 
 use crate::error::{check_coordinates, check_rows, GeometryError, Result};
+#[cfg(target_arch = "x86_64")]
+use crate::simd::avx512;
 use crate::simd::{detect_simd, Simd};
 use parry3d::math::Point;
 use parry3d::query::PointQuery;
@@ -119,8 +121,7 @@ fn group_scalar(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut Group
 /// only a block that beats the running best is searched again for its index.
 const BLOCK_POINTS: usize = 256;
 
-/// AVX-512: 8 points per register, de-interleaved from x y z rows with two permutes per
-/// coordinate. Lanes keep plain minima (one instruction per query and pack); a block that
+/// AVX-512: 8 points per register, de-interleaved from x y z rows. Lanes keep plain minima (one instruction per query and pack); a block that
 /// improves a query's best is rescanned with the same arithmetic for the first index that
 /// reaches it, so ties still go to the lowest index.
 #[cfg(target_arch = "x86_64")]
@@ -130,13 +131,6 @@ fn group_avx512(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut Group
     let qx: [__m512d; GROUP] = std::array::from_fn(|k| _mm512_set1_pd(q[k][0]));
     let qy: [__m512d; GROUP] = std::array::from_fn(|k| _mm512_set1_pd(q[k][1]));
     let qz: [__m512d; GROUP] = std::array::from_fn(|k| _mm512_set1_pd(q[k][2]));
-    // Row-major 8 points span three registers a | b | c; pick x, y, z from a and b, then c.
-    let x_ab = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0);
-    let x_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
-    let y_ab = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0);
-    let y_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
-    let z_ab = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0);
-    let z_c = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
     let zero = _mm512_setzero_pd();
     let mut acc = zero;
     for (b, block) in pts.chunks(3 * BLOCK_POINTS).enumerate() {
@@ -145,18 +139,9 @@ fn group_avx512(pts: &[f64], base: usize, q: &[[f64; 3]; GROUP], out: &mut Group
         let rest = packs.remainder();
         let mut mins = [_mm512_set1_pd(f64::INFINITY); GROUP];
         for pack in packs {
-            // SAFETY: a pack holds exactly 24 contiguous f64, the three unaligned loads' span.
-            let (a, b, c) = unsafe {
-                let p = pack.as_ptr();
-                (
-                    _mm512_loadu_pd(p),
-                    _mm512_loadu_pd(p.add(8)),
-                    _mm512_loadu_pd(p.add(16)),
-                )
-            };
-            let x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, x_ab, b), x_c, c);
-            let y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, y_ab, b), y_c, c);
-            let z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(a, z_ab, b), z_c, c);
+            // SAFETY: a pack holds exactly 24 contiguous f64.
+            let (a, b, c) = unsafe { avx512::load8(pack.as_ptr()) };
+            let (x, y, z) = avx512::deinterleave(a, b, c);
             for k in 0..GROUP {
                 let dx = _mm512_sub_pd(x, qx[k]);
                 let dy = _mm512_sub_pd(y, qy[k]);
