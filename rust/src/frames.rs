@@ -378,9 +378,17 @@ mod tests {
             .map(|i| ((i * 7919) % 1000) as f64 / 100.0)
             .collect();
         let fast = transform_points(&iso, &pts).unwrap();
+        let serial = transform_points_with(Simd::Scalar, &iso, &pts[..3 * 1000]).unwrap();
+        assert_eq!(&fast[..3 * 1000], &serial[..]);
         for (i, p) in pts.chunks(3).enumerate() {
             let q = transform_point(&iso, [p[0], p[1], p[2]]);
             assert!(close(&fast[3 * i..3 * i + 3], &q, 1e-12));
+        }
+        // A bad value in the aligned-lead, in a streamed share and in the tail is seen.
+        for at in [1, 3 * n / 2, 3 * n - 1] {
+            let mut bad = pts.clone();
+            bad[at] = f64::NAN;
+            assert!(transform_points(&iso, &bad).is_err(), "NaN at {at}");
         }
     }
 
