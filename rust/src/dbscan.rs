@@ -42,11 +42,15 @@ trait SortKey:
 {
     fn of(v: u64) -> Self;
     fn low32(self) -> u32;
+    fn sentinel() -> Self;
 }
 
 impl SortKey for u64 {
     fn of(v: u64) -> Self {
         v
+    }
+    fn sentinel() -> Self {
+        u64::MAX
     }
     fn low32(self) -> u32 {
         self as u32
@@ -56,6 +60,9 @@ impl SortKey for u64 {
 impl SortKey for u128 {
     fn of(v: u64) -> Self {
         u128::from(v)
+    }
+    fn sentinel() -> Self {
+        u128::MAX
     }
     fn low32(self) -> u32 {
         self as u32
@@ -316,12 +323,15 @@ impl Grid {
             .collect();
         let (two, four) = (K::of(2), K::of(4));
         let back = (two * dims[1] + two) * dims[2] + two;
+        // Five sentinel keys above every real one end each window without a bounds test.
+        let mut padded = cell_keys.clone();
+        padded.extend([K::sentinel(); 5]);
         let lists: Vec<(Vec<u32>, Vec<u32>)> = (0..n_cells)
             .into_par_iter()
             .step_by(CELL_CHUNK)
             .map(|first| {
                 let last = (first + CELL_CHUNK).min(n_cells);
-                let lo_key = |c: usize, o: K| cell_keys[c] + o - back;
+                let lo_key = |c: usize, o: K| padded[c] + o - back;
                 let mut cursors: Vec<usize> = offsets
                     .iter()
                     .map(|&o| cell_keys.partition_point(|&k| k < lo_key(first, o)))
@@ -329,19 +339,23 @@ impl Grid {
                 let mut nbrs = Vec::new();
                 let mut counts = Vec::with_capacity(last - first);
                 for c in first..last {
-                    let before = nbrs.len();
+                    // A window holds at most 5 cells (consecutive keys from the cursor):
+                    // count them without a data-dependent branch, which mispredicts here.
+                    let mut found = [0u32; 125];
+                    let mut len = 0;
                     for (cur, &o) in cursors.iter_mut().zip(&offsets) {
                         let lo = lo_key(c, o);
-                        while *cur < n_cells && cell_keys[*cur] < lo {
+                        while padded[*cur] < lo {
                             *cur += 1;
                         }
-                        let mut q = *cur;
-                        while q < n_cells && cell_keys[q] <= lo + four {
-                            nbrs.push(q as u32);
-                            q += 1;
+                        let hi = lo + four;
+                        for i in 0..5 {
+                            found[len] = (*cur + i) as u32;
+                            len += usize::from(padded[*cur + i] <= hi);
                         }
                     }
-                    counts.push((nbrs.len() - before) as u32);
+                    nbrs.extend_from_slice(&found[..len]);
+                    counts.push(len as u32);
                 }
                 (nbrs, counts)
             })
