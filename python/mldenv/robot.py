@@ -1,0 +1,116 @@
+"""The UR10 arm: its joints, how it is commanded, and the frames the obstacle state reads.
+
+The paper measures obstacle distances from 4 of the arm's frames (upper arm, forearm,
+wrist 1, tool) and rebuilds the other arm's two long links (upper arm, forearm) as sampled
+centre lines; :class:`UR10` gives both from one call to PyBullet.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv.sim import Simulation
+
+__all__ = ["DISTANCE_FRAMES", "JOINT_NAMES", "UR10"]
+
+#: The 6 actuated joints, base to tool.
+JOINT_NAMES = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+#: Frames whose distances to obstacles enter the state and the reward (the original's).
+DISTANCE_FRAMES = ("upper_arm_link", "forearm_link", "wrist_1_link", "tool0")
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class UR10:
+    """One velocity-controlled UR10 in a :class:`Simulation`.
+
+    Args:
+        sim: the simulation to load into.
+        base_position: (3,) world position of the base, metres.
+        base_orientation: (4,) PyBullet ``[x, y, z, w]`` quaternion of the base.
+    """
+
+    def __init__(
+        self,
+        sim: Simulation,
+        base_position: Sequence[float] = (0.0, 0.0, 0.0),
+        base_orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+    ) -> None:
+        self.sim = sim
+        self.body = sim.load_urdf(
+            "ur10/ur10.urdf",
+            basePosition=list(base_position),
+            baseOrientation=list(base_orientation),
+            useFixedBase=True,
+        )
+        c = sim.client
+        by_name: dict[str, int] = {}
+        links: dict[str, int] = {}
+        for j in range(c.getNumJoints(self.body)):
+            info = c.getJointInfo(self.body, j)
+            by_name[info[1].decode()] = j
+            links[info[12].decode()] = j
+        self.joints = [by_name[n] for n in JOINT_NAMES]
+        self.distance_links = [links[n] for n in DISTANCE_FRAMES]
+        infos = [c.getJointInfo(self.body, j) for j in self.joints]
+        self.lower = np.array([i[8] for i in infos])
+        self.upper = np.array([i[9] for i in infos])
+        self.max_effort = np.array([i[10] for i in infos])
+        self.max_velocity = np.array([i[11] for i in infos])
+        self.base_position = np.asarray(base_position, dtype=np.float64)
+        self.base_orientation = np.asarray(base_orientation, dtype=np.float64)
+
+    def reset(self, q: Sequence[float]) -> None:
+        """Puts the arm at joint angles ``q`` (6,), at rest; raises outside the limits."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (6,) or not np.isfinite(q).all():
+            raise ValueError(f"q must be 6 finite joint angles, got {q!r}")
+        if (q < self.lower).any() or (q > self.upper).any():
+            raise ValueError(f"q {q} lies outside the joint limits")
+        for j, v in zip(self.joints, q, strict=True):
+            self.sim.client.resetJointState(self.body, j, float(v), 0.0)
+
+    def joint_positions(self) -> FloatArray:
+        """(6,) joint angles, rad."""
+        states = self.sim.client.getJointStates(self.body, self.joints)
+        return np.array([s[0] for s in states])
+
+    def joint_velocities(self) -> FloatArray:
+        """(6,) joint velocities, rad/s."""
+        states = self.sim.client.getJointStates(self.body, self.joints)
+        return np.array([s[1] for s in states])
+
+    def command_velocities(self, qdot: Sequence[float]) -> None:
+        """Drives the joints towards velocities ``qdot`` (6,) with the URDF's effort limits;
+        speeds beyond the URDF's velocity limits are clipped to them."""
+        qdot = np.clip(np.asarray(qdot, dtype=np.float64), -self.max_velocity, self.max_velocity)
+        self.sim.client.setJointMotorControlArray(
+            self.body,
+            self.joints,
+            controlMode=self.sim.client.VELOCITY_CONTROL,
+            targetVelocities=qdot.tolist(),
+            forces=self.max_effort.tolist(),
+        )
+
+    def distance_frame_positions(self) -> FloatArray:
+        """(4, 3) world positions of :data:`DISTANCE_FRAMES`."""
+        states = self.sim.client.getLinkStates(
+            self.body, self.distance_links, computeForwardKinematics=True
+        )
+        return np.array([s[4] for s in states])
+
+    def long_links(self) -> FloatArray:
+        """(2, 2, 3) start and end of the upper arm and the forearm, world frame: the two
+        links the paper rebuilds as 100-point samples when this arm is the mate."""
+        shoulder, elbow, wrist = self.distance_frame_positions()[:3]
+        return np.array([[shoulder, elbow], [elbow, wrist]])

@@ -1,0 +1,76 @@
+"""The physics side: one PyBullet client per simulation, and where the assets live.
+
+Every object of the cell talks to PyBullet through a :class:`Simulation`, never through the
+module-level ``pybullet`` functions, so two simulations in one process cannot disturb each
+other and closing one releases exactly its own client.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+__all__ = ["ASSETS", "Simulation"]
+
+#: The URDFs and meshes shipped inside the package.
+ASSETS = Path(__file__).resolve().parent / "assets"
+
+
+class Simulation:
+    """Owns one PyBullet physics client.
+
+    Args:
+        gui: open the PyBullet GUI instead of the headless DIRECT server.
+        physics_hz: physics steps per simulated second.
+    """
+
+    def __init__(self, gui: bool = False, physics_hz: float = 240.0) -> None:
+        if not physics_hz > 0:
+            raise ValueError(f"physics_hz must be > 0, got {physics_hz}")
+        self.physics_hz = float(physics_hz)
+        self._client: BulletClient | None = BulletClient(
+            connection_mode=pybullet.GUI if gui else pybullet.DIRECT
+        )
+        self._client.resetSimulation()
+        # Fixed substeps and solver iterations: the same actions give the same states.
+        self._client.setPhysicsEngineParameter(
+            fixedTimeStep=1.0 / self.physics_hz,
+            numSubSteps=0,
+            numSolverIterations=50,
+            deterministicOverlappingPairs=1,
+        )
+        self._client.setGravity(0.0, 0.0, -9.81)
+
+    @property
+    def client(self) -> BulletClient:
+        """The PyBullet client; raises once the simulation is closed."""
+        if self._client is None:
+            raise RuntimeError("the simulation is closed")
+        return self._client
+
+    def load_urdf(self, relative: str, **kwargs: Any) -> int:
+        """Loads ``ASSETS / relative`` and returns its body id."""
+        path = ASSETS / relative
+        if not path.is_file():
+            raise FileNotFoundError(f"no asset {relative!r} under {ASSETS}")
+        body: int = self.client.loadURDF(str(path), **kwargs)
+        return body
+
+    def step(self) -> None:
+        """Advances the physics by one fixed step."""
+        self.client.stepSimulation()
+
+    def close(self) -> None:
+        """Disconnects the client; closing twice is a no-op."""
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
