@@ -132,6 +132,8 @@ def test_bad_joint_angles_are_rejected(sim: Simulation) -> None:
         arm.reset([0.0, np.nan, 0.0, 0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="outside the joint limits"):
         arm.reset([0.0, 0.0, 4.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="6 finite joint velocities"):
+        arm.command_velocities([0.0, np.inf, 0.0, 0.0, 0.0, 0.0])
 
 
 def test_distance_frames_are_the_originals() -> None:

@@ -72,12 +72,12 @@ class UR10:
 
     def reset(self, q: Sequence[float]) -> None:
         """Puts the arm at joint angles ``q`` (6,), at rest; raises outside the limits."""
-        q = np.asarray(q, dtype=np.float64)
-        if q.shape != (6,) or not np.isfinite(q).all():
-            raise ValueError(f"q must be 6 finite joint angles, got {q!r}")
-        if (q < self.lower).any() or (q > self.upper).any():
-            raise ValueError(f"q {q} lies outside the joint limits")
-        for j, v in zip(self.joints, q, strict=True):
+        angles = np.asarray(q, dtype=np.float64)
+        if angles.shape != (6,) or not np.isfinite(angles).all():
+            raise ValueError(f"q must be 6 finite joint angles, got {angles!r}")
+        if (angles < self.lower).any() or (angles > self.upper).any():
+            raise ValueError(f"q {angles} lies outside the joint limits")
+        for j, v in zip(self.joints, angles, strict=True):
             self.sim.client.resetJointState(self.body, j, float(v), 0.0)
 
     def joint_positions(self) -> FloatArray:
@@ -93,12 +93,15 @@ class UR10:
     def command_velocities(self, qdot: Sequence[float]) -> None:
         """Drives the joints towards velocities ``qdot`` (6,) with the URDF's effort limits;
         speeds beyond the URDF's velocity limits are clipped to them."""
-        qdot = np.clip(np.asarray(qdot, dtype=np.float64), -self.max_velocity, self.max_velocity)
+        wanted = np.asarray(qdot, dtype=np.float64)
+        if wanted.shape != (6,) or not np.isfinite(wanted).all():
+            raise ValueError(f"qdot must be 6 finite joint velocities, got {wanted!r}")
+        clipped = np.clip(wanted, -self.max_velocity, self.max_velocity)
         self.sim.client.setJointMotorControlArray(
             self.body,
             self.joints,
             controlMode=self.sim.client.VELOCITY_CONTROL,
-            targetVelocities=qdot.tolist(),
+            targetVelocities=clipped.tolist(),
             forces=self.max_effort.tolist(),
         )
 
