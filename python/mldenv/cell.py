@@ -1,0 +1,101 @@
+"""The collaborative cell of the paper: two UR10s on stands facing each other across a
+shared table, and the two goal boxes.
+
+Layout (world frame, metres, z up, floor at 0): the table's centre is the origin; robot-1
+stands at ``x = -base_separation / 2`` facing +x, robot-2 at ``+base_separation / 2``
+facing -x. The default separation is 2.0 m: in a prototype with bases 1.6 m apart an idle
+mate reached into robot-1's 0.40 m safety spheres at reset, so every step paid the
+reward's penalty (here, at the start pose, the mate's long links stay 1.36 m away). The grey box
+(robot-1's goal) stands on the floor by the table on robot-1's side; the white box
+(robot-2's) farther out on robot-2's side.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv.robot import UR10
+from mldenv.sim import Simulation
+
+__all__ = ["Cell", "CellLayout"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CellLayout:
+    """Where everything in the cell stands."""
+
+    base_separation: float = 2.0
+    """Distance between the two arms' base axes."""
+    stand_height: float = 0.75
+    """Height of the stands, so of the arms' bases."""
+    grey_box_xy: tuple[float, float] = (-0.55, -0.75)
+    """Floor position of robot-1's goal box (near the table)."""
+    white_box_xy: tuple[float, float] = (1.05, 0.95)
+    """Floor position of robot-2's goal box (farther from the table)."""
+    start_pose: tuple[float, ...] = (0.0, -2.0, 1.6, -1.2, -math.pi / 2, 0.0)
+    """Nominal joint angles at reset: tool above the near edge of the table, clear of the
+    mate's safety spheres."""
+
+    def __post_init__(self) -> None:
+        if not self.base_separation > 0.6:
+            raise ValueError(
+                f"base_separation must exceed the stands' 0.6 m, got {self.base_separation}"
+            )
+        if not self.stand_height > 0:
+            raise ValueError(f"stand_height must be > 0, got {self.stand_height}")
+        if len(self.start_pose) != 6:
+            raise ValueError(f"start_pose must hold 6 joint angles, got {len(self.start_pose)}")
+
+
+#: Height of the goal boxes' walls (assets/cell/box_*.urdf).
+BOX_HEIGHT = 0.25
+
+
+class Cell:
+    """The static cell and its two arms, loaded into one :class:`Simulation`."""
+
+    def __init__(self, sim: Simulation, layout: CellLayout | None = None) -> None:
+        self.sim = sim
+        self.layout = layout = layout or CellLayout()
+        c = sim.client
+        self.floor = c.createMultiBody(0, c.createCollisionShape(c.GEOM_PLANE))
+        self.table = sim.load_urdf("cell/table.urdf", useFixedBase=True)
+        half = layout.base_separation / 2
+        self.stands = [
+            sim.load_urdf("cell/stand.urdf", basePosition=[x, 0.0, 0.0], useFixedBase=True)
+            for x in (-half, half)
+        ]
+        facing_minus_x = [0.0, 0.0, 1.0, 0.0]
+        self.robots = {
+            "robot_1": UR10(sim, (-half, 0.0, layout.stand_height)),
+            "robot_2": UR10(sim, (half, 0.0, layout.stand_height), facing_minus_x),
+        }
+        self.boxes = {
+            "robot_1": sim.load_urdf(
+                "cell/box_grey.urdf", basePosition=[*layout.grey_box_xy, 0.0], useFixedBase=True
+            ),
+            "robot_2": sim.load_urdf(
+                "cell/box_white.urdf", basePosition=[*layout.white_box_xy, 0.0], useFixedBase=True
+            ),
+        }
+        for arm in self.robots.values():
+            arm.reset(layout.start_pose)
+
+    def goal(self, agent: str) -> FloatArray:
+        """(3,) the point an agent's tool must reach: the centre of its box's opening."""
+        if agent not in self.robots:
+            raise ValueError(f"agent must be one of {sorted(self.robots)}, got {agent!r}")
+        xy = self.layout.grey_box_xy if agent == "robot_1" else self.layout.white_box_xy
+        return np.array([xy[0], xy[1], BOX_HEIGHT])
+
+    def mate(self, agent: str) -> UR10:
+        """The other arm."""
+        if agent not in self.robots:
+            raise ValueError(f"agent must be one of {sorted(self.robots)}, got {agent!r}")
+        return self.robots["robot_2" if agent == "robot_1" else "robot_1"]
