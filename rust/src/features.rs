@@ -12,7 +12,7 @@
 use crate::error::{check_coordinates, check_rows, GeometryError, Result};
 use crate::frames::transform_point;
 use crate::nearest::{count_clusters, per_cluster_unchecked, Nearest};
-use crate::reward::weighted_distance;
+use crate::reward::{check_weights, weighted_distance};
 use nalgebra::Isometry3;
 use rayon::prelude::*;
 
@@ -45,12 +45,7 @@ impl FeatureParams {
         if self.k_max == 0 {
             return Err(GeometryError::range("k_max", "must be >= 1, got 0"));
         }
-        if self.weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
-            return Err(GeometryError::range(
-                "weights",
-                format!("must be finite and >= 0, got {:?}", self.weights),
-            ));
-        }
+        check_weights(&self.weights)?;
         if !self.pad_value.is_finite() {
             return Err(GeometryError::range(
                 "pad_value",

@@ -55,12 +55,7 @@ impl Default for RewardParams {
 impl RewardParams {
     /// Fails on a parameter that would make Eq. 1 meaningless.
     pub fn validate(&self) -> Result<()> {
-        if self.weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
-            return Err(GeometryError::range(
-                "weights",
-                format!("must be finite and >= 0, got {:?}", self.weights),
-            ));
-        }
+        check_weights(&self.weights)?;
         if !self.safety_radius.is_finite() || self.safety_radius <= 0.0 {
             return Err(GeometryError::range(
                 "safety_radius",
@@ -103,6 +98,17 @@ fn check_inputs(d_goal: f64, joint_distances: &[f64; 4]) -> Result<()> {
         return Err(GeometryError::range(
             "joint_distances",
             format!("must be all finite or all +inf (no obstacle), got {joint_distances:?}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Fails unless the `D_min` weights are finite and non-negative.
+pub fn check_weights(weights: &[f64; 4]) -> Result<()> {
+    if weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
+        return Err(GeometryError::range(
+            "weights",
+            format!("must be finite and >= 0, got {weights:?}"),
         ));
     }
     Ok(())
