@@ -1,0 +1,174 @@
+"""The person who walks into the cell and out again.
+
+Kinematic, as in the paper's simulation: the body is placed at each physics step (no
+dynamics to simulate, nothing the arms can push), made of capsules for the torso, head,
+arms and legs, 1.75 m tall. A walk follows a lane: from its start to its end at a speed
+drawn per episode, a pause at the end (replacing a box), and back.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv.sim import Simulation
+
+__all__ = ["DEFAULT_LANES", "Lane", "Person", "Walk"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Lane:
+    """A straight path on the floor, from where the person appears to where they stop."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        if math.dist(self.start, self.end) < 1e-6:
+            raise ValueError(f"a lane needs distinct start and end, got {self.start}")
+
+
+#: Lanes towards robot-1's side of the cell (robot-1 stands at x = -1, the grey box at
+#: (-0.55, -0.75)): the person walks in from -y and stops by the grey box, 1.07 to 1.28 m
+#: from robot-1's base axis. At the start pose the body then comes within 0.87 to 1.12 m
+#: of robot-1's distance frames: no contact with an arm standing still (at 0.5 m from the
+#: base axis a prototype's still arm was touched in 4 of 50 episodes), but well inside
+#: reach, so an arm bringing its bolt to the grey box meets the person's safety spheres.
+DEFAULT_LANES = (
+    Lane(start=(-1.2, -3.5), end=(-1.2, -1.05)),
+    Lane(start=(-0.3, -3.5), end=(-0.55, -1.2)),
+    Lane(start=(-2.2, -3.0), end=(-1.55, -0.95)),
+)
+
+#: Body parts: (name, start, end, radius), metres, in the person's frame (x forward,
+#: z up, origin on the floor between the feet).
+BODY = (
+    ("left_leg", (0.0, 0.1, 0.07), (0.0, 0.1, 0.85), 0.07),
+    ("right_leg", (0.0, -0.1, 0.07), (0.0, -0.1, 0.85), 0.07),
+    ("torso", (0.0, 0.0, 0.95), (0.0, 0.0, 1.40), 0.17),
+    ("head", (0.0, 0.0, 1.60), (0.0, 0.0, 1.65), 0.10),
+    ("left_arm", (0.0, 0.24, 0.85), (0.0, 0.24, 1.40), 0.05),
+    ("right_arm", (0.0, -0.24, 0.85), (0.0, -0.24, 1.40), 0.05),
+)
+
+
+@dataclass(frozen=True)
+class Walk:
+    """One episode's walk along a lane: in, pause, out, then gone (below the floor)."""
+
+    lane: Lane
+    speed: float
+    pause: float
+    delay: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.speed > 0 and self.pause >= 0 and self.delay >= 0):
+            raise ValueError(f"need speed > 0, pause >= 0, delay >= 0, got {self}")
+
+    @property
+    def length(self) -> float:
+        return math.dist(self.lane.start, self.lane.end)
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first step in to the last step out."""
+        return self.delay + 2 * self.length / self.speed + self.pause
+
+    def position(self, t: float) -> tuple[FloatArray, float, bool]:
+        """Floor position (2,), heading (rad) and whether the person is in the scene at
+        time ``t`` (seconds since the episode began)."""
+        start = np.asarray(self.lane.start, dtype=np.float64)
+        end = np.asarray(self.lane.end, dtype=np.float64)
+        heading = math.atan2(end[1] - start[1], end[0] - start[0])
+        walk = self.length / self.speed
+        s = t - self.delay
+        if s < 0 or s > 2 * walk + self.pause:
+            return start, heading, False
+        if s <= walk:
+            return start + (end - start) * (s / walk), heading, True
+        if s <= walk + self.pause:
+            return end, heading, True
+        back = (s - walk - self.pause) / walk
+        return end + (start - end) * back, heading + math.pi, True
+
+
+class Person:
+    """The person's capsule body in a :class:`Simulation`, moved kinematically."""
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        c = sim.client
+        shapes, visuals, positions, orientations = [], [], [], []
+        for _, a, b, r in BODY:
+            a_, b_ = np.asarray(a), np.asarray(b)
+            length = float(np.linalg.norm(b_ - a_))
+            shapes.append(c.createCollisionShape(c.GEOM_CAPSULE, radius=r, height=length))
+            visuals.append(
+                c.createVisualShape(
+                    c.GEOM_CAPSULE, radius=r, length=length, rgbaColor=[0.85, 0.55, 0.4, 1]
+                )
+            )
+            positions.append(((a_ + b_) / 2).tolist())
+            orientations.append([0.0, 0.0, 0.0, 1.0])
+        n = len(BODY)
+        # One multibody: a massless base at the floor point and the parts fixed to it, so
+        # moving the base moves the whole body in one call.
+        self.body = c.createMultiBody(
+            baseMass=0,
+            basePosition=[0.0, 0.0, -10.0],
+            linkMasses=[0.0] * n,
+            linkCollisionShapeIndices=shapes,
+            linkVisualShapeIndices=visuals,
+            linkPositions=positions,
+            linkOrientations=orientations,
+            linkInertialFramePositions=[[0.0, 0.0, 0.0]] * n,
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+            linkParentIndices=[0] * n,
+            linkJointTypes=[c.JOINT_FIXED] * n,
+            linkJointAxis=[[0.0, 0.0, 1.0]] * n,
+        )
+        self.present = False
+
+    def place(self, xy: Sequence[float], heading: float, present: bool = True) -> None:
+        """Puts the person on the floor at ``xy`` facing ``heading``; an absent person is
+        parked 10 m below the floor, out of every sensor's and arm's reach."""
+        z = 0.0 if present else -10.0
+        q = [0.0, 0.0, math.sin(heading / 2), math.cos(heading / 2)]
+        self.sim.client.resetBasePositionAndOrientation(self.body, [xy[0], xy[1], z], q)
+        self.present = present
+
+    def follow(self, walk: Walk, t: float) -> None:
+        """Places the person where ``walk`` has them at time ``t``."""
+        xy, heading, present = walk.position(t)
+        self.place((float(xy[0]), float(xy[1])), heading, present)
+
+    def capsules(self) -> FloatArray:
+        """(6, 2, 3) world start and end of each body capsule (see :data:`BODY`)."""
+        c = self.sim.client
+        pos, orn = c.getBasePositionAndOrientation(self.body)
+        rot = np.array(c.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        ends = np.array([[a, b] for _, a, b, _ in BODY])
+        world: FloatArray = ends @ rot.T + np.asarray(pos)
+        return world
+
+    @staticmethod
+    def draw_walk(
+        rng: np.random.Generator,
+        lanes: Sequence[Lane] = DEFAULT_LANES,
+        speed_range: tuple[float, float] = (0.3, 1.5),
+        pause_range: tuple[float, float] = (1.0, 3.0),
+    ) -> Walk:
+        """A seeded walk: a lane and a speed (default 0.3 to 1.5 m/s) drawn uniformly."""
+        if not lanes:
+            raise ValueError("lanes must hold at least one lane")
+        lo, hi = speed_range
+        if not 0 < lo <= hi:
+            raise ValueError(f"speed_range must satisfy 0 < low <= high, got {speed_range}")
+        lane = lanes[int(rng.integers(len(lanes)))]
+        return Walk(lane, float(rng.uniform(lo, hi)), float(rng.uniform(*pause_range)))
