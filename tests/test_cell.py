@@ -89,3 +89,39 @@ def test_bad_layouts_are_rejected() -> None:
         CellLayout(base_separation=0.5)
     with pytest.raises(ValueError, match="start_pose"):
         CellLayout(start_pose=(0.0, 1.0))
+    with pytest.raises(ValueError, match="start_spread"):
+        CellLayout(start_spread=2.0)
+
+
+def item_offsets(cell: Cell) -> list[float]:
+    c = cell.sim.client
+    out = []
+    for agent, item in cell.items.items():
+        tool = cell.robots[agent].distance_frame_positions()[3]
+        out.append(float(np.linalg.norm(np.array(c.getBasePositionAndOrientation(item)[0]) - tool)))
+    return out
+
+
+def test_each_arm_holds_its_item_while_it_moves(cell: Cell) -> None:
+    assert max(item_offsets(cell)) < 1e-9
+    for _ in range(240):
+        for arm in cell.robots.values():
+            arm.command_velocities([0.3, 0.2, -0.2, 0.1, 0.0, 0.5])
+        cell.sim.step()
+    # One second of motion later the items are still in hand.
+    assert max(item_offsets(cell)) < 0.01
+
+
+def test_seeded_resets_vary_repeat_and_stay_clear(cell: Cell) -> None:
+    poses = []
+    for seed in (0, 1, 0):
+        cell.reset(np.random.default_rng(seed))
+        poses.append(np.concatenate([a.joint_positions() for a in cell.robots.values()]))
+        assert max(item_offsets(cell)) < 1e-9
+        for agent in cell.robots:
+            assert (mate_distances(cell, agent) > 0.40).all()
+    np.testing.assert_array_equal(poses[0], poses[2])
+    assert np.abs(poses[0] - poses[1]).max() > 0.01
+    nominal = np.array(cell.layout.start_pose)
+    for p in poses:
+        assert np.abs(p[:6] - nominal).max() <= cell.layout.start_spread + 1e-12

@@ -41,6 +41,9 @@ class CellLayout:
     start_pose: tuple[float, ...] = (0.0, -2.0, 1.6, -1.2, -math.pi / 2, 0.0)
     """Nominal joint angles at reset: tool above the near edge of the table, clear of the
     mate's safety spheres."""
+    start_spread: float = 0.25
+    """Half-width (rad) of the uniform draw around ``start_pose`` of each of the first four
+    joints at a seeded reset."""
 
     def __post_init__(self) -> None:
         if not self.base_separation > 0.6:
@@ -51,6 +54,8 @@ class CellLayout:
             raise ValueError(f"stand_height must be > 0, got {self.stand_height}")
         if len(self.start_pose) != 6:
             raise ValueError(f"start_pose must hold 6 joint angles, got {len(self.start_pose)}")
+        if not 0 <= self.start_spread <= 1.0:
+            raise ValueError(f"start_spread must be in [0, 1] rad, got {self.start_spread}")
 
 
 #: Height of the goal boxes' walls (assets/cell/box_*.urdf).
@@ -84,8 +89,36 @@ class Cell:
                 "cell/box_white.urdf", basePosition=[*layout.white_box_xy, 0.0], useFixedBase=True
             ),
         }
+        # The pick is done: each arm holds its item, fixed to its tool frame.
+        self.items = {
+            "robot_1": sim.load_urdf("cell/bolt.urdf"),
+            "robot_2": sim.load_urdf("cell/nut.urdf"),
+        }
+        for agent, item in self.items.items():
+            arm = self.robots[agent]
+            tool = arm.distance_links[-1]
+            for link in range(-1, c.getNumJoints(arm.body)):
+                c.setCollisionFilterPair(arm.body, item, link, -1, 0)
+            c.createConstraint(
+                arm.body, tool, item, -1, c.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 0]
+            )
+        self.reset()
+
+    def reset(self, rng: np.random.Generator | None = None) -> None:
+        """Puts both arms at rest at their start pose (drawn around the nominal one when
+        ``rng`` is given) with their items in hand."""
         for arm in self.robots.values():
-            arm.reset(layout.start_pose)
+            q = np.array(self.layout.start_pose)
+            if rng is not None:
+                spread = self.layout.start_spread
+                q[:4] += rng.uniform(-spread, spread, 4)
+            arm.reset(q)
+        c = self.sim.client
+        for agent, item in self.items.items():
+            arm = self.robots[agent]
+            state = c.getLinkState(arm.body, arm.distance_links[-1], computeForwardKinematics=True)
+            c.resetBasePositionAndOrientation(item, state[4], state[5])
+            c.resetBaseVelocity(item, [0, 0, 0], [0, 0, 0])
 
     def goal(self, agent: str) -> FloatArray:
         """(3,) the point an agent's tool must reach: the centre of its box's opening."""
