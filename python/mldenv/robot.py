@@ -70,7 +70,7 @@ class UR10:
         self.base_position = np.asarray(base_position, dtype=np.float64)
         self.base_orientation = np.asarray(base_orientation, dtype=np.float64)
 
-    def reset(self, q: Sequence[float]) -> None:
+    def reset(self, q: npt.ArrayLike) -> None:
         """Puts the arm at joint angles ``q`` (6,), at rest; raises outside the limits."""
         angles = np.asarray(q, dtype=np.float64)
         if angles.shape != (6,) or not np.isfinite(angles).all():
@@ -90,7 +90,7 @@ class UR10:
         states = self.sim.client.getJointStates(self.body, self.joints)
         return np.array([s[1] for s in states])
 
-    def command_velocities(self, qdot: Sequence[float]) -> None:
+    def command_velocities(self, qdot: npt.ArrayLike) -> None:
         """Drives the joints towards velocities ``qdot`` (6,) with the URDF's effort limits;
         speeds beyond the URDF's velocity limits are clipped to them."""
         wanted = np.asarray(qdot, dtype=np.float64)
