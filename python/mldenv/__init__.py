@@ -9,8 +9,9 @@ import gymnasium
 
 from mldenv import geometry
 from mldenv._core import __version__
+from mldenv.parallel import parallel_env
 
-__all__ = ["__version__", "geometry"]
+__all__ = ["__version__", "geometry", "parallel_env"]
 
 gymnasium.register(
     id="mldenv/SharedWorkspace-v0",

@@ -1,0 +1,252 @@
+"""The shared workspace as both environments see it: the cell, the walking person and the
+obstacle source, stepped with one velocity command per arm.
+
+:class:`Workspace` holds everything an environment needs per arm (its observation, its
+reward and info from the step's distances) so that the one-arm Gymnasium env and the
+two-arm PettingZoo env are thin shells around the same world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from gymnasium import spaces
+
+from mldenv import geometry
+from mldenv.cell import Cell, CellLayout
+from mldenv.human import DEFAULT_LANES, Lane, Person, Walk
+from mldenv.obstacles import PrivilegedObstacles
+from mldenv.robot import UR10
+from mldenv.sim import Simulation
+
+__all__ = ["AGENTS", "Workspace", "WorkspaceConfig"]
+
+FloatArray = npt.NDArray[np.float64]
+Obs = dict[str, npt.NDArray[np.float32]] | npt.NDArray[np.float32]
+
+AGENTS = ("robot_1", "robot_2")
+#: Bound of the base-frame coordinates in the observation (points beyond are clipped).
+POINT_BOUND = 10.0
+#: Bound of the distances in the observation.
+DISTANCE_BOUND = 20.0
+#: The original's flat observation: 7 obstacle slots of 4 points.
+FLAT_SLOTS = 7
+OBSTACLE_SOURCES = ("privileged",)
+
+
+@dataclass(frozen=True)
+class WorkspaceConfig:
+    """Everything about the world that the environments expose as keyword arguments."""
+
+    human: bool = True
+    obstacle_source: str = "privileged"
+    max_obstacles: int = 8
+    weights: tuple[float, float, float, float] = geometry.DEFAULT_REWARD_WEIGHTS
+    safety_radius: float = 0.4
+    l1: float = 5.0
+    l2: float = 0.15
+    goal_tolerance: float | None = None
+    control_period: float = 0.3
+    physics_hz: float = 240.0
+    action_scale: float = 1.0
+    speed_range: tuple[float, float] = (0.3, 1.5)
+    lanes: tuple[Lane, ...] = field(default=DEFAULT_LANES)
+    flat_observation: bool = False
+
+    def __post_init__(self) -> None:
+        if self.obstacle_source not in OBSTACLE_SOURCES:
+            raise ValueError(
+                f"obstacle_source must be one of {OBSTACLE_SOURCES}, got {self.obstacle_source!r}"
+            )
+        if self.max_obstacles < 1:
+            raise ValueError(f"max_obstacles must be >= 1, got {self.max_obstacles}")
+        if not 0 < self.action_scale <= 1:
+            raise ValueError(f"action_scale must be in (0, 1], got {self.action_scale}")
+        if self.substeps < 1:
+            raise ValueError("control_period * physics_hz must be at least one physics step")
+        if len(self.weights) != 4:
+            raise ValueError(f"weights must hold 4 values, got {self.weights}")
+        # The kernel validates the reward parameters; fail here rather than at a step.
+        geometry.piecewise_reward(
+            1.0, [np.inf] * 4, self.weights, self.safety_radius, self.l1, self.l2
+        )
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_period * self.physics_hz)
+
+    @property
+    def k_max(self) -> int:
+        return FLAT_SLOTS if self.flat_observation else self.max_obstacles
+
+    @property
+    def tolerance(self) -> float:
+        return self.l2 if self.goal_tolerance is None else self.goal_tolerance
+
+
+@dataclass
+class ArmState:
+    """One arm's view of the world after a step."""
+
+    features: geometry.ObstacleFeatures
+    person_distances: FloatArray
+    mate_distances: FloatArray
+    collisions: dict[str, int]
+
+
+class Workspace:
+    """The simulated cell with its person, stepped by joint-velocity commands."""
+
+    def __init__(self, config: WorkspaceConfig, gui: bool = False) -> None:
+        self.config = config
+        self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
+        self.cell = Cell(self.sim, CellLayout())
+        self.person = Person(self.sim)
+        self.obstacles = PrivilegedObstacles([self.person])
+        self.walk: Walk | None = None
+        self.t = 0.0
+        arm = self.cell.robots["robot_1"]
+        self.observation_space = self._observation_space(arm)
+        self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+
+    def _observation_space(self, arm: UR10) -> spaces.Space[Any]:
+        lo, hi = arm.lower.astype(np.float32), arm.upper.astype(np.float32)
+        k = self.config.k_max
+        if self.config.flat_observation:
+            bound = np.full(FLAT_SLOTS * 12, POINT_BOUND, np.float32)
+            return spaces.Box(np.concatenate([lo, -bound]), np.concatenate([hi, bound]))
+        return spaces.Dict(
+            {
+                "joint_positions": spaces.Box(lo, hi, dtype=np.float32),
+                "obstacle_points": spaces.Box(-POINT_BOUND, POINT_BOUND, (k, 4, 3), np.float32),
+                "obstacle_distances": spaces.Box(0.0, DISTANCE_BOUND, (k, 4), np.float32),
+                "obstacle_mask": spaces.Box(0.0, 1.0, (k,), np.float32),
+            }
+        )
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Seeded start poses, items in hand, a new walk for the person."""
+        self.cell.reset(rng)
+        for arm in self.cell.robots.values():
+            arm.command_velocities(np.zeros(6))
+        self.t = 0.0
+        if self.config.human:
+            walk = Person.draw_walk(rng, self.config.lanes, self.config.speed_range)
+            self.walk = Walk(walk.lane, walk.speed, walk.pause, float(rng.uniform(0.0, 3.0)))
+            self.person.follow(self.walk, 0.0)
+        else:
+            self.walk = None
+            self.person.place((0.0, 0.0), 0.0, present=False)
+
+    def velocities(self, agent: str, action: npt.ArrayLike) -> FloatArray:
+        """The joint velocities an action in [-1, 1]^6 commands (clipped there first);
+        raises on a wrong shape or a non-finite value."""
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (6,):
+            raise ValueError(f"action must have shape (6,), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a}")
+        arm = self.cell.robots[agent]
+        qdot: FloatArray = np.clip(a, -1.0, 1.0) * arm.max_velocity * self.config.action_scale
+        return qdot
+
+    def advance(self, qdots: dict[str, FloatArray]) -> dict[str, dict[str, int]]:
+        """Holds the velocities for one control period, moving the person every physics
+        step; returns per arm the contact points with penetration, by what they touch."""
+        c = self.sim.client
+        dt = 1.0 / self.sim.physics_hz
+        kinds = {
+            agent: {
+                self.person.body: "arm_person",
+                self.cell.mate(agent).body: "arm_arm",
+                self.cell.table: "arm_table",
+            }
+            for agent in AGENTS
+        }
+        collisions = {a: {"arm_person": 0, "arm_arm": 0, "arm_table": 0} for a in AGENTS}
+        for _ in range(self.config.substeps):
+            if self.walk is not None:
+                self.person.follow(self.walk, self.t)
+            for agent, qdot in qdots.items():
+                self.cell.robots[agent].command_velocities(qdot)
+            self.sim.step()
+            self.t += dt
+            for agent in AGENTS:
+                # Only points in contact count: PyBullet also reports near misses.
+                for p in c.getContactPoints(self.cell.robots[agent].body):
+                    key = kinds[agent].get(p[2])
+                    if key is not None and p[8] <= 0.0:
+                        collisions[agent][key] += 1
+        # The action is held for the period, then zeroed, as in the original.
+        for arm in self.cell.robots.values():
+            arm.command_velocities(np.zeros(6))
+        return collisions
+
+    def state(self, agent: str, collisions: dict[str, int] | None = None) -> ArmState:
+        """The obstacle state of ``agent`` now, and its distances to the person and to the
+        mate separately."""
+        arm, mate = self.cell.robots[agent], self.cell.mate(agent)
+        cloud, labels = self.obstacles.person_cloud()
+        links = self.obstacles.mate_links(mate)
+        joints = arm.distance_frame_positions()
+        base = geometry.pose_to_matrix(arm.base_position, arm.base_orientation)
+        cfg = self.config
+        pad = POINT_BOUND if cfg.flat_observation else 0.0
+        feats = geometry.obstacle_features(
+            joints, base, cloud, labels, links, cfg.k_max, cfg.weights, pad
+        )
+        person = geometry.obstacle_features(joints, base, cloud, labels, np.zeros((0, 1, 3)), 1)
+        mate_only = geometry.obstacle_features(
+            joints, base, np.zeros((0, 3)), np.zeros(0, np.int64), links, 1
+        )
+        return ArmState(
+            feats,
+            person.joint_min_distances,
+            mate_only.joint_min_distances,
+            collisions or {"arm_person": 0, "arm_arm": 0, "arm_table": 0},
+        )
+
+    def observation(self, agent: str, s: ArmState) -> Obs:
+        q = self.cell.robots[agent].joint_positions().astype(np.float32)
+        points = np.clip(s.features.points, -POINT_BOUND, POINT_BOUND).astype(np.float32)
+        if self.config.flat_observation:
+            return np.concatenate([q, points.reshape(-1)])
+        return {
+            "joint_positions": q,
+            "obstacle_points": points,
+            "obstacle_distances": np.clip(s.features.distances, 0.0, DISTANCE_BOUND).astype(
+                np.float32
+            ),
+            "obstacle_mask": s.features.mask.astype(np.float32),
+        }
+
+    def reward_and_info(self, agent: str, s: ArmState) -> tuple[float, dict[str, Any]]:
+        """The paper's reward on this step's distances, and the step's info."""
+        tool = self.cell.robots[agent].distance_frame_positions()[3]
+        d_goal = float(np.linalg.norm(tool - self.cell.goal(agent)))
+        cfg = self.config
+        reward, case = geometry.piecewise_reward_case(
+            d_goal, s.features.joint_min_distances, cfg.weights, cfg.safety_radius, cfg.l1, cfg.l2
+        )
+        return reward, {
+            "distance_to_goal": d_goal,
+            "person_distances": s.person_distances,
+            "mate_distances": s.mate_distances,
+            "collisions": s.collisions,
+            "reward_case": case.name.lower(),
+            "is_success": d_goal <= cfg.tolerance,
+        }
+
+    def render(self) -> npt.NDArray[np.uint8]:
+        """A 320 x 240 RGB image of the cell from a fixed corner view."""
+        c = self.sim.client
+        view = c.computeViewMatrix([2.6, -2.6, 2.4], [0.0, 0.0, 0.6], [0.0, 0.0, 1.0])
+        proj = c.computeProjectionMatrixFOV(60.0, 4 / 3, 0.1, 10.0)
+        _, _, rgba, _, _ = c.getCameraImage(320, 240, view, proj, renderer=c.ER_TINY_RENDERER)
+        return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3].copy()
+
+    def close(self) -> None:
+        self.sim.close()
