@@ -187,3 +187,60 @@ def test_render_shows_the_cell() -> None:
         assert img.std() > 10
     finally:
         e.close()
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+
+def test_ten_thousand_reset_step_cycles_keep_memory_flat() -> None:
+    # One physics substep per step keeps the loop fast; the clients, bodies and buffers
+    # created per cycle are what would leak.
+    e = SharedWorkspaceEnv(control_period=1 / 240, human=True)
+    try:
+        for i in range(10_000):
+            if i == 1_000:
+                warm = _rss_mb()
+            e.reset(seed=i)
+            e.step(np.zeros(6, np.float32))
+        assert _rss_mb() - warm < 8.0, (warm, _rss_mb())
+    finally:
+        e.close()
+
+
+def test_two_envs_in_one_process_do_not_disturb_each_other() -> None:
+    a, b = gym.make(ID), gym.make(ID)
+    solo = gym.make(ID)
+    try:
+        a.reset(seed=4)
+        b.reset(seed=9)
+        solo.reset(seed=4)
+        act = np.full(6, 0.3, np.float32)
+        for _ in range(5):
+            b.step(-act)
+            got = a.step(act)
+            want = solo.step(act)
+        assert same(got, want)
+    finally:
+        for e in (a, b, solo):
+            e.close()
+
+
+def _make() -> gym.Env:
+    # A spawned worker unpickles this by reference, importing this module (and so mldenv,
+    # which registers the id) first.
+    return gym.make(ID, human=False)
+
+
+def test_works_in_subprocesses_started_with_spawn() -> None:
+    from gymnasium.vector import AsyncVectorEnv
+
+    vec = AsyncVectorEnv([_make, _make], context="spawn")
+    try:
+        obs, _ = vec.reset(seed=[0, 1])
+        assert obs["joint_positions"].shape == (2, 6)
+        obs, rewards, *_ = vec.step(np.zeros((2, 6), np.float32))
+        assert rewards.shape == (2,) and np.isfinite(rewards).all()
+    finally:
+        vec.close()

@@ -197,6 +197,87 @@ def run_geometry(
     return rows
 
 
+def _timed_physics(sim: Any) -> list[float]:
+    """Wraps ``sim.step`` so the seconds spent in PyBullet's stepping add up in the list."""
+    spent = [0.0]
+    inner = sim.step
+
+    def step() -> None:
+        t0 = time.perf_counter()
+        inner()
+        spent[0] += time.perf_counter() - t0
+
+    sim.step = step
+    return spent
+
+
+def _run_env(env: Any, steps: int, parallel: bool) -> tuple[float, float]:
+    """Wall seconds for ``steps`` random steps (resetting when episodes end) and the share
+    of them spent in PyBullet's stepping."""
+    rng = np.random.default_rng(0)
+    spent = _timed_physics(env.world.sim if parallel else env.unwrapped.world.sim)
+    env.reset(seed=0)
+    spent[0] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        if parallel:
+            if not env.agents:
+                env.reset()
+            env.step({a: rng.uniform(-1, 1, 6).astype(np.float32) for a in env.agents})
+        else:
+            _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+            if terminated or truncated:
+                env.reset()
+    wall = time.perf_counter() - t0
+    return wall, spent[0] / wall
+
+
+def run_env(steps: int) -> str:
+    """Env steps per second, simulated seconds per wall second and the physics share, for
+    both mldenv envs and panda-gym's PandaReachJoints-v3 in the same process."""
+    import gymnasium as gym
+
+    import mldenv
+
+    rows = []
+    single: Any = gym.make("mldenv/SharedWorkspace-v0")
+    wall, share = _run_env(single, steps, parallel=False)
+    period = single.unwrapped.world.config.control_period
+    single.close()
+    rows.append(
+        ("mldenv/SharedWorkspace-v0 (privileged, person, idle mate)", steps / wall, period, share)
+    )
+    par = mldenv.parallel_env()
+    wall, share = _run_env(par, steps, parallel=True)
+    par.close()
+    rows.append(("mldenv.parallel_env (both arms)", steps / wall, period, share))
+    panda = _optional("panda_gym")
+    if panda is not None:
+        env: Any = gym.make("PandaReachJoints-v3")
+        spent = _timed_physics(env.unwrapped.sim)
+        env.reset(seed=0)
+        spent[0] = 0.0
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            if terminated or truncated:
+                env.reset()
+        wall = time.perf_counter() - t0
+        rows.append(
+            ("panda-gym PandaReachJoints-v3", steps / wall, env.unwrapped.sim.dt, spent[0] / wall)
+        )
+        env.close()
+    ref = rows[-1][1] * rows[-1][2] if panda is not None else None
+    lines = [
+        "| env | steps/s | simulated s per wall s | vs panda-gym | share in stepSimulation |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name, rate, dt, share in rows:
+        ratio = f"{rate * dt / ref:.2f}x" if ref else "n/a"
+        lines.append(f"| {name} | {rate:.0f} | {rate * dt:.1f} | {ratio} | {share:.0%} |")
+    return "\n".join(lines)
+
+
 def _fmt_time(s: float) -> str:
     if s >= 1.0:
         return f"{s:.2f} s"
@@ -239,7 +320,12 @@ def main(argv: list[str] | None = None) -> int:
     geo.add_argument("--repeat", type=int, default=5, help="runs per contender (median)")
     geo.add_argument("--budget", type=float, default=20.0, help="seconds per contender, at most")
     geo.add_argument("--output", type=Path, help="also write the table to this Markdown file")
+    envs = sub.add_parser("env", help="env steps per second against panda-gym")
+    envs.add_argument("--steps", type=int, default=400)
     args = parser.parse_args(argv)
+    if args.suite == "env":
+        print(run_env(args.steps))
+        return 0
 
     rows = run_geometry(args.sizes, args.eps, args.repeat, args.budget)
     table = format_table(rows)

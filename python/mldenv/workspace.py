@@ -158,6 +158,7 @@ class Workspace:
         step; returns per arm the contact points with penetration, by what they touch."""
         c = self.sim.client
         dt = 1.0 / self.sim.physics_hz
+        arms = {self.cell.robots[a].body: a for a in AGENTS}
         kinds = {
             agent: {
                 self.person.body: "arm_person",
@@ -167,19 +168,24 @@ class Workspace:
             for agent in AGENTS
         }
         collisions = {a: {"arm_person": 0, "arm_arm": 0, "arm_table": 0} for a in AGENTS}
+        # Velocity targets persist in PyBullet's motors: set once for the whole period.
+        for agent, qdot in qdots.items():
+            self.cell.robots[agent].command_velocities(qdot)
         for _ in range(self.config.substeps):
             if self.walk is not None:
                 self.person.follow(self.walk, self.t)
-            for agent, qdot in qdots.items():
-                self.cell.robots[agent].command_velocities(qdot)
             self.sim.step()
             self.t += dt
-            for agent in AGENTS:
-                # Only points in contact count: PyBullet also reports near misses.
-                for p in c.getContactPoints(self.cell.robots[agent].body):
-                    key = kinds[agent].get(p[2])
-                    if key is not None and p[8] <= 0.0:
-                        collisions[agent][key] += 1
+            # One query for every contact of the step; only points in contact count, as
+            # PyBullet also reports near misses.
+            for p in c.getContactPoints():
+                if p[8] > 0.0:
+                    continue
+                for arm_body, other in ((p[1], p[2]), (p[2], p[1])):
+                    owner = arms.get(arm_body)
+                    key = kinds[owner].get(other) if owner is not None else None
+                    if owner is not None and key is not None:
+                        collisions[owner][key] += 1
         # The action is held for the period, then zeroed, as in the original.
         for arm in self.cell.robots.values():
             arm.command_velocities(np.zeros(6))
