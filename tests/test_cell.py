@@ -96,20 +96,27 @@ def test_bad_layouts_are_rejected() -> None:
 def item_offsets(cell: Cell) -> list[float]:
     c = cell.sim.client
     out = []
-    for agent, item in cell.items.items():
-        tool = cell.robots[agent].distance_frame_positions()[3]
-        out.append(float(np.linalg.norm(np.array(c.getBasePositionAndOrientation(item)[0]) - tool)))
+    for arm in cell.robots.values():
+        assert arm.item_link is not None
+        item = np.array(c.getLinkState(arm.body, arm.item_link, computeForwardKinematics=True)[4])
+        out.append(float(np.linalg.norm(item - arm.distance_frame_positions()[3])))
     return out
 
 
-def test_each_arm_holds_its_item_while_it_moves(cell: Cell) -> None:
-    assert max(item_offsets(cell)) < 1e-9
+def test_each_arm_holds_its_own_item_while_it_moves(cell: Cell) -> None:
+    c = cell.sim.client
+    masses = {
+        agent: c.getDynamicsInfo(arm.body, arm.item_link)[0] for agent, arm in cell.robots.items()
+    }
+    # robot-1 holds the bolt (0.25 kg), robot-2 the nut (0.06 kg): distinct assets.
+    assert masses == {"robot_1": pytest.approx(0.25), "robot_2": pytest.approx(0.06)}
+    # PyBullet keeps link frames in single precision here: 1e-6 m is exact for this.
+    assert max(item_offsets(cell)) < 1e-6
     for _ in range(240):
         for arm in cell.robots.values():
             arm.command_velocities([0.3, 0.2, -0.2, 0.1, 0.0, 0.5])
         cell.sim.step()
-    # One second of motion later the items are still in hand.
-    assert max(item_offsets(cell)) < 0.01
+    assert max(item_offsets(cell)) < 1e-6
 
 
 def test_seeded_resets_vary_repeat_and_stay_clear(cell: Cell) -> None:
@@ -117,7 +124,7 @@ def test_seeded_resets_vary_repeat_and_stay_clear(cell: Cell) -> None:
     for seed in (0, 1, 0):
         cell.reset(np.random.default_rng(seed))
         poses.append(np.concatenate([a.joint_positions() for a in cell.robots.values()]))
-        assert max(item_offsets(cell)) < 1e-9
+        assert max(item_offsets(cell)) < 1e-6
         for agent in cell.robots:
             assert (mate_distances(cell, agent) > 0.40).all()
     np.testing.assert_array_equal(poses[0], poses[2])

@@ -156,7 +156,9 @@ def test_mate_policies_move_the_mate_as_asked(policy: str) -> None:
             e.step(np.zeros(6))
         moved = np.abs(e.mate.joint_positions() - q0).max()
         if policy == "idle":
-            assert moved < 1e-3
+            # Held at zero velocity against gravity, a velocity-controlled arm creeps by
+            # a millirad or so; a moving one covers tenths of a radian.
+            assert moved < 1e-2
         else:
             assert moved > 0.05
         if policy == "callable":

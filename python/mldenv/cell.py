@@ -77,9 +77,12 @@ class Cell:
             for x in (-half, half)
         ]
         facing_minus_x = [0.0, 0.0, 1.0, 0.0]
+        # The pick is done: each arm holds its item (robot-1 a bolt, robot-2 a nut).
         self.robots = {
-            "robot_1": UR10(sim, (-half, 0.0, layout.stand_height)),
-            "robot_2": UR10(sim, (half, 0.0, layout.stand_height), facing_minus_x),
+            "robot_1": UR10(sim, (-half, 0.0, layout.stand_height), held_item="cell/bolt.urdf"),
+            "robot_2": UR10(
+                sim, (half, 0.0, layout.stand_height), facing_minus_x, held_item="cell/nut.urdf"
+            ),
         }
         self.boxes = {
             "robot_1": sim.load_urdf(
@@ -89,36 +92,17 @@ class Cell:
                 "cell/box_white.urdf", basePosition=[*layout.white_box_xy, 0.0], useFixedBase=True
             ),
         }
-        # The pick is done: each arm holds its item, fixed to its tool frame.
-        self.items = {
-            "robot_1": sim.load_urdf("cell/bolt.urdf"),
-            "robot_2": sim.load_urdf("cell/nut.urdf"),
-        }
-        for agent, item in self.items.items():
-            arm = self.robots[agent]
-            tool = arm.distance_links[-1]
-            for link in range(-1, c.getNumJoints(arm.body)):
-                c.setCollisionFilterPair(arm.body, item, link, -1, 0)
-            c.createConstraint(
-                arm.body, tool, item, -1, c.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 0]
-            )
         self.reset()
 
     def reset(self, rng: np.random.Generator | None = None) -> None:
         """Puts both arms at rest at their start pose (drawn around the nominal one when
-        ``rng`` is given) with their items in hand."""
+        ``rng`` is given); their items are part of them."""
         for arm in self.robots.values():
             q = np.array(self.layout.start_pose)
             if rng is not None:
                 spread = self.layout.start_spread
                 q[:4] += rng.uniform(-spread, spread, 4)
             arm.reset(q)
-        c = self.sim.client
-        for agent, item in self.items.items():
-            arm = self.robots[agent]
-            state = c.getLinkState(arm.body, arm.distance_links[-1], computeForwardKinematics=True)
-            c.resetBasePositionAndOrientation(item, state[4], state[5])
-            c.resetBaseVelocity(item, [0, 0, 0], [0, 0, 0])
 
     def goal(self, agent: str) -> FloatArray:
         """(3,) the point an agent's tool must reach: the centre of its box's opening."""

@@ -7,12 +7,13 @@ centre lines; :class:`UR10` gives both from one call to PyBullet.
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
 
-from mldenv.sim import Simulation
+from mldenv.sim import ASSETS, Simulation
 
 __all__ = ["DISTANCE_FRAMES", "JOINT_NAMES", "UR10"]
 
@@ -31,6 +32,28 @@ DISTANCE_FRAMES = ("upper_arm_link", "forearm_link", "wrist_1_link", "tool0")
 FloatArray = npt.NDArray[np.float64]
 
 
+def _urdf_holding(item: str | None) -> str:
+    """The UR10's URDF text, with ``item``'s base link fixed to ``tool0`` when given."""
+    arm = ET.parse(ASSETS / "ur10" / "ur10.urdf").getroot()
+    if item is not None:
+        link = ET.parse(ASSETS / item).getroot().find("link")
+        if link is None:
+            raise ValueError(f"{item} has no link to hold")
+        link.set("name", "item")
+        for material in ET.parse(ASSETS / item).getroot().findall("material"):
+            material.set("name", f"item_{material.get('name')}")
+            arm.append(material)
+        for ref in link.iter("material"):
+            if ref.get("name") is not None and ref.find("color") is None:
+                ref.set("name", f"item_{ref.get('name')}")
+        joint = ET.fromstring(
+            '<joint name="item_fixed_joint" type="fixed"><parent link="tool0"/>'
+            '<child link="item"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>'
+        )
+        arm.extend([link, joint])
+    return ET.tostring(arm, encoding="unicode")
+
+
 class UR10:
     """One velocity-controlled UR10 in a :class:`Simulation`.
 
@@ -38,6 +61,9 @@ class UR10:
         sim: the simulation to load into.
         base_position: (3,) world position of the base, metres.
         base_orientation: (4,) PyBullet ``[x, y, z, w]`` quaternion of the base.
+        held_item: an asset (e.g. ``"cell/bolt.urdf"``) fixed to the tool as a link
+            ``item`` of the arm itself: an item held by a constraint between two bodies
+            cost the physics about a third more per step.
     """
 
     def __init__(
@@ -45,13 +71,15 @@ class UR10:
         sim: Simulation,
         base_position: Sequence[float] = (0.0, 0.0, 0.0),
         base_orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+        held_item: str | None = None,
     ) -> None:
         self.sim = sim
-        self.body = sim.load_urdf(
-            "ur10/ur10.urdf",
+        self.body = sim.load_urdf_text(
+            _urdf_holding(held_item),
             basePosition=list(base_position),
             baseOrientation=list(base_orientation),
             useFixedBase=True,
+            flags=sim.client.URDF_USE_INERTIA_FROM_FILE,
         )
         c = sim.client
         by_name: dict[str, int] = {}
@@ -61,6 +89,7 @@ class UR10:
             by_name[info[1].decode()] = j
             links[info[12].decode()] = j
         self.joints = [by_name[n] for n in JOINT_NAMES]
+        self.item_link = links.get("item")
         self.distance_links = [links[n] for n in DISTANCE_FRAMES]
         infos = [c.getJointInfo(self.body, j) for j in self.joints]
         self.lower = np.array([i[8] for i in infos])

@@ -7,6 +7,7 @@ other and closing one releases exactly its own client.
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ class Simulation:
             deterministicOverlappingPairs=1,
         )
         self._client.setGravity(0.0, 0.0, -9.81)
+        self._scratch: tempfile.TemporaryDirectory[str] | None = None
 
     @property
     def client(self) -> BulletClient:
@@ -59,6 +61,18 @@ class Simulation:
         body: int = self.client.loadURDF(str(path), **kwargs)
         return body
 
+    def load_urdf_text(self, text: str, **kwargs: Any) -> int:
+        """Loads a URDF given as text (PyBullet reads only files: it goes through this
+        simulation's scratch folder, removed on close); mesh paths resolve in ASSETS."""
+        if self._scratch is None:
+            self._scratch = tempfile.TemporaryDirectory(prefix="mldenv-")
+        path = (
+            Path(self._scratch.name) / f"body{len(list(Path(self._scratch.name).iterdir()))}.urdf"
+        )
+        path.write_text(text)
+        body: int = self.client.loadURDF(str(path), **kwargs)
+        return body
+
     def step(self) -> None:
         """Advances the physics by one fixed step."""
         self.client.stepSimulation()
@@ -68,6 +82,9 @@ class Simulation:
         if self._client is not None:
             self._client.disconnect()
             self._client = None
+        if self._scratch is not None:
+            self._scratch.cleanup()
+            self._scratch = None
 
     def __enter__(self) -> Simulation:
         return self
