@@ -246,3 +246,35 @@ def test_works_in_subprocesses_started_with_spawn() -> None:
         assert rewards.shape == (2,) and np.isfinite(rewards).all()
     finally:
         vec.close()
+
+
+def test_several_people_each_walk_their_own_way() -> None:
+    e = SharedWorkspaceEnv(people=3)
+    try:
+        e.reset(seed=2)
+        walks = e.world.walks
+        assert len(walks) == 3 and len({(w.lane, w.speed) for w in walks}) == 3
+        # Long enough for every walk to bring its person in: one cluster per person.
+        seen = 0
+        for _ in range(40):
+            obs, *_ = e.step(np.zeros(6, np.float32))
+            sources = int(obs["obstacle_mask"].sum())
+            seen = max(seen, sources)
+        assert seen == 3 + 2  # three people and the mate's two links
+    finally:
+        e.close()
+    with pytest.raises(ValueError, match="people"):
+        SharedWorkspaceEnv(people=0)
+
+
+def test_fixed_path_is_the_originals_every_episode() -> None:
+    from mldenv.human import ORIGINAL_WALK
+
+    e = SharedWorkspaceEnv(fixed_path=True)
+    try:
+        for seed in (0, 1, 2):
+            e.reset(seed=seed)
+            assert e.walk == ORIGINAL_WALK
+        assert ORIGINAL_WALK.speed == 0.9
+    finally:
+        e.close()

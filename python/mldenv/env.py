@@ -45,7 +45,9 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
 
     Args:
         agent: the learning arm, ``"robot_1"`` (near the person) or ``"robot_2"``.
-        human: whether the person walks in the cell.
+        human: whether people walk in the cell.
+        people: how many (each on a walk of its own, one obstacle cluster each).
+        fixed_path: the original's walk (one lane at 0.9 m/s) in every episode.
         obstacle_source: ``"privileged"``: the person's exact body and the mate's links.
         mate_policy: the other arm: ``"idle"``, ``"random"``, ``"scripted"`` (joint-space
             pursuit of a pose above its own box) or a callable from its observation to its
@@ -69,6 +71,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         self,
         agent: str = "robot_1",
         human: bool = True,
+        people: int = 1,
+        fixed_path: bool = False,
         obstacle_source: str = "privileged",
         mate_policy: str | Callable[[Obs], npt.ArrayLike] = "idle",
         render_mode: str | None = None,
@@ -96,6 +100,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             raise ValueError(f"weights must hold 4 values, got {w}")
         config = WorkspaceConfig(
             human=human,
+            people=people,
+            fixed_path=fixed_path,
             obstacle_source=obstacle_source,
             max_obstacles=max_obstacles,
             weights=(w[0], w[1], w[2], w[3]),
@@ -124,8 +130,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
 
     @property
     def walk(self) -> Any:
-        """This episode's walk of the person (None without one)."""
-        return self.world.walk
+        """This episode's walk of the first person (None without people)."""
+        return self.world.walks[0] if self.world.walks else None
 
     def _mate_velocities(self) -> FloatArray:
         if callable(self.mate_policy):

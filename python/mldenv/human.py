@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 from mldenv.sim import Simulation
 
-__all__ = ["DEFAULT_LANES", "Lane", "Person", "Walk"]
+__all__ = ["DEFAULT_LANES", "ORIGINAL_WALK", "Lane", "Person", "Walk"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -96,6 +96,11 @@ class Walk:
             return end, heading, True
         back = (s - walk - self.pause) / walk
         return end + (start - end) * back, heading + math.pi, True
+
+
+#: The original's walk: one actor on the same straight lane every episode (its 6 waypoints
+#: lie on one line) at about 0.9 m/s, here the first default lane.
+ORIGINAL_WALK = Walk(DEFAULT_LANES[0], speed=0.9, pause=2.0)
 
 
 class Person:

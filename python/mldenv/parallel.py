@@ -41,6 +41,8 @@ class SharedWorkspaceParallelEnv(ParallelEnv):  # type: ignore[misc]  # untyped 
         max_episode_steps: int = 40,
         render_mode: str | None = None,
         human: bool = True,
+        people: int = 1,
+        fixed_path: bool = False,
         obstacle_source: str = "privileged",
         max_obstacles: int = 8,
         weights: Sequence[float] = geometry.DEFAULT_REWARD_WEIGHTS,
@@ -64,6 +66,8 @@ class SharedWorkspaceParallelEnv(ParallelEnv):  # type: ignore[misc]  # untyped 
             raise ValueError(f"weights must hold 4 values, got {w}")
         config = WorkspaceConfig(
             human=human,
+            people=people,
+            fixed_path=fixed_path,
             obstacle_source=obstacle_source,
             max_obstacles=max_obstacles,
             weights=(w[0], w[1], w[2], w[3]),

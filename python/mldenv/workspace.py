@@ -1,4 +1,4 @@
-"""The shared workspace as both environments see it: the cell, the walking person and the
+"""The shared workspace as both environments see it: the cell, the walking people and the
 obstacle source, stepped with one velocity command per arm.
 
 :class:`Workspace` holds everything an environment needs per arm (its observation, its
@@ -17,7 +17,7 @@ from gymnasium import spaces
 
 from mldenv import geometry
 from mldenv.cell import Cell, CellLayout
-from mldenv.human import DEFAULT_LANES, Lane, Person, Walk
+from mldenv.human import DEFAULT_LANES, ORIGINAL_WALK, Lane, Person, Walk
 from mldenv.obstacles import PrivilegedObstacles
 from mldenv.robot import UR10
 from mldenv.sim import Simulation
@@ -42,6 +42,11 @@ class WorkspaceConfig:
     """Everything about the world that the environments expose as keyword arguments."""
 
     human: bool = True
+    people: int = 1
+    """People walking in the cell when ``human`` is on, each on a walk of their own."""
+    fixed_path: bool = False
+    """The original's walk instead of drawn ones: one straight lane at 0.9 m/s, the same
+    every episode (:data:`~mldenv.human.ORIGINAL_WALK`)."""
     obstacle_source: str = "privileged"
     max_obstacles: int = 8
     weights: tuple[float, float, float, float] = geometry.DEFAULT_REWARD_WEIGHTS
@@ -61,6 +66,8 @@ class WorkspaceConfig:
             raise ValueError(
                 f"obstacle_source must be one of {OBSTACLE_SOURCES}, got {self.obstacle_source!r}"
             )
+        if self.people < 1:
+            raise ValueError(f"people must be >= 1 (use human=False for none), got {self.people}")
         if self.max_obstacles < 1:
             raise ValueError(f"max_obstacles must be >= 1, got {self.max_obstacles}")
         if not 0 < self.action_scale <= 1:
@@ -104,9 +111,9 @@ class Workspace:
         self.config = config
         self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
         self.cell = Cell(self.sim, CellLayout())
-        self.person = Person(self.sim)
-        self.obstacles = PrivilegedObstacles([self.person])
-        self.walk: Walk | None = None
+        self.people = [Person(self.sim) for _ in range(config.people)]
+        self.obstacles = PrivilegedObstacles(self.people)
+        self.walks: list[Walk] = []
         self.t = 0.0
         arm = self.cell.robots["robot_1"]
         self.observation_space = self._observation_space(arm)
@@ -128,18 +135,25 @@ class Workspace:
         )
 
     def reset(self, rng: np.random.Generator) -> None:
-        """Seeded start poses, items in hand, a new walk for the person."""
+        """Seeded start poses, items in hand, new walks for the people."""
         self.cell.reset(rng)
         for arm in self.cell.robots.values():
             arm.command_velocities(np.zeros(6))
         self.t = 0.0
+        self.walks = []
         if self.config.human:
-            walk = Person.draw_walk(rng, self.config.lanes, self.config.speed_range)
-            self.walk = Walk(walk.lane, walk.speed, walk.pause, float(rng.uniform(0.0, 3.0)))
-            self.person.follow(self.walk, 0.0)
-        else:
-            self.walk = None
-            self.person.place((0.0, 0.0), 0.0, present=False)
+            for _ in self.people:
+                if self.config.fixed_path:
+                    self.walks.append(ORIGINAL_WALK)
+                    continue
+                walk = Person.draw_walk(rng, self.config.lanes, self.config.speed_range)
+                delay = float(rng.uniform(0.0, 3.0))
+                self.walks.append(Walk(walk.lane, walk.speed, walk.pause, delay))
+        for i, person in enumerate(self.people):
+            if i < len(self.walks):
+                person.follow(self.walks[i], 0.0)
+            else:
+                person.place((0.0, 0.0), 0.0, present=False)
 
     def velocities(self, agent: str, action: npt.ArrayLike) -> FloatArray:
         """The joint velocities an action in [-1, 1]^6 commands (clipped there first);
@@ -154,14 +168,14 @@ class Workspace:
         return qdot
 
     def advance(self, qdots: dict[str, FloatArray]) -> dict[str, dict[str, int]]:
-        """Holds the velocities for one control period, moving the person every physics
+        """Holds the velocities for one control period, moving the people every physics
         step; returns per arm the contact points with penetration, by what they touch."""
         c = self.sim.client
         dt = 1.0 / self.sim.physics_hz
         arms = {self.cell.robots[a].body: a for a in AGENTS}
         kinds = {
             agent: {
-                self.person.body: "arm_person",
+                **{p.body: "arm_person" for p in self.people},
                 self.cell.mate(agent).body: "arm_arm",
                 self.cell.table: "arm_table",
             }
@@ -172,8 +186,8 @@ class Workspace:
         for agent, qdot in qdots.items():
             self.cell.robots[agent].command_velocities(qdot)
         for _ in range(self.config.substeps):
-            if self.walk is not None:
-                self.person.follow(self.walk, self.t)
+            for person, walk in zip(self.people, self.walks, strict=False):
+                person.follow(walk, self.t)
             self.sim.step()
             self.t += dt
             # One query for every contact of the step; only points in contact count, as
