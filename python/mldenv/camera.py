@@ -1,0 +1,77 @@
+"""The overhead depth camera of the cell (the original's Kinect looked down from about
+3 m): PyBullet's renderer, with the depth buffer turned into metres.
+
+The perception issue turns these images into point clouds; here the camera only has to
+see the cell with a real, configurable pinhole model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv.sim import Simulation
+
+__all__ = ["CameraConfig", "DepthCamera"]
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """A pinhole camera: image size, vertical field of view, clip planes and pose."""
+
+    width: int = 160
+    height: int = 120
+    fov_y_deg: float = 60.0
+    near: float = 0.1
+    far: float = 5.0
+    position: tuple[float, float, float] = (0.0, 0.0, 3.0)
+    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if self.width < 1 or self.height < 1:
+            raise ValueError(f"image size must be positive, got {self.width} x {self.height}")
+        if not 0 < self.fov_y_deg < 180:
+            raise ValueError(f"fov_y_deg must be in (0, 180), got {self.fov_y_deg}")
+        if not 0 < self.near < self.far:
+            raise ValueError(f"need 0 < near < far, got {self.near}, {self.far}")
+
+    @property
+    def intrinsics(self) -> tuple[float, float, float, float]:
+        """(fx, fy, cx, cy) in pixels, for pixel centres at integer + 0.5."""
+        fy = self.height / (2.0 * math.tan(math.radians(self.fov_y_deg) / 2.0))
+        return fy, fy, self.width / 2.0, self.height / 2.0
+
+
+class DepthCamera:
+    """Renders metric depth and PyBullet's segmentation mask of a :class:`Simulation`."""
+
+    def __init__(self, sim: Simulation, config: CameraConfig | None = None) -> None:
+        self.sim = sim
+        self.config = config = config or CameraConfig()
+        c = sim.client
+        self.view = c.computeViewMatrix(list(config.position), list(config.target), list(config.up))
+        self.projection = c.computeProjectionMatrixFOV(
+            config.fov_y_deg, config.width / config.height, config.near, config.far
+        )
+
+    def capture(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
+        """Depth along the optical axis in metres (H, W) and the segmentation mask (H, W),
+        ``body + ((link + 1) << 24)`` per pixel, -1 where nothing was hit."""
+        c = self.sim.client
+        cfg = self.config
+        _, _, _, depth, seg = c.getCameraImage(
+            cfg.width,
+            cfg.height,
+            self.view,
+            self.projection,
+            renderer=c.ER_TINY_RENDERER,
+            flags=c.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+        )
+        d = np.asarray(depth, dtype=np.float64).reshape(cfg.height, cfg.width)
+        # OpenGL's depth buffer is non-linear in distance; this inverts the projection.
+        z = cfg.far * cfg.near / (cfg.far - (cfg.far - cfg.near) * d)
+        return z.astype(np.float32), np.asarray(seg, dtype=np.int32).reshape(cfg.height, cfg.width)
