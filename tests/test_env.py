@@ -278,3 +278,34 @@ def test_fixed_path_is_the_originals_every_episode() -> None:
         assert ORIGINAL_WALK.speed == 0.9
     finally:
         e.close()
+
+
+def _rollout_in_worker(seed: int) -> list:
+    e = gym.make(ID)
+    try:
+        return rollout(e, seed, 50)
+    finally:
+        e.close()
+
+
+def test_rollouts_are_identical_across_processes() -> None:
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        theirs = pool.apply(_rollout_in_worker, (13,))
+    assert same(_rollout_in_worker(13), theirs)
+
+
+def test_render_shows_the_person() -> None:
+    e = SharedWorkspaceEnv(render_mode="rgb_array")
+    try:
+        e.reset(seed=0)
+        person = e.world.people[0]
+        person.place((0.0, -0.9), 0.0, present=False)
+        without = e.render()
+        person.place((0.0, -0.9), 0.0, present=True)
+        with_person = e.render()
+        changed = np.abs(with_person.astype(int) - without.astype(int)).sum(axis=2) > 30
+        assert changed.sum() > 200, changed.sum()
+    finally:
+        e.close()
