@@ -151,3 +151,20 @@ def test_simulations_are_independent_and_close_twice() -> None:
         _ = a.client
     assert arm_b.joint_positions()[0] == 0.0
     b.close()
+
+
+def test_scratch_files_go_with_the_simulation() -> None:
+    import gc
+
+    s = Simulation()
+    UR10(s, held_item="cell/bolt.urdf")
+    scratch = s._scratch
+    assert any(scratch.iterdir())
+    s.close()
+    assert not scratch.exists()
+    t = Simulation()
+    UR10(t)
+    scratch = t._scratch
+    del t
+    gc.collect()
+    assert not scratch.exists()

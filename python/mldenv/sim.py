@@ -7,7 +7,9 @@ other and closing one releases exactly its own client.
 
 from __future__ import annotations
 
+import shutil
 import tempfile
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +46,10 @@ class Simulation:
             deterministicOverlappingPairs=1,
         )
         self._client.setGravity(0.0, 0.0, -9.81)
-        self._scratch: tempfile.TemporaryDirectory[str] | None = None
+        # Bodies given as text go through files here; removed on close, or when the
+        # simulation is collected unclosed (weakref.finalize runs once, without warnings).
+        self._scratch = Path(tempfile.mkdtemp(prefix="mldenv-"))
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._scratch, True)
 
     @property
     def client(self) -> BulletClient:
@@ -62,13 +67,9 @@ class Simulation:
         return body
 
     def load_urdf_text(self, text: str, **kwargs: Any) -> int:
-        """Loads a URDF given as text (PyBullet reads only files: it goes through this
-        simulation's scratch folder, removed on close); mesh paths resolve in ASSETS."""
-        if self._scratch is None:
-            self._scratch = tempfile.TemporaryDirectory(prefix="mldenv-")
-        path = (
-            Path(self._scratch.name) / f"body{len(list(Path(self._scratch.name).iterdir()))}.urdf"
-        )
+        """Loads a URDF given as text (PyBullet reads only files, so it goes through this
+        simulation's scratch folder)."""
+        path = self._scratch / f"body{len(list(self._scratch.iterdir()))}.urdf"
         path.write_text(text)
         body: int = self.client.loadURDF(str(path), **kwargs)
         return body
@@ -82,9 +83,7 @@ class Simulation:
         if self._client is not None:
             self._client.disconnect()
             self._client = None
-        if self._scratch is not None:
-            self._scratch.cleanup()
-            self._scratch = None
+        self._cleanup()
 
     def __enter__(self) -> Simulation:
         return self
