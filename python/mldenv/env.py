@@ -95,16 +95,13 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             raise ValueError(f"mate_policy must be one of {MATE_POLICIES} or a callable")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        w = tuple(float(x) for x in weights)
-        if len(w) != 4:
-            raise ValueError(f"weights must hold 4 values, got {w}")
         config = WorkspaceConfig(
             human=human,
             people=people,
             fixed_path=fixed_path,
             obstacle_source=obstacle_source,
             max_obstacles=max_obstacles,
-            weights=(w[0], w[1], w[2], w[3]),
+            weights=weights,
             safety_radius=safety_radius,
             l1=l1,
             l2=l2,
@@ -113,7 +110,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             physics_hz=physics_hz,
             action_scale=action_scale,
             speed_range=speed_range,
-            lanes=tuple(lanes),
+            lanes=lanes,
             flat_observation=flat_observation,
         )
         self.agent = agent

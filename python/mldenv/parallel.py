@@ -9,7 +9,6 @@ on; all agents are truncated after ``max_episode_steps`` steps.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -18,16 +17,23 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from mldenv import geometry
-from mldenv.human import DEFAULT_LANES, Lane
 from mldenv.workspace import AGENTS, Obs, Workspace, WorkspaceConfig
 
 __all__ = ["SharedWorkspaceParallelEnv", "parallel_env"]
 
 
 class SharedWorkspaceParallelEnv(ParallelEnv):  # type: ignore[misc]  # untyped base
-    """The two-arm cell (see the module docstring); keyword arguments as in
-    :class:`~mldenv.env.SharedWorkspaceEnv`, plus ``max_episode_steps``."""
+    """The two-arm cell (see the module docstring).
+
+    Args:
+        max_episode_steps: steps after which every agent is truncated.
+        render_mode: ``"rgb_array"`` or ``"human"``.
+        **world: the world's options, named and meaning as in
+            :class:`~mldenv.env.SharedWorkspaceEnv` (``human``, ``people``,
+            ``fixed_path``, ``max_obstacles``, the reward parameters, ``control_period``,
+            ``physics_hz``, ``action_scale``, ``speed_range``, ``lanes``,
+            ``flat_observation``, ...).
+    """
 
     metadata: dict[str, Any] = {  # noqa: RUF012  (PettingZoo's idiom)
         "name": "mldenv_shared_workspace_v0",
@@ -37,51 +43,14 @@ class SharedWorkspaceParallelEnv(ParallelEnv):  # type: ignore[misc]  # untyped 
     }
 
     def __init__(
-        self,
-        max_episode_steps: int = 40,
-        render_mode: str | None = None,
-        human: bool = True,
-        people: int = 1,
-        fixed_path: bool = False,
-        obstacle_source: str = "privileged",
-        max_obstacles: int = 8,
-        weights: Sequence[float] = geometry.DEFAULT_REWARD_WEIGHTS,
-        safety_radius: float = 0.4,
-        l1: float = 5.0,
-        l2: float = 0.15,
-        goal_tolerance: float | None = None,
-        control_period: float = 0.3,
-        physics_hz: float = 240.0,
-        action_scale: float = 1.0,
-        speed_range: tuple[float, float] = (0.3, 1.5),
-        lanes: Sequence[Lane] = DEFAULT_LANES,
-        flat_observation: bool = False,
+        self, max_episode_steps: int = 40, render_mode: str | None = None, **world: Any
     ) -> None:
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        w = tuple(float(x) for x in weights)
-        if len(w) != 4:
-            raise ValueError(f"weights must hold 4 values, got {w}")
-        config = WorkspaceConfig(
-            human=human,
-            people=people,
-            fixed_path=fixed_path,
-            obstacle_source=obstacle_source,
-            max_obstacles=max_obstacles,
-            weights=(w[0], w[1], w[2], w[3]),
-            safety_radius=safety_radius,
-            l1=l1,
-            l2=l2,
-            goal_tolerance=goal_tolerance,
-            control_period=control_period,
-            physics_hz=physics_hz,
-            action_scale=action_scale,
-            speed_range=speed_range,
-            lanes=tuple(lanes),
-            flat_observation=flat_observation,
-        )
+        # The world's options, as the one-arm env's keyword arguments (TypeError on others).
+        config = WorkspaceConfig(**world)
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         self.world = Workspace(config, gui=render_mode == "human")

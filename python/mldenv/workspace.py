@@ -8,6 +8,7 @@ two-arm PettingZoo env are thin shells around the same world.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,7 +50,7 @@ class WorkspaceConfig:
     every episode (:data:`~mldenv.human.ORIGINAL_WALK`)."""
     obstacle_source: str = "privileged"
     max_obstacles: int = 8
-    weights: tuple[float, float, float, float] = geometry.DEFAULT_REWARD_WEIGHTS
+    weights: Sequence[float] = geometry.DEFAULT_REWARD_WEIGHTS
     safety_radius: float = 0.4
     l1: float = 5.0
     l2: float = 0.15
@@ -58,10 +59,13 @@ class WorkspaceConfig:
     physics_hz: float = 240.0
     action_scale: float = 1.0
     speed_range: tuple[float, float] = (0.3, 1.5)
-    lanes: tuple[Lane, ...] = field(default=DEFAULT_LANES)
+    lanes: Sequence[Lane] = field(default=DEFAULT_LANES)
     flat_observation: bool = False
 
     def __post_init__(self) -> None:
+        # Frozen, so hashable and safe to share: sequences given by callers become tuples.
+        object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
+        object.__setattr__(self, "lanes", tuple(self.lanes))
         if self.obstacle_source not in OBSTACLE_SOURCES:
             raise ValueError(
                 f"obstacle_source must be one of {OBSTACLE_SOURCES}, got {self.obstacle_source!r}"
