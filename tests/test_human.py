@@ -41,7 +41,7 @@ def test_walking_speed_is_the_drawn_one() -> None:
     walk = Walk(Lane((0.0, 0.0), (3.0, 4.0)), speed=1.25, pause=0.0)
     a, _, _ = walk.position(1.0)
     b, _, _ = walk.position(2.0)
-    assert np.linalg.norm(b - a) == pytest.approx(1.25)
+    assert math.dist(a, b) == pytest.approx(1.25)
 
 
 def test_draws_are_seeded_and_in_range() -> None:

@@ -80,22 +80,23 @@ class Walk:
         """Seconds from the first step in to the last step out."""
         return self.delay + 2 * self.length / self.speed + self.pause
 
-    def position(self, t: float) -> tuple[FloatArray, float, bool]:
-        """Floor position (2,), heading (rad) and whether the person is in the scene at
-        time ``t`` (seconds since the episode began)."""
-        start = np.asarray(self.lane.start, dtype=np.float64)
-        end = np.asarray(self.lane.end, dtype=np.float64)
-        heading = math.atan2(end[1] - start[1], end[0] - start[0])
+    def position(self, t: float) -> tuple[tuple[float, float], float, bool]:
+        """Floor position (x, y), heading (rad) and whether the person is in the scene at
+        time ``t`` (seconds since the episode began). Plain floats: this runs every physics
+        step."""
+        (x0, y0), (x1, y1) = self.lane.start, self.lane.end
+        heading = math.atan2(y1 - y0, x1 - x0)
         walk = self.length / self.speed
         s = t - self.delay
         if s < 0 or s > 2 * walk + self.pause:
-            return start, heading, False
+            return (x0, y0), heading, False
         if s <= walk:
-            return start + (end - start) * (s / walk), heading, True
+            f = s / walk
+            return (x0 + (x1 - x0) * f, y0 + (y1 - y0) * f), heading, True
         if s <= walk + self.pause:
-            return end, heading, True
-        back = (s - walk - self.pause) / walk
-        return end + (start - end) * back, heading + math.pi, True
+            return (x1, y1), heading, True
+        f = (s - walk - self.pause) / walk
+        return (x1 + (x0 - x1) * f, y1 + (y0 - y1) * f), heading + math.pi, True
 
 
 #: The original's walk: one actor on the same straight lane every episode (its 6 waypoints
@@ -139,19 +140,21 @@ class Person:
             linkJointAxis=[[0.0, 0.0, 1.0]] * n,
         )
         self.present = False
+        # Bound once: BulletClient resolves every attribute through a Python wrapper.
+        self._reset_pose = c.resetBasePositionAndOrientation
 
     def place(self, xy: Sequence[float], heading: float, present: bool = True) -> None:
         """Puts the person on the floor at ``xy`` facing ``heading``; an absent person is
         parked 10 m below the floor, out of every sensor's and arm's reach."""
         z = 0.0 if present else -10.0
-        q = [0.0, 0.0, math.sin(heading / 2), math.cos(heading / 2)]
-        self.sim.client.resetBasePositionAndOrientation(self.body, [xy[0], xy[1], z], q)
+        q = (0.0, 0.0, math.sin(heading / 2), math.cos(heading / 2))
+        self._reset_pose(self.body, (xy[0], xy[1], z), q)
         self.present = present
 
     def follow(self, walk: Walk, t: float) -> None:
         """Places the person where ``walk`` has them at time ``t``."""
         xy, heading, present = walk.position(t)
-        self.place((float(xy[0]), float(xy[1])), heading, present)
+        self.place(xy, heading, present)
 
     def capsules(self) -> FloatArray:
         """(6, 2, 3) world start and end of each body capsule (see :data:`BODY`)."""

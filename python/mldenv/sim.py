@@ -46,6 +46,9 @@ class Simulation:
             deterministicOverlappingPairs=1,
         )
         self._client.setGravity(0.0, 0.0, -9.81)
+        # Bound once: BulletClient resolves every attribute through a Python wrapper, and
+        # the step runs hundreds of times per control step.
+        self._step = self._client.stepSimulation
         # Bodies given as text go through files here; removed on close, or when the
         # simulation is collected unclosed (weakref.finalize runs once, without warnings).
         self._scratch = Path(tempfile.mkdtemp(prefix="mldenv-"))
@@ -76,7 +79,9 @@ class Simulation:
 
     def step(self) -> None:
         """Advances the physics by one fixed step."""
-        self.client.stepSimulation()
+        if self._client is None:
+            raise RuntimeError("the simulation is closed")
+        self._step()
 
     def close(self) -> None:
         """Disconnects the client; closing twice is a no-op."""

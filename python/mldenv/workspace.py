@@ -189,6 +189,7 @@ class Workspace:
         # Velocity targets persist in PyBullet's motors: set once for the whole period.
         for agent, qdot in qdots.items():
             self.cell.robots[agent].command_velocities(qdot)
+        contacts = c.getContactPoints
         for _ in range(self.config.substeps):
             for person, walk in zip(self.people, self.walks, strict=False):
                 person.follow(walk, self.t)
@@ -196,7 +197,7 @@ class Workspace:
             self.t += dt
             # One query for every contact of the step; only points in contact count, as
             # PyBullet also reports near misses.
-            for p in c.getContactPoints():
+            for p in contacts():
                 if p[8] > 0.0:
                     continue
                 for arm_body, other in ((p[1], p[2]), (p[2], p[1])):

@@ -9,6 +9,9 @@ pub const DEFAULT_LINK_SAMPLES: usize = 100;
 /// Most samples per link: a million points on one link is already far past any use, and a
 /// bound keeps an absurd `n` an error rather than an allocation failure.
 pub const MAX_LINK_SAMPLES: usize = 1_000_000;
+/// Values below which a batch is filled on the calling thread.
+const PAR_MIN_VALUES: usize = 1 << 18;
+
 /// Most samples over a batch of links.
 pub const MAX_TOTAL_SAMPLES: usize = 100_000_000;
 
@@ -70,9 +73,17 @@ pub fn sample_links(starts: &[f64], ends: &[f64], n: usize) -> Result<Vec<f64>> 
     check_coordinates("starts", starts)?;
     check_coordinates("ends", ends)?;
     let mut out = vec![0.0; starts.len() * n];
-    out.par_chunks_mut(3 * n)
-        .zip(starts.par_chunks(3).zip(ends.par_chunks(3)))
-        .for_each(|(block, (s, e))| fill_link(s, e, block));
+    // A few links (the env's two per step) take microseconds: waking rayon's sleeping
+    // threads would take a hundred times longer.
+    if out.len() < PAR_MIN_VALUES {
+        out.chunks_mut(3 * n)
+            .zip(starts.chunks(3).zip(ends.chunks(3)))
+            .for_each(|(block, (s, e))| fill_link(s, e, block));
+    } else {
+        out.par_chunks_mut(3 * n)
+            .zip(starts.par_chunks(3).zip(ends.par_chunks(3)))
+            .for_each(|(block, (s, e))| fill_link(s, e, block));
+    }
     Ok(out)
 }
 
@@ -107,7 +118,7 @@ mod tests {
         #[test]
         fn batched_equals_single(
             links in prop::collection::vec((prop::array::uniform3(-3.0f64..3.0), prop::array::uniform3(-3.0f64..3.0)), 0..6),
-            n in 2usize..50,
+            n in prop::sample::select(vec![2usize, 3, 17, 100, PAR_MIN_VALUES / 6 + 1]),
         ) {
             let starts: Vec<f64> = links.iter().flat_map(|l| l.0).collect();
             let ends: Vec<f64> = links.iter().flat_map(|l| l.1).collect();
