@@ -39,6 +39,7 @@ GOOD: dict[str, dict[str, Any]] = {
         "radius": 0.1,
     },
     "transform_points": {"transform": EYE, "points": P},
+    "axis_frame": {"axis": [0.0, 0.0, 2.0]},
     "pose_to_matrix": {"position": [1.0, 2.0, 3.0], "quaternion": [0.0, 0.0, 0.0, 1.0]},
     "matrix_to_pose": {"transform": EYE},
     "invert_transform": {"transform": EYE},
@@ -330,6 +331,16 @@ def test_out_of_range_parameter_names_the_argument(name: str, arg: str, value: A
     with pytest.raises(ValueError) as info:
         call(name, **{arg: value})
     assert names_argument(str(info.value), arg), str(info.value)
+
+
+@pytest.mark.parametrize(
+    "axis",
+    [[0.0, 0.0], [0.0, 0.0, 0.0], [0.0, NAN, 1.0], [INF, 0.0, 0.0], ["a", "b", "c"]],
+    ids=["shape", "zero", "nan", "inf", "strings"],
+)
+def test_bad_axis_is_rejected(axis: list[Any]) -> None:
+    with pytest.raises(ValueError, match=r"^axis must be"):
+        g.axis_frame(axis)
 
 
 @pytest.mark.parametrize("eps", [-1.0, 0.0])

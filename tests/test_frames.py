@@ -10,6 +10,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from mldenv.geometry import (
+    axis_frame,
     invert_transform,
     matrix_to_pose,
     pose_to_matrix,
@@ -193,3 +194,15 @@ def test_exact_half_turns(quaternion: list[float]) -> None:
     pos, quat = matrix_to_pose(m)
     np.testing.assert_allclose(pose_to_matrix(pos, quat), m, rtol=0, atol=TOL)
     np.testing.assert_allclose(pose_to_matrix(m[:3, 3], quaternion), m, rtol=0, atol=TOL)
+
+
+@given(
+    st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).filter(
+        lambda v: np.linalg.norm(v) > 1e-3
+    )
+)
+def test_axis_frame_is_orthonormal_and_right_handed(axis: list[float]) -> None:
+    f = axis_frame(axis)
+    np.testing.assert_allclose(f @ f.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(f) == pytest.approx(1.0)
+    np.testing.assert_allclose(f[0], np.asarray(axis) / np.linalg.norm(axis), atol=1e-12)

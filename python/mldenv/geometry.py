@@ -22,6 +22,7 @@ __all__ = [
     "DEFAULT_REWARD_WEIGHTS",
     "ObstacleFeatures",
     "RewardCase",
+    "axis_frame",
     "dbscan",
     "invert_transform",
     "matrix_to_pose",
@@ -49,6 +50,28 @@ IntArray = npt.NDArray[np.int64]
 DEFAULT_LINK_SAMPLES = 100
 #: The original code's weights of the 4 joint distances in ``D_min``.
 DEFAULT_REWARD_WEIGHTS: tuple[float, float, float, float] = (0.25, 0.25, 0.25, 0.25)
+
+
+def axis_frame(axis: ArrayLike) -> FloatArray:
+    """(3, 3) orthonormal rows ``u, v, w``: ``u`` along ``axis`` (3,), ``v`` and ``w``
+    spanning the plane across it (a capsule's cross-section).
+
+    Raises:
+        ValueError: ``axis`` not 3 finite values of non-zero length.
+    """
+    try:
+        a = np.asarray(axis, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"axis must be 3 real numbers: {e}") from None
+    norm = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
+    if not (np.isfinite(norm) and norm > 0.0):
+        raise ValueError(f"axis must be 3 finite values of non-zero length, got {axis!r}")
+    u = a / norm
+    # Crossing with the coordinate axis least aligned with u keeps v well conditioned.
+    helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    v = np.cross(u, helper)
+    v /= np.linalg.norm(v)
+    return np.stack([u, v, np.cross(u, v)])
 
 
 class RewardCase(enum.IntEnum):

@@ -81,12 +81,7 @@ class PrivilegedObstacles:
                 self._lattices, self._radii, person.capsules(), strict=True
             ):
                 axis = b - a
-                u = axis / np.linalg.norm(axis)
-                helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-                v = np.cross(u, helper)
-                v /= np.linalg.norm(v)
-                w = np.cross(u, v)
-                frame = np.stack([u, v, w])
+                frame = geometry.axis_frame(axis)
                 clouds.append(a + lattice[:, :1] * axis + r * lattice[:, 1:] @ frame)
                 labels.append(np.full(len(lattice), k, dtype=np.int64))
         if not clouds:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from mldenv.geometry import axis_frame
+
 __all__ = ["cell_cloud"]
 
 #: Share of points per surface: floor, table top, robot-1, robot-2, person.
@@ -23,12 +25,7 @@ def _capsule_surface(
     b = np.asarray(b, dtype=np.float64)
     axis = b - a
     length = float(np.linalg.norm(axis))
-    u = axis / length
-    # Two unit vectors orthogonal to the axis span the cylinder's cross-section.
-    helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    v = np.cross(u, helper)
-    v /= np.linalg.norm(v)
-    w = np.cross(u, v)
+    u, v, w = axis_frame(axis)
     t = rng.uniform(0.0, length, n)
     phi = rng.uniform(0.0, 2.0 * np.pi, n)
     ring = np.cos(phi)[:, None] * v + np.sin(phi)[:, None] * w
