@@ -103,6 +103,8 @@ class ArmState:
     """One arm's view of the world after a step."""
 
     features: geometry.ObstacleFeatures
+    joints: FloatArray
+    """(4, 3) world positions of the arm's distance frames (the tool last)."""
     person_distances: FloatArray
     mate_distances: FloatArray
     collisions: dict[str, int]
@@ -118,6 +120,7 @@ class Workspace:
         self.people = [Person(self.sim) for _ in range(config.people)]
         self.obstacles = PrivilegedObstacles(self.people)
         self.walks: list[Walk] = []
+        self._cloud: tuple[FloatArray, npt.NDArray[np.int64]] | None = None
         self.t = 0.0
         arm = self.cell.robots["robot_1"]
         self.observation_space = self._observation_space(arm)
@@ -144,6 +147,7 @@ class Workspace:
         for arm in self.cell.robots.values():
             arm.command_velocities(np.zeros(6))
         self.t = 0.0
+        self._cloud = None
         self.walks = []
         if self.config.human:
             for _ in self.people:
@@ -208,13 +212,21 @@ class Workspace:
         # The action is held for the period, then zeroed, as in the original.
         for arm in self.cell.robots.values():
             arm.command_velocities(np.zeros(6))
+        self._cloud = None
         return collisions
+
+    def _person_cloud(self) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+        """The people's surface points, built once per world state: both arms (and a
+        callable mate policy) read the same cloud; reset and advance invalidate it."""
+        if self._cloud is None:
+            self._cloud = self.obstacles.person_cloud()
+        return self._cloud
 
     def state(self, agent: str, collisions: dict[str, int] | None = None) -> ArmState:
         """The obstacle state of ``agent`` now, and its distances to the person and to the
         mate separately."""
         arm, mate = self.cell.robots[agent], self.cell.mate(agent)
-        cloud, labels = self.obstacles.person_cloud()
+        cloud, labels = self._person_cloud()
         links = self.obstacles.mate_links(mate)
         joints = arm.distance_frame_positions()
         base = geometry.pose_to_matrix(arm.base_position, arm.base_orientation)
@@ -229,6 +241,7 @@ class Workspace:
         )
         return ArmState(
             feats,
+            joints,
             person.joint_min_distances,
             mate_only.joint_min_distances,
             collisions or {"arm_person": 0, "arm_arm": 0, "arm_table": 0},
@@ -250,8 +263,7 @@ class Workspace:
 
     def reward_and_info(self, agent: str, s: ArmState) -> tuple[float, dict[str, Any]]:
         """The paper's reward on this step's distances, and the step's info."""
-        tool = self.cell.robots[agent].distance_frame_positions()[3]
-        d_goal = float(np.linalg.norm(tool - self.cell.goal(agent)))
+        d_goal = float(np.linalg.norm(s.joints[3] - self.cell.goal(agent)))
         cfg = self.config
         reward, case = geometry.piecewise_reward_case(
             d_goal, s.features.joint_min_distances, cfg.weights, cfg.safety_radius, cfg.l1, cfg.l2
