@@ -102,12 +102,18 @@ class Cell:
     def reset(self, rng: np.random.Generator | None = None) -> None:
         """Puts both arms at rest at their start pose (drawn around the nominal one when
         ``rng`` is given); their items are part of them."""
-        for arm in self.robots.values():
-            q = np.array(self.layout.start_pose)
-            if rng is not None:
-                spread = self.layout.start_spread
-                q[:4] += rng.uniform(-spread, spread, 4)
-            arm.reset(q)
+        for agent in self.robots:
+            self.reset_arm(agent, rng)
+
+    def reset_arm(self, agent: str, rng: np.random.Generator | None = None) -> None:
+        """Puts one arm at rest at its start pose, the other arm left as it is."""
+        if agent not in self.robots:
+            raise ValueError(f"agent must be one of {sorted(self.robots)}, got {agent!r}")
+        q = np.array(self.layout.start_pose)
+        if rng is not None:
+            spread = self.layout.start_spread
+            q[:4] += rng.uniform(-spread, spread, 4)
+        self.robots[agent].reset(q)
 
     def goal(self, agent: str) -> FloatArray:
         """(3,) the point an agent's tool must reach: the centre of its box's opening."""

@@ -122,7 +122,6 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         self.mate = self.world.cell.robots[self.mate_agent]
         self.observation_space = self.world.observation_space
         self.action_space = self.world.action_space
-        self._mate_target = np.zeros(6)
         self._ready = False
 
     @property
@@ -137,8 +136,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         elif self.mate_policy == "random":
             action = self.np_random.uniform(-1.0, 1.0, 6)
         elif self.mate_policy == "scripted":
-            gap = self._mate_target - self.mate.joint_positions()
-            action = np.clip(2.0 * gap / self.mate.max_velocity, -1.0, 1.0)
+            action = self.world.scripted_action(self.mate_agent)
         else:
             action = np.zeros(6)
         return self.world.velocities(self.mate_agent, action)
@@ -148,11 +146,6 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
     ) -> tuple[Obs, dict[str, Any]]:
         super().reset(seed=seed)
         self.world.reset(self.np_random)
-        goal = self.world.cell.goal(self.mate_agent)
-        ik = self.world.sim.client.calculateInverseKinematics(
-            self.mate.body, self.mate.distance_links[-1], goal.tolist(), maxNumIterations=100
-        )
-        self._mate_target = np.clip(np.array(ik[:6]), self.mate.lower, self.mate.upper)
         self._ready = True
         s = self.world.state(self.agent)
         _, info = self.world.reward_and_info(self.agent, s)

@@ -120,6 +120,8 @@ class Workspace:
         self.people = [Person(self.sim) for _ in range(config.people)]
         self.obstacles = PrivilegedObstacles(self.people)
         self.walks: list[Walk] = []
+        self._walk_starts: list[float] = []
+        self._targets: dict[str, FloatArray] = {}
         self._cloud: tuple[FloatArray, npt.NDArray[np.int64]] | None = None
         self.t = 0.0
         arm = self.cell.robots["robot_1"]
@@ -148,20 +150,54 @@ class Workspace:
             arm.command_velocities(np.zeros(6))
         self.t = 0.0
         self._cloud = None
-        self.walks = []
-        if self.config.human:
-            for _ in self.people:
-                if self.config.fixed_path:
-                    self.walks.append(ORIGINAL_WALK)
-                    continue
-                walk = Person.draw_walk(rng, self.config.lanes, self.config.speed_range)
-                delay = float(rng.uniform(0.0, 3.0))
-                self.walks.append(Walk(walk.lane, walk.speed, walk.pause, delay))
+        self.walks = [self._draw_walk(rng) for _ in self.people] if self.config.human else []
+        self._walk_starts = [0.0] * len(self.walks)
         for i, person in enumerate(self.people):
             if i < len(self.walks):
                 person.follow(self.walks[i], 0.0)
             else:
                 person.place((0.0, 0.0), 0.0, present=False)
+        self._targets = {agent: self._pose_above_box(agent) for agent in AGENTS}
+
+    def reset_arm(self, agent: str, rng: np.random.Generator) -> None:
+        """A new start for one arm only (its pose drawn as at :meth:`reset`, its item back
+        in hand) while the other arm and the people carry on: how each arm's episodes run
+        on their own clock in a world that two learners share."""
+        self.cell.reset_arm(agent, rng)
+        self.cell.robots[agent].command_velocities(np.zeros(6))
+        self._cloud = None
+        self._targets[agent] = self._pose_above_box(agent)
+
+    def renew_walks(self, rng: np.random.Generator) -> None:
+        """Gives every person whose walk is over a new one starting now, so that people
+        keep coming in a world whose arms reset on their own (see :meth:`reset_arm`)."""
+        for i, walk in enumerate(self.walks):
+            if self.t - self._walk_starts[i] > walk.duration:
+                self.walks[i] = self._draw_walk(rng)
+                self._walk_starts[i] = self.t
+
+    def _draw_walk(self, rng: np.random.Generator) -> Walk:
+        if self.config.fixed_path:
+            return ORIGINAL_WALK
+        walk = Person.draw_walk(rng, self.config.lanes, self.config.speed_range)
+        return Walk(walk.lane, walk.speed, walk.pause, float(rng.uniform(0.0, 3.0)))
+
+    def _pose_above_box(self, agent: str) -> FloatArray:
+        """Joint angles (IK from the arm's current pose) that put the tool at its goal."""
+        arm = self.cell.robots[agent]
+        ik = self.sim.client.calculateInverseKinematics(
+            arm.body, arm.distance_links[-1], self.cell.goal(agent).tolist(), maxNumIterations=100
+        )
+        target: FloatArray = np.clip(np.array(ik[:6]), arm.lower, arm.upper)
+        return target
+
+    def scripted_action(self, agent: str) -> FloatArray:
+        """The scripted controller's action for ``agent``: joint-space pursuit of the pose
+        above its box computed at its last reset, in [-1, 1]^6."""
+        arm = self.cell.robots[agent]
+        gap = self._targets[agent] - arm.joint_positions()
+        action: FloatArray = np.clip(2.0 * gap / arm.max_velocity, -1.0, 1.0)
+        return action
 
     def velocities(self, agent: str, action: npt.ArrayLike) -> FloatArray:
         """The joint velocities an action in [-1, 1]^6 commands (clipped there first);
@@ -195,8 +231,10 @@ class Workspace:
             self.cell.robots[agent].command_velocities(qdot)
         contacts = c.getContactPoints
         for _ in range(self.config.substeps):
-            for person, walk in zip(self.people, self.walks, strict=False):
-                person.follow(walk, self.t)
+            for person, walk, start in zip(
+                self.people, self.walks, self._walk_starts, strict=False
+            ):
+                person.follow(walk, self.t - start)
             self.sim.step()
             self.t += dt
             # One query for every contact of the step; only points in contact count, as
