@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mldenv import geometry
 from mldenv.sim import Simulation
 
 __all__ = ["DEFAULT_LANES", "ORIGINAL_WALK", "Lane", "Person", "Walk"]
@@ -155,6 +156,11 @@ class Person:
         """Places the person where ``walk`` has them at time ``t``."""
         xy, heading, present = walk.position(t)
         self.place(xy, heading, present)
+
+    def pose_matrix(self) -> FloatArray:
+        """(4, 4) the body frame in the world (BODY's coordinates are in this frame)."""
+        pos, orn = self.sim.client.getBasePositionAndOrientation(self.body)
+        return geometry.pose_to_matrix(pos, orn)
 
     def capsules(self) -> FloatArray:
         """(6, 2, 3) world start and end of each body capsule (see :data:`BODY`)."""

@@ -68,25 +68,26 @@ class PrivilegedObstacles:
             raise ValueError(f"spacing must be > 0, got {spacing}")
         self.people = list(people)
         self.samples_per_link = samples_per_link
-        self._lattices = [_capsule_lattice(math.dist(a, b), r, spacing) for _, a, b, r in BODY]
-        self._radii = [r for *_, r in BODY]
+        # A person is one rigid body: its surface lattice is built once in the body's frame
+        # and moved with one rigid transform per person and step.
+        parts = []
+        for _, a, b, r in BODY:
+            a_, axis = np.asarray(a, dtype=float), np.subtract(b, a, dtype=float)
+            lattice = _capsule_lattice(float(np.linalg.norm(axis)), r, spacing)
+            parts.append(
+                a_ + lattice[:, :1] * axis + r * lattice[:, 1:] @ geometry.axis_frame(axis)
+            )
+        self._body_cloud = np.vstack(parts)
 
     def person_cloud(self) -> tuple[FloatArray, IntArray]:
         """(N, 3) world points on the present people's body surfaces and (N,) labels, one
         cluster id per present person."""
-        clouds, labels = [], []
         present = [p for p in self.people if p.present]
-        for k, person in enumerate(present):
-            for lattice, r, (a, b) in zip(
-                self._lattices, self._radii, person.capsules(), strict=True
-            ):
-                axis = b - a
-                frame = geometry.axis_frame(axis)
-                clouds.append(a + lattice[:, :1] * axis + r * lattice[:, 1:] @ frame)
-                labels.append(np.full(len(lattice), k, dtype=np.int64))
-        if not clouds:
+        if not present:
             return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-        return np.vstack(clouds), np.concatenate(labels)
+        clouds = [geometry.transform_points(p.pose_matrix(), self._body_cloud) for p in present]
+        n = len(self._body_cloud)
+        return np.vstack(clouds), np.repeat(np.arange(len(present), dtype=np.int64), n)
 
     def mate_links(self, mate: UR10) -> FloatArray:
         """(2, samples, 3) the mate's upper arm and forearm as sampled centre lines."""

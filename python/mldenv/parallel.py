@@ -9,6 +9,7 @@ on; all agents are truncated after ``max_episode_steps`` steps.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -81,7 +82,7 @@ class SharedWorkspaceParallelEnv(ParallelEnv):  # type: ignore[misc]  # untyped 
         return obs, infos
 
     def step(
-        self, actions: dict[str, npt.ArrayLike]
+        self, actions: Mapping[str, npt.ArrayLike]
     ) -> tuple[
         dict[str, Obs],
         dict[str, float],
