@@ -71,8 +71,9 @@ def test_agent_view_speaks_sb3() -> None:
         world.close()
 
 
-def test_short_run_end_to_end_and_save_load(tmp_path: Path) -> None:
-    t = _trainer(tmp_path)
+@pytest.mark.parametrize("policy", ["lstm", "mlp", "recurrent"])
+def test_short_run_end_to_end_and_save_load(tmp_path: Path, policy: str) -> None:
+    t = _trainer(tmp_path, policy=policy)
     try:
         t.train()
         assert {a: m.num_timesteps for a, m in t.models.items()} == {
@@ -81,7 +82,8 @@ def test_short_run_end_to_end_and_save_load(tmp_path: Path) -> None:
         }
         out = t.save()
         obs = t.shared.obs["robot_1"]
-        norm = t.envs["robot_1"].normalize_obs({k: v[None] for k, v in obs.items()})  # type: ignore[attr-defined]
+        batch = {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
+        norm = t.envs["robot_1"].normalize_obs(batch)  # type: ignore[attr-defined]
         expected, _ = t.models["robot_1"].predict(norm, deterministic=True)
     finally:
         t.close()

@@ -278,6 +278,64 @@ def run_env(steps: int) -> str:
     return "\n".join(lines)
 
 
+def _timed(obj: Any, name: str, spent: list[float]) -> None:
+    """Wraps ``obj.name`` so the seconds spent in it add up in ``spent[0]``."""
+    inner = getattr(obj, name)
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            spent[0] += time.perf_counter() - t0
+
+    setattr(obj, name, timed)
+
+
+def _train_once(policy: str, steps: int, workdir: Path) -> tuple[float, float, float]:
+    """Steps per second of both arms learning, and the shares of the wall time spent
+    stepping the world and in PPO's updates (the rest: SB3's acting and bookkeeping)."""
+    from mldenv.training import TrainConfig, Trainer
+
+    cfg = TrainConfig(timesteps=steps, policy=policy, checkpoint_every=0, tensorboard=False)
+    trainer = Trainer(cfg, workdir / policy)
+    env_s, update_s = [0.0], [0.0]
+    _timed(trainer.shared, "step", env_s)
+    for model in trainer.models.values():
+        _timed(model, "train", update_s)
+    try:
+        t0 = time.perf_counter()
+        trainer.train()
+        wall = time.perf_counter() - t0
+    finally:
+        trainer.close()
+    return steps / wall, env_s[0] / wall, update_s[0] / wall
+
+
+def run_train(steps: int, repeat: int) -> str:
+    """PPO with the LSTM encoder against PPO with the flat-MLP baseline, both arms learning
+    in the same world, alternating runs; the best of ``repeat`` per policy."""
+    import tempfile
+
+    best: dict[str, tuple[float, float, float]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(repeat):
+            for policy in ("lstm", "mlp"):
+                r = _train_once(policy, steps, Path(tmp) / str(i))
+                if policy not in best or r[0] > best[policy][0]:
+                    best[policy] = r
+    lines = [
+        "| policy | steps/s per arm | time vs mlp | share stepping the world | share in updates |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for policy, (rate, env_share, update_share) in best.items():
+        ratio = best["mlp"][0] / rate
+        lines.append(
+            f"| PPO + {policy} | {rate:.0f} | {ratio:.2f}x | {env_share:.0%} | {update_share:.0%} |"
+        )
+    return "\n".join(lines)
+
+
 def _fmt_time(s: float) -> str:
     if s >= 1.0:
         return f"{s:.2f} s"
@@ -322,7 +380,13 @@ def main(argv: list[str] | None = None) -> int:
     geo.add_argument("--output", type=Path, help="also write the table to this Markdown file")
     envs = sub.add_parser("env", help="env steps per second against panda-gym")
     envs.add_argument("--steps", type=int, default=400)
+    train = sub.add_parser("train", help="PPO + LSTM against PPO + MLP training speed")
+    train.add_argument("--steps", type=int, default=2048, help="steps per arm per run")
+    train.add_argument("--repeat", type=int, default=2, help="runs per policy (best kept)")
     args = parser.parse_args(argv)
+    if args.suite == "train":
+        print(run_train(args.steps, args.repeat))
+        return 0
     if args.suite == "env":
         print(run_env(args.steps))
         return 0

@@ -7,9 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from mldenv.evaluation import load_controllers, policies_flat
+from mldenv.evaluation import act, load_controllers, policies_flat, start_episode
 from mldenv.parallel import SharedWorkspaceParallelEnv
-from mldenv.training import ArmPolicy
 
 __all__ = ["record"]
 
@@ -39,13 +38,10 @@ def record(
         controllers = load_controllers(robot_1, robot_2, env, seed)
         for i in range(episodes):
             obs, _ = env.reset(seed=seed + i)
+            start_episode(controllers)
             frames.append(env.render())
             while env.agents:
-                actions = {}
-                for a in env.agents:
-                    c = controllers[a]
-                    actions[a] = c(obs[a]) if isinstance(c, ArmPolicy) else c(a, obs[a])
-                obs, *_ = env.step(actions)
+                obs, *_ = env.step({a: act(controllers[a], a, obs[a]) for a in env.agents})
                 frames.append(env.render())
     finally:
         env.close()

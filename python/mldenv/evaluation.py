@@ -95,10 +95,18 @@ def policies_flat(*specs: str) -> bool:
     return kinds.pop() if kinds else False
 
 
-def _act(control: Controller, agent: str, obs: Obs) -> npt.NDArray[np.float64]:
+def act(control: Controller, agent: str, obs: Obs) -> npt.NDArray[np.float64]:
+    """The action of a controller from :func:`load_controllers` for ``agent``."""
     if isinstance(control, ArmPolicy):
         return np.asarray(control(obs), np.float64)
     return np.asarray(control(agent, obs), np.float64)
+
+
+def start_episode(controllers: dict[str, Controller]) -> None:
+    """Tells the trained arms a new episode begins (recurrent ones forget)."""
+    for c in controllers.values():
+        if isinstance(c, ArmPolicy):
+            c.reset()
 
 
 def evaluate(
@@ -128,6 +136,7 @@ def evaluate(
             iterator = tqdm(iterator, desc="evaluate", unit="episode")
         for i in iterator:
             obs, _ = env.reset(seed=seed + i)
+            start_episode(controllers)
             rec = {
                 a: {
                     "return": 0.0,
@@ -141,7 +150,7 @@ def evaluate(
                 for a in AGENTS
             }
             while env.agents:
-                actions = {a: _act(controllers[a], a, obs[a]) for a in env.agents}
+                actions = {a: act(controllers[a], a, obs[a]) for a in env.agents}
                 obs, rewards, terms, _, infos = env.step(actions)
                 for a, info in infos.items():
                     r = rec[a]

@@ -18,7 +18,10 @@ under the other's current policy):
 
 Each learner is SB3's ``PPO`` with its own ``VecNormalize`` (observations and rewards)
 over a one-env :class:`AgentVecEnv` view of the shared world, so a trained arm is saved in
-SB3's own formats (``model.zip``, ``vecnormalize.pkl``) and loads with ``PPO.load``.
+SB3's own formats (``model.zip``, ``vecnormalize.pkl``) and loads with ``PPO.load``. The
+baselines train under the same loop: ``policy="mlp"`` (PPO on the original's flat
+90-vector) and ``policy="recurrent"`` (sb3-contrib's ``RecurrentPPO``, an LSTM over time on
+the flat 90-vector).
 
 Checkpoints (every ``checkpoint_every`` steps, at a rollout boundary where both buffers are
 empty) hold the models with their optimisers, the normalisers, the counters and the random
@@ -44,6 +47,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 from gymnasium import spaces
+from sb3_contrib import RecurrentPPO
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat, configure
 from stable_baselines3.common.utils import obs_as_tensor, set_random_seed
@@ -64,7 +68,7 @@ __all__ = [
 
 #: Controllers that do not learn (besides a path to a trained arm).
 CONTROLLERS = ("learn", "idle", "scripted", "random")
-POLICIES = ("lstm", "mlp")
+POLICIES = ("lstm", "mlp", "recurrent")
 #: Observation keys VecNormalize scales; the mask stays 0/1 for the extractor.
 NORMALIZED_KEYS = ["joint_positions", "obstacle_points", "obstacle_distances"]
 EPISODE_FIELDS = [
@@ -98,7 +102,8 @@ class TrainConfig:
     """``learn``, ``idle``, ``scripted``, ``random`` or the directory of a trained arm."""
     robot_2: str = "learn"
     policy: str = "lstm"
-    """``lstm`` (the paper's obstacle encoder) or ``mlp`` (flat 90-vector baseline)."""
+    """``lstm`` (the paper's obstacle encoder), or the baselines on the flat 90-vector:
+    ``mlp`` (PPO) and ``recurrent`` (RecurrentPPO, an LSTM over time)."""
     human: bool = True
     people: int = 1
     fixed_path: bool = False
@@ -149,6 +154,11 @@ class TrainConfig:
         self.world_config()
 
     @property
+    def flat(self) -> bool:
+        """Whether the policy reads the original's flat 90-vector."""
+        return self.policy != "lstm"
+
+    @property
     def learners(self) -> list[str]:
         return [a for a in AGENTS if getattr(self, a) == "learn"]
 
@@ -160,7 +170,7 @@ class TrainConfig:
             speed_range=self.speed_range,
             action_scale=self.action_scale,
             max_obstacles=self.max_obstacles,
-            flat_observation=self.policy == "mlp",
+            flat_observation=self.flat,
             **self.extra,
         )
 
@@ -312,20 +322,38 @@ class AgentVecEnv(VecEnv):
         return [False]
 
 
-class ArmPolicy:
-    """A trained arm: the PPO policy with its observation normaliser, acting on one raw
-    observation of the env (deterministic by default)."""
+#: The algorithm a saved arm was trained with, by the name in its ``arm.json``.
+ALGORITHMS: dict[str, type[PPO] | type[RecurrentPPO]] = {
+    "PPO": PPO,
+    "RecurrentPPO": RecurrentPPO,
+}
 
-    def __init__(self, model: PPO, normalizer: VecNormalize | None) -> None:
+
+def load_model(path: Path, **kwargs: Any) -> PPO | RecurrentPPO:
+    """A saved arm's model (``model.zip``), with the class its ``arm.json`` names."""
+    meta = path.parent / "arm.json"
+    name = json.loads(meta.read_text())["algorithm"] if meta.is_file() else "PPO"
+    if name not in ALGORITHMS:
+        raise ValueError(f"{meta}: unknown algorithm {name!r}")
+    return ALGORITHMS[name].load(path, **kwargs)
+
+
+class ArmPolicy:
+    """A trained arm: the policy with its observation normaliser, acting on one raw
+    observation of the env (deterministic by default). Call :meth:`reset` at every
+    episode start (a recurrent policy forgets its memory there)."""
+
+    def __init__(self, model: PPO | RecurrentPPO, normalizer: VecNormalize | None) -> None:
         self.model = model
         self.normalizer = normalizer
+        self.reset()
 
     @classmethod
     def load(cls, directory: str | Path, device: str = "cpu") -> ArmPolicy:
         d = Path(directory)
         if not (d / "model.zip").is_file():
             raise FileNotFoundError(f"no trained arm in {d} (model.zip missing)")
-        model = PPO.load(d / "model.zip", device=device)
+        model = load_model(d / "model.zip", device=device)
         normalizer = None
         if (d / "vecnormalize.pkl").is_file():
             with open(d / "vecnormalize.pkl", "rb") as f:
@@ -337,11 +365,18 @@ class ArmPolicy:
     def flat(self) -> bool:
         return not isinstance(self.model.observation_space, spaces.Dict)
 
+    def reset(self) -> None:
+        self._state: Any = None
+        self._start = np.ones(1, dtype=bool)
+
     def __call__(self, obs: Obs, deterministic: bool = True) -> npt.NDArray[np.float32]:
         batch = _batch(obs)
         if self.normalizer is not None:
             batch = self.normalizer.normalize_obs(batch)
-        action, _ = self.model.predict(batch, deterministic=deterministic)
+        action, self._state = self.model.predict(
+            batch, self._state, self._start, deterministic=deterministic
+        )
+        self._start = np.zeros(1, dtype=bool)
         return np.asarray(action, np.float32).reshape(6)
 
 
@@ -381,11 +416,11 @@ class Trainer:
         self.shared.reset()
         self.views = {a: AgentVecEnv(self.shared, a) for a in cfg.learners}
         self.envs: dict[str, VecEnv] = {}
-        self.models: dict[str, PPO] = {}
+        self.models: dict[str, PPO | RecurrentPPO] = {}
         for i, agent in enumerate(cfg.learners):
             env: VecEnv = self.views[agent]
             if cfg.normalize:
-                keys = None if cfg.policy == "mlp" else list(NORMALIZED_KEYS)
+                keys = None if cfg.flat else list(NORMALIZED_KEYS)
                 env = VecNormalize(env, gamma=cfg.gamma, norm_obs_keys=keys)
             self.envs[agent] = env
             self.models[agent] = self._model(env, cfg.seed + 1000 * i)
@@ -400,27 +435,27 @@ class Trainer:
         self._episode_stats = {a: _EpisodeStats() for a in AGENTS}
         (self.run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
 
-    def _model(self, env: VecEnv, seed: int) -> PPO:
+    def _model(self, env: VecEnv, seed: int) -> PPO | RecurrentPPO:
         cfg = self.config
+        common: dict[str, Any] = {
+            "n_steps": cfg.n_steps,
+            "batch_size": cfg.batch_size,
+            "n_epochs": cfg.n_epochs,
+            "learning_rate": cfg.learning_rate,
+            "gamma": cfg.gamma,
+            "gae_lambda": cfg.gae_lambda,
+            "clip_range": cfg.clip_range,
+            "ent_coef": cfg.ent_coef,
+            "seed": seed,
+            "device": "cpu",
+        }
         if cfg.policy == "lstm":
-            policy, kwargs = "MultiInputPolicy", lstm_policy_kwargs(cfg.lstm_units, cfg.pi, cfg.vf)
-        else:
-            policy, kwargs = "MlpPolicy", mlp_policy_kwargs(cfg.pi, cfg.vf)
-        return PPO(
-            policy,
-            env,
-            n_steps=cfg.n_steps,
-            batch_size=cfg.batch_size,
-            n_epochs=cfg.n_epochs,
-            learning_rate=cfg.learning_rate,
-            gamma=cfg.gamma,
-            gae_lambda=cfg.gae_lambda,
-            clip_range=cfg.clip_range,
-            ent_coef=cfg.ent_coef,
-            policy_kwargs=kwargs,
-            seed=seed,
-            device="cpu",
-        )
+            kwargs = lstm_policy_kwargs(cfg.lstm_units, cfg.pi, cfg.vf)
+            return PPO("MultiInputPolicy", env, policy_kwargs=kwargs, **common)
+        if cfg.policy == "mlp":
+            return PPO("MlpPolicy", env, policy_kwargs=mlp_policy_kwargs(cfg.pi, cfg.vf), **common)
+        kwargs = {**mlp_policy_kwargs(cfg.pi, cfg.vf), "lstm_hidden_size": cfg.lstm_units}
+        return RecurrentPPO("MlpLstmPolicy", env, policy_kwargs=kwargs, **common)
 
     # -- the lock-step loop ------------------------------------------------------------
 
@@ -478,26 +513,24 @@ class Trainer:
             bar(None)
 
     def _rollout(self, writer: csv.DictWriter[str]) -> None:
-        """One rollout of ``n_steps`` world steps: every learner's buffer fills."""
+        """One rollout of ``n_steps`` world steps: every learner's buffer fills. The
+        learners' steps follow SB3's own ``collect_rollouts`` (sb3-contrib's for
+        RecurrentPPO), interleaved."""
         for model in self.models.values():
             model.policy.set_training_mode(False)
             model.rollout_buffer.reset()
         for _ in range(self.config.n_steps):
             actions: dict[str, Any] = {}
-            values, log_probs, raw = {}, {}, {}
-            for agent, model in self.models.items():
-                with torch.no_grad():
-                    a, values[agent], log_probs[agent] = model.policy(
-                        obs_as_tensor(model._last_obs, model.device)  # type: ignore[arg-type]
-                    )
-                raw[agent] = a.cpu().numpy()
-                actions[agent] = np.clip(raw[agent], -1.0, 1.0)[0]
+            acted = {a: _act(m) for a, m in self.models.items()}
+            for agent, (raw, _, _, _) in acted.items():
+                actions[agent] = np.clip(raw, -1.0, 1.0)[0]
             for agent, control in self.fixed.items():
                 actions[agent] = control(agent, self.shared.obs[agent])
             outcome = self.shared.step(actions)
             for agent, s in outcome.items():
                 self._log_step(agent, s, writer)
             for agent, model in self.models.items():
+                raw, values, log_probs, state = acted[agent]
                 self.views[agent].outcome = outcome[agent]
                 env = self.envs[agent]
                 env.step_async(actions[agent][None])
@@ -507,26 +540,37 @@ class Trainer:
                 if dones[0] and infos[0].get("TimeLimit.truncated", False):
                     # Bootstrap a time-limit end with the value of its last observation.
                     terminal = model.policy.obs_to_tensor(infos[0]["terminal_observation"])[0]
-                    with torch.no_grad():
-                        v = model.policy.predict_values(terminal)[0]
-                    rewards[0] += model.gamma * float(v)
-                model.rollout_buffer.add(
-                    model._last_obs,  # type: ignore[arg-type]
-                    raw[agent],
-                    rewards,
-                    model._last_episode_starts,  # type: ignore[arg-type]
-                    values[agent],
-                    log_probs[agent],
-                )
+                    rewards[0] += model.gamma * _value(model, terminal, state, False)
+                if isinstance(model, RecurrentPPO):
+                    # sb3-contrib types its buffer as SB3's base class; it is a recurrent one.
+                    recurrent_buffer: Any = model.rollout_buffer
+                    recurrent_buffer.add(
+                        model._last_obs,
+                        raw,
+                        rewards,
+                        model._last_episode_starts,
+                        values,
+                        log_probs,
+                        lstm_states=model._last_lstm_states,
+                    )
+                    model._last_lstm_states = state
+                else:
+                    model.rollout_buffer.add(
+                        model._last_obs,  # type: ignore[arg-type]
+                        raw,
+                        rewards,
+                        model._last_episode_starts,  # type: ignore[arg-type]
+                        values,
+                        log_probs,
+                    )
                 model._last_obs = new_obs  # type: ignore[assignment]
                 model._last_episode_starts = dones
         for model in self.models.values():
-            with torch.no_grad():
-                last = model.policy.predict_values(obs_as_tensor(model._last_obs, model.device))  # type: ignore[arg-type]
-            model.rollout_buffer.compute_returns_and_advantage(
-                last_values=last,
-                dones=model._last_episode_starts,  # type: ignore[arg-type]
-            )
+            obs = obs_as_tensor(model._last_obs, model.device)  # type: ignore[arg-type]
+            dones = np.asarray(model._last_episode_starts)
+            state = getattr(model, "_last_lstm_states", None)
+            last = torch.tensor([[_value(model, obs, state, bool(dones[0]))]])
+            model.rollout_buffer.compute_returns_and_advantage(last_values=last, dones=dones)
 
     def _log_step(self, agent: str, s: Step, writer: csv.DictWriter[str]) -> None:
         stats = self._episode_stats[agent]
@@ -550,6 +594,8 @@ class Trainer:
         for agent, model in self.models.items():
             (out / agent).mkdir(parents=True, exist_ok=True)
             model.save(out / agent / "model.zip")
+            meta = {"algorithm": type(model).__name__, "policy": self.config.policy}
+            (out / agent / "arm.json").write_text(json.dumps(meta) + "\n")
             env = self.envs[agent]
             if isinstance(env, VecNormalize):
                 env.save(str(out / agent / "vecnormalize.pkl"))
@@ -599,7 +645,7 @@ class Trainer:
         for agent in list(self.models):
             env = self.envs[agent]
             self.models[agent].logger.close()
-            model = PPO.load(ckpt / agent / "model.zip", env=env, device="cpu")
+            model = load_model(ckpt / agent / "model.zip", env=env, device="cpu")
             if isinstance(env, VecNormalize):
                 with open(ckpt / agent / "vecnormalize.pkl", "rb") as f:
                     saved = pickle.load(f)
@@ -626,6 +672,32 @@ class Trainer:
         for model in self.models.values():
             model.logger.close()
         self.shared.close()
+
+
+def _act(model: PPO | RecurrentPPO) -> tuple[np.ndarray, torch.Tensor, torch.Tensor, Any]:
+    """The model's sampled action (unclipped), value, log-probability and, for
+    RecurrentPPO, its LSTM states after this step, from its last observation."""
+    obs = obs_as_tensor(model._last_obs, model.device)  # type: ignore[arg-type]
+    with torch.no_grad():
+        if isinstance(model, RecurrentPPO):
+            starts = torch.tensor(model._last_episode_starts, dtype=torch.float32)
+            a, v, lp, state = model.policy(obs, model._last_lstm_states, starts)
+            return a.cpu().numpy(), v, lp, state
+        a, v, lp = model.policy(obs)
+    return a.cpu().numpy(), v, lp, None
+
+
+def _value(model: PPO | RecurrentPPO, obs: Any, state: Any, episode_start: bool) -> float:
+    """The critic's value of ``obs`` (a tensor batch of one), after ``state`` for
+    RecurrentPPO."""
+    with torch.no_grad():
+        if isinstance(model, RecurrentPPO):
+            vf = (state.vf[0][:, :1].contiguous(), state.vf[1][:, :1].contiguous())
+            start = torch.tensor([float(episode_start)])
+            # sb3-contrib types its policy as SB3's base class; it is a recurrent one.
+            recurrent_policy: Any = model.policy
+            return float(recurrent_policy.predict_values(obs, vf, start)[0])
+        return float(model.policy.predict_values(obs)[0])
 
 
 class _EpisodeStats:
