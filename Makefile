@@ -10,7 +10,7 @@ RUST_SOURCES := $(shell find rust/src -name '*.rs') Cargo.toml
 PY_SOURCES := $(shell find python/mldenv -name '*.py' -o -name '*.pyi')
 
 .DEFAULT_GOAL := help
-.PHONY: help setup build-dev test test-rust test-python lint bench bench-rust bench-python main clean
+.PHONY: help setup build-dev test test-rust test-python lint bench bench-rust bench-python bench-train main clean
 
 help: ## Show this help
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-14s %s\n", $$1, $$2}'
@@ -56,7 +56,11 @@ bench-python: $(BUILD_STAMP) ## mldenv against scikit-learn, dbscan, open3d, Sci
 	mkdir -p bench-results
 	$(PY) -m mldenv.bench geometry --output bench-results/geometry.md
 
-main: bench-python ## The main job (until the environment lands: the geometry benchmark)
+main: $(BUILD_STAMP) ## The main job: the paper's experiment (mldenv reproduce), written to results/
+	$(VENV)/bin/mldenv reproduce --output results
+
+bench-train: $(BUILD_STAMP) ## PPO + LSTM against PPO + MLP training speed, env vs SB3 shares
+	$(PY) -m mldenv.bench train
 
 clean: ## Remove the venv and build outputs
 	rm -rf $(VENV) target

@@ -155,7 +155,9 @@ class Person:
     def follow(self, walk: Walk, t: float) -> None:
         """Places the person where ``walk`` has them at time ``t``."""
         xy, heading, present = walk.position(t)
-        self.place(xy, heading, present)
+        if present or self.present:
+            # A parked person stays parked: no reset while nobody is in the scene.
+            self.place(xy, heading, present)
 
     def pose_matrix(self) -> FloatArray:
         """(4, 4) the body frame in the world (BODY's coordinates are in this frame)."""

@@ -92,7 +92,9 @@ class TrainConfig:
     """Everything a training run depends on (``mldenv train`` reads it from TOML + flags).
 
     The PPO settings start from what a prototype of this cell needed (VecNormalize on
-    observations and rewards, actions at half the velocity limits, ``n_steps`` 512).
+    observations and rewards, actions at half the velocity limits, ``n_steps`` 512), with
+    a shorter horizon (``gamma``, ``gae_lambda``) under which the arm near the person
+    learned about twice as fast.
     """
 
     seed: int = 0
@@ -115,8 +117,10 @@ class TrainConfig:
     batch_size: int = 64
     n_epochs: int = 10
     learning_rate: float = 3e-4
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
+    gamma: float = 0.95
+    """Discount. At SB3's 0.99 (and ``gae_lambda`` 0.95) robot-1 reached 43% success at 56k
+    steps in a held-out evaluation; at 0.95 with ``gae_lambda`` 0.9, 100% (seed 0)."""
+    gae_lambda: float = 0.9
     clip_range: float = 0.2
     ent_coef: float = 0.0
     lstm_units: int = 64
