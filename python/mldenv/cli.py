@@ -52,6 +52,12 @@ def _add_world(p: argparse.ArgumentParser) -> None:
         help="the person's walking speed per episode, m/s (default 0.3 1.5)",
     )
     p.add_argument("--action-scale", type=float, help="fraction of the velocity limits (0.5)")
+    p.add_argument(
+        "--physics-hz",
+        dest="physics_hz",
+        type=float,
+        help="physics steps per simulated second (240; trained arms: as trained)",
+    )
 
 
 def _resolve_arm(spec: str, agent: str) -> str:
@@ -81,6 +87,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                     "policy",
                     "human",
                     "action_scale",
+                    "physics_hz",
                     "n_steps",
                     "checkpoint_every",
                 ],
@@ -123,20 +130,17 @@ def _world(args: argparse.Namespace) -> dict[str, Any]:
         w["human"] = args.human
     if args.speed_range:
         w["speed_range"] = tuple(args.speed_range)
-    if args.action_scale is not None:
-        w["action_scale"] = args.action_scale
+    for name in ("action_scale", "physics_hz"):
+        if getattr(args, name) is not None:
+            w[name] = getattr(args, name)
     return w
 
 
 def _trained_world(robot_1: str, robot_2: str) -> dict[str, Any]:
-    """The action scale the arms were trained with (from their run's config)."""
-    import json
+    """The action scale and physics rate the arms were trained with (their run's config)."""
+    from mldenv.training import trained_world
 
-    for spec in (robot_1, robot_2):
-        cfg = Path(spec).parent / "config.json"
-        if cfg.is_file():
-            return {"action_scale": json.loads(cfg.read_text())["action_scale"]}
-    return {"action_scale": 0.5}
+    return trained_world(robot_1, robot_2)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -164,7 +168,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from mldenv.experiment import ExperimentConfig, reproduce
 
     d = _config_file(args.config)
-    base = {k: v for k, v in d.items() if k != "experiment"}
+    base = {"physics_hz": args.physics_hz, **{k: v for k, v in d.items() if k != "experiment"}}
     exp = ExperimentConfig(
         output=Path(args.output),
         seeds=args.seeds,
@@ -239,6 +243,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-episodes", dest="eval_episodes", type=int, default=30)
     p.add_argument(
         "--conditions", nargs="+", default=["person", "no_person"], choices=["person", "no_person"]
+    )
+    p.add_argument(
+        "--physics-hz",
+        dest="physics_hz",
+        type=float,
+        default=120.0,
+        help="physics steps per simulated second of every run (120: the 30-minute budget; "
+        "the env's default is 240)",
     )
     p.add_argument(
         "--obstacle-source",

@@ -87,6 +87,7 @@ def _run(run_dir: str, options: dict[str, Any], eval_episodes: int) -> dict[str,
         eval_episodes,
         human=True,
         action_scale=trainer.config.action_scale,
+        physics_hz=trainer.config.physics_hz,
     )
     result = {"metrics": ev.metrics, "train_seconds": train_s}
     ev.to_json(run / "evaluation_episodes.json")

@@ -111,6 +111,9 @@ class TrainConfig:
     fixed_path: bool = False
     speed_range: tuple[float, float] = (0.3, 1.5)
     action_scale: float = 0.5
+    physics_hz: float = 240.0
+    """Physics steps per simulated second (the env's default; ``mldenv reproduce`` uses
+    120 to fit its time budget)."""
     max_obstacles: int = 8
     episode_steps: int = 40
     n_steps: int = 512
@@ -173,6 +176,7 @@ class TrainConfig:
             fixed_path=self.fixed_path,
             speed_range=self.speed_range,
             action_scale=self.action_scale,
+            physics_hz=self.physics_hz,
             max_obstacles=self.max_obstacles,
             flat_observation=self.flat,
             **self.extra,
@@ -385,6 +389,19 @@ class ArmPolicy:
 
 
 Controller = Callable[[str, Obs], npt.ArrayLike]
+
+
+def trained_world(*arms: str) -> dict[str, Any]:
+    """The world options a trained arm expects (action scale, physics rate), from the
+    ``config.json`` of the run that trained the first of ``arms`` that has one; the
+    training defaults otherwise."""
+    for spec in arms:
+        cfg = Path(spec).parent / "config.json"
+        if cfg.is_file():
+            d = json.loads(cfg.read_text())
+            return {k: d[k] for k in ("action_scale", "physics_hz") if k in d}
+    defaults = TrainConfig.__dataclass_fields__
+    return {k: defaults[k].default for k in ("action_scale", "physics_hz")}
 
 
 def fixed_controller(name: str, world: SharedWorld | Workspace, seed: int) -> Controller:
