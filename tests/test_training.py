@@ -217,3 +217,9 @@ def test_lstm_policy_improves_its_return(tmp_path: Path) -> None:
     first = np.mean([r["return"] for r in rows if r["timesteps"] <= 1000])
     last = np.mean([r["return"] for r in rows if r["timesteps"] > 5144])
     assert last > first + 5.0, (first, last)
+
+
+def test_a_new_run_starts_a_new_log(tmp_path: Path) -> None:
+    (tmp_path / "episodes.csv").write_text("stale\n")
+    _trainer(tmp_path).close()
+    assert not (tmp_path / "episodes.csv").exists()

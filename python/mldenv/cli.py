@@ -168,7 +168,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from mldenv.experiment import ExperimentConfig, reproduce
 
     d = _config_file(args.config)
-    base = {"physics_hz": args.physics_hz, **{k: v for k, v in d.items() if k != "experiment"}}
+    base = {k: v for k, v in d.items() if k != "experiment"}
+    if args.physics_hz is not None:
+        base["physics_hz"] = args.physics_hz
     exp = ExperimentConfig(
         output=Path(args.output),
         seeds=args.seeds,
@@ -248,9 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--physics-hz",
         dest="physics_hz",
         type=float,
-        default=120.0,
-        help="physics steps per simulated second of every run (120: the 30-minute budget; "
-        "the env's default is 240)",
+        help="physics steps per simulated second of every run (240)",
     )
     p.add_argument(
         "--obstacle-source",

@@ -112,8 +112,7 @@ class TrainConfig:
     speed_range: tuple[float, float] = (0.3, 1.5)
     action_scale: float = 0.5
     physics_hz: float = 240.0
-    """Physics steps per simulated second (the env's default; ``mldenv reproduce`` uses
-    120 to fit its time budget)."""
+    """Physics steps per simulated second (the env's default)."""
     max_obstacles: int = 8
     episode_steps: int = 40
     n_steps: int = 512
@@ -427,10 +426,13 @@ class Trainer:
     - ``<agent>/model.zip`` + ``vecnormalize.pkl`` when done (:meth:`save`).
     """
 
-    def __init__(self, config: TrainConfig, run_dir: str | Path) -> None:
+    def __init__(self, config: TrainConfig, run_dir: str | Path, *, fresh: bool = True) -> None:
         self.config = cfg = config
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        if fresh:
+            # A new run starts a new log (:meth:`resume` keeps the old one).
+            (self.run_dir / "episodes.csv").unlink(missing_ok=True)
         torch.set_num_threads(cfg.torch_threads)
         set_random_seed(cfg.seed)
         self.shared = SharedWorld(cfg.world_config(), cfg.episode_steps, cfg.seed)
@@ -499,7 +501,7 @@ class Trainer:
             model._last_obs = None
             model._setup_learn(self.config.timesteps, None, reset_num_timesteps=False)
 
-    def train(self, on_rollout: Callable[[Trainer], None] | None = None) -> None:
+    def train(self) -> None:
         """Runs until every learner has ``config.timesteps`` steps."""
         cfg = self.config
         if not self._started:
@@ -527,8 +529,6 @@ class Trainer:
                     or steps >= total
                 ):
                     self.checkpoint()
-                if on_rollout is not None:
-                    on_rollout(self)
         finally:
             csv_file.close()
             bar(None)
@@ -660,7 +660,7 @@ class Trainer:
         d = json.loads((run / "config.json").read_text())
         if timesteps is not None:
             d["timesteps"] = timesteps
-        self = cls(TrainConfig.from_dict(d), run)
+        self = cls(TrainConfig.from_dict(d), run, fresh=False)
         with open(ckpt / "state.pkl", "rb") as f:
             state = pickle.load(f)
         for agent in list(self.models):
