@@ -1,0 +1,39 @@
+"""The trained pair that ships inside the package works right after install."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mldenv.cli import main
+from mldenv.shipped import shipped_arm
+from mldenv.training import ArmPolicy, trained_world
+
+
+def test_shipped_arms_load_and_say_how_they_were_trained() -> None:
+    for agent in ("robot_1", "robot_2"):
+        arm = ArmPolicy.load(shipped_arm(agent))
+        assert not arm.flat
+    assert trained_world(str(shipped_arm("robot_1"))) == {
+        "action_scale": 0.5,
+        "physics_hz": 240.0,
+    }
+    assert "mldenv reproduce" in (shipped_arm("robot_1").parent / "TRAINED.md").read_text()
+
+
+def test_evaluate_and_demo_default_to_the_shipped_pair(tmp_path: Path) -> None:
+    out = tmp_path / "e.json"
+    assert main(["evaluate", "--episodes", "2", "--json", str(out)]) == 0
+    metrics = json.loads(out.read_text())["metrics"]
+    assert metrics["robot_1"]["success_rate"] > 0
+    assert metrics["robot_1"]["arm_person_points"] == 0
+    gif = tmp_path / "d.gif"
+    assert main(["demo", "--output", str(gif), "--episodes", "1"]) == 0
+    assert gif.stat().st_size > 0
+
+
+def test_unknown_arm() -> None:
+    with pytest.raises(ValueError, match="agent must be one of"):
+        shipped_arm("robot_3")
