@@ -133,7 +133,12 @@ def reproduce(config: ExperimentConfig, progress: bool = False) -> Path:
                 bar.update(1)
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - start
+    # Wall time over every invocation that worked on this output (a resumed experiment
+    # adds its part).
+    timing = out / "timing.json"
+    before = json.loads(timing.read_text())["wall_seconds"] if timing.is_file() else 0.0
+    wall = before + time.perf_counter() - start
+    timing.write_text(json.dumps({"wall_seconds": round(wall, 1)}) + "\n")
     runs = {
         cond: [Path(jobs[(cond, s)][0]) for s in range(config.seeds)] for cond in config.conditions
     }
@@ -310,15 +315,16 @@ def _report(
         "",
         f"{config.seeds} seeds x {len(config.conditions)} conditions, {config.timesteps:,} "
         f"steps per arm, 40-step episodes, obstacle source `{config.obstacle_source}`, "
-        f"{config.workers} runs at a time; wall time {wall / 60:.1f} min.",
+        f"{config.workers} runs at a time; wall time {wall / 60:.1f} min (all invocations).",
         "",
         "![curves](curves.png)",
         "",
         "## Which arm learns faster",
         "",
         f"Learning speed: training steps until the success rate of an arm's training "
-        f"episodes (per {config.bin:,}-step bin) first reaches {LEARNED:.0%}, per seed; and "
-        "the mean training success rate over the whole run (higher is faster).",
+        f"episodes (per {config.bin:,}-step bin) first reaches {LEARNED:.0%}, per seed, "
+        "compared seed by seed (the two arms of a seed learn in the same world); and the mean "
+        "training success rate over the whole run (higher is faster).",
         "",
     ]
     for cond in config.conditions:
@@ -327,16 +333,21 @@ def _report(
             continue
         stl = {a: steps_to_learn(arms[a]) for a in AGENTS}
         auc = {a: float(np.nanmean(arms[a]["success"])) for a in AGENTS}
-        faster = auc["robot_2"] > auc["robot_1"]
+        sooner = sum(r2 < r1 for r1, r2 in zip(stl["robot_1"], stl["robot_2"], strict=True))
+        later = sum(r2 > r1 for r1, r2 in zip(stl["robot_1"], stl["robot_2"], strict=True))
+        runs = len(stl["robot_1"])
+        if sooner > runs / 2:
+            verdict = "robot-2 learns faster than robot-1, as the paper found"
+        elif later > runs / 2:
+            verdict = "robot-2 does **not** learn faster than robot-1 here, unlike the paper"
+        else:
+            verdict = "no clear difference between the arms"
         lines.append(
-            f"- **{cond.replace('_', ' ')}**: steps to {LEARNED:.0%} success: robot-1 "
-            f"{_steps(stl['robot_1'])}, robot-2 {_steps(stl['robot_2'])}; mean training "
-            f"success robot-1 {auc['robot_1']:.1%}, robot-2 {auc['robot_2']:.1%}. "
-            + (
-                "robot-2 learns faster than robot-1, as the paper found."
-                if faster
-                else "robot-2 does **not** learn faster than robot-1 here, unlike the paper."
-            )
+            f"- **{cond.replace('_', ' ')}**: steps to {LEARNED:.0%} success per seed: robot-1 "
+            f"{_steps(stl['robot_1'])}; robot-2 {_steps(stl['robot_2'])}. robot-2 got there "
+            f"sooner in {sooner} of {runs} seeds, later in {later}; mean training success "
+            f"robot-1 {auc['robot_1']:.1%}, robot-2 {auc['robot_2']:.1%}. Verdict (the seed "
+            f"count decides): {verdict}."
         )
     lines += [
         "",
