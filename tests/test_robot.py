@@ -168,3 +168,33 @@ def test_scratch_files_go_with_the_simulation() -> None:
     del t
     gc.collect()
     assert not scratch.exists()
+
+
+def test_restricted_limits_are_enforced_and_checked() -> None:
+    import math
+
+    import numpy as np
+
+    from mldenv.workspace import Workspace, WorkspaceConfig
+
+    limits = [(-2 * math.pi, 2 * math.pi)] * 6
+    limits[1] = (-math.pi, 0.5)
+    limits[2] = (-math.pi, math.pi)
+    w = Workspace(WorkspaceConfig(human=False, joint_limits=limits))
+    try:
+        w.reset(np.random.default_rng(0))
+        arm = w.cell.robots["robot_2"]
+        assert arm.lower[1] == -math.pi and arm.upper[1] == 0.5
+        for _ in range(8):
+            w.advance(
+                {"robot_1": np.zeros(6), "robot_2": w.velocities("robot_2", [0, -1, 0, 0, 0, 0])}
+            )
+        assert arm.joint_positions()[1] >= -math.pi - 1e-3
+        with pytest.raises(ValueError, match="within the URDF"):
+            arm.restrict_limits(np.full(6, -7.0), np.full(6, 7.0))
+        with pytest.raises(ValueError, match="6 finite"):
+            arm.restrict_limits(np.zeros(5), np.ones(5))
+    finally:
+        w.close()
+    with pytest.raises(ValueError, match="6 \\(lower, upper\\) pairs"):
+        WorkspaceConfig(joint_limits=[(0.0, 1.0)])

@@ -63,7 +63,7 @@ class ExperimentConfig:
 def _run(run_dir: str, options: dict[str, Any], eval_episodes: int) -> dict[str, Any]:
     """One seed of one condition: train (or resume), save, evaluate with the person."""
     from mldenv.evaluation import evaluate
-    from mldenv.training import TrainConfig, Trainer
+    from mldenv.training import TrainConfig, Trainer, trained_world
 
     run = Path(run_dir)
     done = run / "evaluation.json"
@@ -86,8 +86,7 @@ def _run(run_dir: str, options: dict[str, Any], eval_episodes: int) -> dict[str,
         str(run / "robot_2"),
         eval_episodes,
         human=True,
-        action_scale=trainer.config.action_scale,
-        physics_hz=trainer.config.physics_hz,
+        **trained_world(str(run / "robot_1")),
     )
     result = {"metrics": ev.metrics, "train_seconds": train_s}
     ev.to_json(run / "evaluation_episodes.json")

@@ -99,6 +99,27 @@ class UR10:
         self.base_position = np.asarray(base_position, dtype=np.float64)
         self.base_orientation = np.asarray(base_orientation, dtype=np.float64)
 
+    def restrict_limits(self, lower: npt.ArrayLike, upper: npt.ArrayLike) -> None:
+        """Narrows the joint position limits (6,) each, within the URDF's: the physics
+        enforces them from now on, as a cell's configured safety limits would."""
+        lo, hi = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+        if (
+            lo.shape != (6,)
+            or hi.shape != (6,)
+            or not (np.isfinite(lo).all() and np.isfinite(hi).all())
+        ):
+            raise ValueError(f"joint limits must be 6 finite (lower, upper) pairs, got {lo}, {hi}")
+        if (lo >= hi).any() or (lo < self.lower - 1e-9).any() or (hi > self.upper + 1e-9).any():
+            raise ValueError(
+                f"joint limits must satisfy lower < upper within the URDF's {self.lower} .. "
+                f"{self.upper}, got {lo} .. {hi}"
+            )
+        for j, a, b in zip(self.joints, lo, hi, strict=True):
+            self.sim.client.changeDynamics(
+                self.body, j, jointLowerLimit=float(a), jointUpperLimit=float(b)
+            )
+        self.lower, self.upper = lo, hi
+
     def reset(self, q: npt.ArrayLike) -> None:
         """Puts the arm at joint angles ``q`` (6,), at rest; raises outside the limits."""
         angles = np.asarray(q, dtype=np.float64)

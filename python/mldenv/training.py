@@ -66,6 +66,8 @@ __all__ = [
     "Trainer",
 ]
 
+#: Training options an arm's evaluation must share.
+WORLD_KEYS = ("action_scale", "physics_hz", "joint_limits")
 #: Controllers that do not learn (besides a path to a trained arm).
 CONTROLLERS = ("learn", "idle", "scripted", "random")
 POLICIES = ("lstm", "mlp", "recurrent")
@@ -113,6 +115,10 @@ class TrainConfig:
     action_scale: float = 0.5
     physics_hz: float = 240.0
     """Physics steps per simulated second (the env's default)."""
+    joint_limits: Sequence[tuple[float, float]] | None = None
+    """Six (lower, upper) joint limits for both arms (None: the URDF's +-2 pi, elbow
+    +-pi). ``[[-6.2832, 6.2832], [-3.1416, 0.5], ...]`` keeps the upper arm from swinging
+    over the back, where robot-2 got trapped in a mirrored pose in one seed of three."""
     max_obstacles: int = 8
     episode_steps: int = 40
     n_steps: int = 512
@@ -176,6 +182,7 @@ class TrainConfig:
             speed_range=self.speed_range,
             action_scale=self.action_scale,
             physics_hz=self.physics_hz,
+            joint_limits=self.joint_limits,
             max_obstacles=self.max_obstacles,
             flat_observation=self.flat,
             **self.extra,
@@ -398,9 +405,9 @@ def trained_world(*arms: str) -> dict[str, Any]:
         cfg = Path(spec).parent / "config.json"
         if cfg.is_file():
             d = json.loads(cfg.read_text())
-            return {k: d[k] for k in ("action_scale", "physics_hz") if k in d}
+            return {k: d[k] for k in WORLD_KEYS if k in d}
     defaults = TrainConfig.__dataclass_fields__
-    return {k: defaults[k].default for k in ("action_scale", "physics_hz")}
+    return {k: defaults[k].default for k in WORLD_KEYS}
 
 
 def fixed_controller(name: str, world: SharedWorld | Workspace, seed: int) -> Controller:

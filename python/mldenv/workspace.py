@@ -61,10 +61,19 @@ class WorkspaceConfig:
     speed_range: tuple[float, float] = (0.3, 1.5)
     lanes: Sequence[Lane] = field(default=DEFAULT_LANES)
     flat_observation: bool = False
+    joint_limits: Sequence[tuple[float, float]] | None = None
+    """Six (lower, upper) joint position limits for both arms, within the URDF's (None:
+    the URDF's). Training narrows the shoulder lift to [-pi, 0.5] (see
+    :class:`~mldenv.training.TrainConfig`)."""
 
     def __post_init__(self) -> None:
         # Frozen, so hashable and safe to share: sequences given by callers become tuples.
         object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
+        if self.joint_limits is not None:
+            limits = tuple((float(lo), float(hi)) for lo, hi in self.joint_limits)
+            if len(limits) != 6:
+                raise ValueError(f"joint_limits must hold 6 (lower, upper) pairs, got {limits}")
+            object.__setattr__(self, "joint_limits", limits)
         object.__setattr__(self, "lanes", tuple(self.lanes))
         if self.obstacle_source not in OBSTACLE_SOURCES:
             raise ValueError(
@@ -117,6 +126,10 @@ class Workspace:
         self.config = config
         self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
         self.cell = Cell(self.sim, CellLayout())
+        if config.joint_limits is not None:
+            lower, upper = np.array(config.joint_limits).T
+            for robot in self.cell.robots.values():
+                robot.restrict_limits(lower, upper)
         self.people = [Person(self.sim) for _ in range(config.people)]
         # A person moves kinematically: touching the floor (a half-space, so a parked
         # person "touches" it 10 m deep), the table, stands or boxes makes no force, and
