@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -16,10 +17,9 @@ def test_shipped_arms_load_and_say_how_they_were_trained() -> None:
     for agent in ("robot_1", "robot_2"):
         arm = ArmPolicy.load(shipped_arm(agent))
         assert not arm.flat
-    assert trained_world(str(shipped_arm("robot_1"))) == {
-        "action_scale": 0.5,
-        "physics_hz": 240.0,
-    }
+    world = trained_world(str(shipped_arm("robot_1")))
+    assert world["action_scale"] == 0.5 and world["physics_hz"] == 240.0
+    assert world["joint_limits"][1] == [-math.pi, 0.5]
     assert "mldenv reproduce" in (shipped_arm("robot_1").parent / "TRAINED.md").read_text()
 
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import pickle
 import shutil
 import time
@@ -66,6 +67,16 @@ __all__ = [
     "Trainer",
 ]
 
+#: The cell's joint limits for training: the URDF's, with the shoulder lift kept in
+#: [-pi, 0.5] (upper arm in front of the base; the start pose and both boxes lie inside).
+TRAINING_JOINT_LIMITS = (
+    (-2 * math.pi, 2 * math.pi),
+    (-math.pi, 0.5),
+    (-math.pi, math.pi),
+    (-2 * math.pi, 2 * math.pi),
+    (-2 * math.pi, 2 * math.pi),
+    (-2 * math.pi, 2 * math.pi),
+)
 #: Training options an arm's evaluation must share.
 WORLD_KEYS = ("action_scale", "physics_hz", "joint_limits")
 #: Controllers that do not learn (besides a path to a trained arm).
@@ -115,10 +126,11 @@ class TrainConfig:
     action_scale: float = 0.5
     physics_hz: float = 240.0
     """Physics steps per simulated second (the env's default)."""
-    joint_limits: Sequence[tuple[float, float]] | None = None
-    """Six (lower, upper) joint limits for both arms (None: the URDF's +-2 pi, elbow
-    +-pi). ``[[-6.2832, 6.2832], [-3.1416, 0.5], ...]`` keeps the upper arm from swinging
-    over the back, where robot-2 got trapped in a mirrored pose in one seed of three."""
+    joint_limits: Sequence[tuple[float, float]] | None = TRAINING_JOINT_LIMITS
+    """Six (lower, upper) joint limits for both arms, or None for the URDF's (+-2 pi, the
+    elbow +-pi). The default narrows the shoulder lift to [-pi, 0.5], so the upper arm
+    cannot swing over the back: with the URDF's limits robot-2 got trapped there, in a
+    mirrored pose with its elbow at the limit, in one seed of three."""
     max_obstacles: int = 8
     episode_steps: int = 40
     n_steps: int = 512

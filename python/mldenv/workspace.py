@@ -63,8 +63,8 @@ class WorkspaceConfig:
     flat_observation: bool = False
     joint_limits: Sequence[tuple[float, float]] | None = None
     """Six (lower, upper) joint position limits for both arms, within the URDF's (None:
-    the URDF's). Training narrows the shoulder lift to [-pi, 0.5] (see
-    :class:`~mldenv.training.TrainConfig`)."""
+    the URDF's). Training narrows the shoulder lift to [-pi, 0.5]
+    (:data:`~mldenv.training.TRAINING_JOINT_LIMITS`)."""
 
     def __post_init__(self) -> None:
         # Frozen, so hashable and safe to share: sequences given by callers become tuples.
