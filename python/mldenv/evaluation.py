@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mldenv.parallel import SharedWorkspaceParallelEnv
-from mldenv.training import ArmPolicy, fixed_controller
+from mldenv.training import ArmPolicy, EpisodeStats, fixed_controller
 from mldenv.workspace import AGENTS, Obs
 
 __all__ = ["EVAL_SEED", "Evaluation", "evaluate", "load_controllers"]
@@ -137,36 +137,23 @@ def evaluate(
         for i in iterator:
             obs, _ = env.reset(seed=seed + i)
             start_episode(controllers)
-            rec = {
-                a: {
-                    "return": 0.0,
-                    "steps": 0,
-                    "success": False,
-                    "min_person_distance": np.inf,
-                    "min_mate_distance": np.inf,
-                    "time_in_spheres": 0.0,
-                    **{f"{c}_points": 0 for c in COLLISIONS},
-                }
-                for a in AGENTS
-            }
+            stats = {a: EpisodeStats() for a in AGENTS}
             while env.agents:
                 actions = {a: act(controllers[a], a, obs[a]) for a in env.agents}
                 obs, rewards, terms, _, infos = env.step(actions)
                 for a, info in infos.items():
-                    r = rec[a]
-                    r["return"] += rewards[a]
-                    r["steps"] += 1
-                    r["success"] = r["success"] or terms[a]
-                    person = float(np.min(info["person_distances"]))
-                    mate = float(np.min(info["mate_distances"]))
-                    r["min_person_distance"] = min(r["min_person_distance"], person)
-                    r["min_mate_distance"] = min(r["min_mate_distance"], mate)
-                    if min(person, mate) < radius:
-                        r["time_in_spheres"] += period
-                    for c in COLLISIONS:
-                        r[f"{c}_points"] += info["collisions"][c]
-            for a in AGENTS:
-                records.append({"episode": i, "seed": seed + i, "agent": a, **_plain(rec[a])})
+                    stats[a].add(rewards[a], info, terms[a], radius, period)
+            for a, st in stats.items():
+                rec = {
+                    "return": st.ret,
+                    "steps": st.length,
+                    "success": st.success,
+                    "min_person_distance": st.person,
+                    "min_mate_distance": st.mate,
+                    "time_in_spheres": st.in_spheres,
+                    **{f"{c}_points": st.collisions[c] for c in COLLISIONS},
+                }
+                records.append({"episode": i, "seed": seed + i, "agent": a, **_plain(rec)})
         return Evaluation({a: _summary(records, a, period) for a in AGENTS}, records)
     finally:
         env.close()

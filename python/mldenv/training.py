@@ -62,6 +62,7 @@ __all__ = [
     "CONTROLLERS",
     "AgentVecEnv",
     "ArmPolicy",
+    "EpisodeStats",
     "SharedWorld",
     "TrainConfig",
     "Trainer",
@@ -474,7 +475,7 @@ class Trainer:
         self._loggers(None)
         self._started = False
         self.episodes = dict.fromkeys(AGENTS, 0)
-        self._episode_stats = {a: _EpisodeStats() for a in AGENTS}
+        self._episode_stats = {a: EpisodeStats() for a in AGENTS}
         (self.run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
 
     def _model(self, env: VecEnv, seed: int) -> PPO | RecurrentPPO:
@@ -614,16 +615,14 @@ class Trainer:
 
     def _log_step(self, agent: str, s: Step, writer: csv.DictWriter[str]) -> None:
         stats = self._episode_stats[agent]
-        stats.add(
-            s, self.shared.world.config.safety_radius, self.shared.world.config.control_period
-        )
+        world = self.shared.world.config
+        stats.add(s.reward, s.info, s.terminated, world.safety_radius, world.control_period)
         if s.terminated or s.truncated:
             self.episodes[agent] += 1
             model = self.models.get(agent)
             row = stats.row(agent, self.episodes[agent], model.num_timesteps + 1 if model else 0)
-            row["success"] = int(s.terminated)
             writer.writerow(row)
-            self._episode_stats[agent] = _EpisodeStats()
+            self._episode_stats[agent] = EpisodeStats()
 
     # -- saving, checkpoints, resume --------------------------------------------------
 
@@ -740,23 +739,29 @@ def _value(model: PPO | RecurrentPPO, obs: Any, state: Any, episode_start: bool)
         return float(model.policy.predict_values(obs)[0])
 
 
-class _EpisodeStats:
-    """What one arm's episode log row needs, accumulated step by step."""
+class EpisodeStats:
+    """One arm's episode summary (the training log's row, the evaluation's record),
+    accumulated step by step from the env's rewards and infos."""
 
     def __init__(self) -> None:
         self.ret, self.length, self.in_spheres = 0.0, 0, 0.0
         self.person, self.mate = np.inf, np.inf
+        self.success = False
         self.collisions = {"arm_person": 0, "arm_arm": 0, "arm_table": 0}
 
-    def add(self, s: Step, radius: float, period: float) -> None:
-        self.ret += s.reward
+    def add(
+        self, reward: float, info: dict[str, Any], terminated: bool, radius: float, period: float
+    ) -> None:
+        """One step; ``radius`` is the safety spheres', ``period`` the step's seconds."""
+        self.ret += reward
         self.length += 1
-        person = float(np.min(s.info["person_distances"]))
-        mate = float(np.min(s.info["mate_distances"]))
+        self.success = self.success or terminated
+        person = float(np.min(info["person_distances"]))
+        mate = float(np.min(info["mate_distances"]))
         self.person, self.mate = min(self.person, person), min(self.mate, mate)
         if min(person, mate) < radius:
             self.in_spheres += period
-        for k, v in s.info["collisions"].items():
+        for k, v in info["collisions"].items():
             self.collisions[k] += v
 
     def row(self, agent: str, episode: int, timesteps: int) -> dict[str, Any]:
@@ -766,7 +771,7 @@ class _EpisodeStats:
             "timesteps": timesteps,
             "return": round(self.ret, 6),
             "length": self.length,
-            "success": 0,
+            "success": int(self.success),
             "min_person_distance": round(self.person, 6) if np.isfinite(self.person) else "",
             "min_mate_distance": round(self.mate, 6),
             **self.collisions,
