@@ -19,12 +19,15 @@ def test_overhead_view_measures_table_and_floor() -> None:
         depth, seg = cell.camera.capture()
         h, w = depth.shape
         assert (h, w) == (120, 160) and depth.dtype == np.float32
-        # Straight down from 3 m: the table top (0.75 m high) fills the centre ...
-        assert depth[h // 2, w // 2] == pytest.approx(3.0 - 0.75, abs=0.01)
-        assert seg[h // 2, w // 2] & ((1 << 24) - 1) == cell.table
-        # ... and the floor the corners, 3 m down along the optical axis.
-        assert depth[2, 2] == pytest.approx(3.0, abs=0.02)
-        assert seg[2, 2] == cell.floor
+        # Straight down from 4 m: the table top (0.75 m high) and the floor 4 m down along
+        # the optical axis; the camera looks at (-0.2, -0.6), off the table's -y edge, so
+        # the table's centre (the world origin) is 0.6 m up the image from its centre.
+        fx, fy, cx, cy = cell.camera.config.intrinsics
+        row, col = int(cy - 0.6 * fy / 3.25), int(cx + 0.2 * fx / 3.25)
+        assert depth[row, col] == pytest.approx(4.0 - 0.75, abs=0.01)
+        assert seg[row, col] & ((1 << 24) - 1) == cell.table
+        assert depth[h // 2, w // 2] == pytest.approx(4.0, abs=0.02)
+        assert seg[h // 2, w // 2] == cell.floor
         # Both arms are in view.
         bodies = set(np.unique(seg & ((1 << 24) - 1)).tolist())
         assert {a.body for a in cell.robots.values()} <= bodies

@@ -1,8 +1,11 @@
-"""The overhead depth camera of the cell (the original's Kinect looked down from about
-3 m): PyBullet's renderer, with the depth buffer turned into metres.
+"""The overhead depth camera of the cell: PyBullet's renderer, with the depth buffer
+turned into metres (:mod:`mldenv.pointcloud` turns the images into point clouds).
 
-The perception issue turns these images into point clouds; here the camera only has to
-see the cell with a real, configurable pinhole model.
+The default camera hangs 4 m above the floor, looking straight down at a point between
+the table and the person's lanes, with a Kinect-like 60 degree vertical field of view:
+it sees both arms, both boxes, the table and the last 1.5 m of every default lane (a
+person standing by the grey box shows about 250 to 450 points at 160 x 120). Farther
+down a lane the person is out of view, as for a real ceiling camera.
 """
 
 from __future__ import annotations
@@ -27,8 +30,8 @@ class CameraConfig:
     fov_y_deg: float = 60.0
     near: float = 0.1
     far: float = 5.0
-    position: tuple[float, float, float] = (0.0, 0.0, 3.0)
-    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    position: tuple[float, float, float] = (-0.2, -0.6, 4.0)
+    target: tuple[float, float, float] = (-0.2, -0.6, 0.0)
     up: tuple[float, float, float] = (0.0, 1.0, 0.0)
 
     def __post_init__(self) -> None:
@@ -57,6 +60,11 @@ class DepthCamera:
         self.projection = c.computeProjectionMatrixFOV(
             config.fov_y_deg, config.width / config.height, config.near, config.far
         )
+        # PyBullet's matrices are column-major; the eye looks along its -z with y up.
+        world_to_eye = np.array(self.view, dtype=np.float64).reshape(4, 4).T
+        self.camera_to_world = np.linalg.inv(world_to_eye) @ np.diag([1.0, -1.0, -1.0, 1.0])
+        """(4, 4) pose of the camera frame (x right, y down, z along the optical axis, the
+        convention of depth-image de-projection) in the world."""
 
     def capture(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
         """Depth along the optical axis in metres (H, W) and the segmentation mask (H, W),

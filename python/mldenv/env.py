@@ -32,7 +32,9 @@ import numpy as np
 import numpy.typing as npt
 
 from mldenv import geometry
+from mldenv.camera import CameraConfig
 from mldenv.human import DEFAULT_LANES, Lane
+from mldenv.pointcloud import SensorNoise
 from mldenv.workspace import AGENTS, FloatArray, Obs, Workspace, WorkspaceConfig
 
 __all__ = ["MATE_POLICIES", "SharedWorkspaceEnv"]
@@ -48,7 +50,10 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         human: whether people walk in the cell.
         people: how many (each on a walk of its own, one obstacle cluster each).
         fixed_path: the original's walk (one lane at 0.9 m/s) in every episode.
-        obstacle_source: ``"privileged"``: the person's exact body and the mate's links.
+        obstacle_source: ``"privileged"`` (the person's exact body), ``"camera_labels"``
+            (the camera's cloud, human points from the segmentation mask, DBSCAN) or
+            ``"pointnet"`` (the same with a trained PointNet's labels); the mate is always
+            its two sampled long links (:mod:`mldenv.obstacles`).
         mate_policy: the other arm: ``"idle"``, ``"random"``, ``"scripted"`` (joint-space
             pursuit of a pose above its own box) or a callable from its observation to its
             action.
@@ -62,6 +67,12 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         speed_range: the person's walking speed is drawn from it per episode, m/s.
         lanes: the paths the person's walk is drawn from.
         flat_observation: the original's 90-vector instead of the Dict.
+        camera: the overhead depth camera (:class:`~mldenv.camera.CameraConfig`).
+        cloud_points: points a camera source keeps per frame (None: all valid pixels).
+        sensor_noise: seeded depth noise, dropout, quantisation
+            (:class:`~mldenv.pointcloud.SensorNoise`).
+        dbscan_eps, dbscan_min_samples: DBSCAN's parameters for the camera sources.
+        segmenter: the ``pointnet`` source's ``model.pt`` (None: the shipped PointNet).
     """
 
     # Gymnasium declares `metadata` on the instance type; a class-level dict is its idiom.
@@ -88,6 +99,12 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         speed_range: tuple[float, float] = (0.3, 1.5),
         lanes: Sequence[Lane] = DEFAULT_LANES,
         flat_observation: bool = False,
+        camera: CameraConfig | None = None,
+        cloud_points: int | None = None,
+        sensor_noise: SensorNoise | None = None,
+        dbscan_eps: float = 0.2,
+        dbscan_min_samples: int = 5,
+        segmenter: str | None = None,
     ) -> None:
         if agent not in AGENTS:
             raise ValueError(f"agent must be 'robot_1' or 'robot_2', got {agent!r}")
@@ -112,6 +129,12 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             speed_range=speed_range,
             lanes=lanes,
             flat_observation=flat_observation,
+            camera=camera or CameraConfig(),
+            cloud_points=cloud_points,
+            sensor_noise=sensor_noise or SensorNoise(),
+            dbscan_eps=dbscan_eps,
+            dbscan_min_samples=dbscan_min_samples,
+            segmenter=segmenter,
         )
         self.agent = agent
         self.mate_agent = "robot_2" if agent == "robot_1" else "robot_1"

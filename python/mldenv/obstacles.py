@@ -1,25 +1,37 @@
 """Where the obstacle state comes from.
 
 The paper's obstacles are the person's clusters (from the camera, PointNet and DBSCAN) and
-the mate arm's two long links as 100-point samples. The ``privileged`` source here reads
-the person's exact body from the simulation instead of a camera: each capsule's surface,
-sampled on a fixed lattice, is one cloud with one cluster label per person, so the Rust
-pipeline downstream is the same one the camera sources will feed.
+the mate arm's two long links as 100-point samples. Every source returns the people as a
+cloud with one cluster label per point, and the mate as its sampled links, so the Rust
+feature pipeline downstream is the same for all:
+
+- ``privileged`` reads the person's exact body from the simulation: each capsule's
+  surface, sampled on a fixed lattice, one cluster per present person;
+- ``camera_labels`` takes the camera's cloud, keeps the points the segmentation mask
+  calls human, and clusters them with DBSCAN (the paper's pipeline with a perfect
+  segmenter);
+- ``pointnet`` does the same with the labels of a trained PointNet instead of the mask.
+
+A camera sees only what is in its view: a person far down a lane is no obstacle to the
+camera sources, as for the paper's Kinect.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
 from mldenv import geometry
 from mldenv.human import BODY, Person
+from mldenv.labels import HUMAN
+from mldenv.pointcloud import PointCloudSensor
 from mldenv.robot import UR10
 
-__all__ = ["PrivilegedObstacles"]
+__all__ = ["CameraObstacles", "ObstacleSource", "PrivilegedObstacles"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -52,7 +64,22 @@ def _capsule_lattice(length: float, radius: float, spacing: float) -> FloatArray
     return np.vstack(rows)
 
 
-class PrivilegedObstacles:
+class ObstacleSource(ABC):
+    """The mate's links, shared by every source; subclasses say where the people are."""
+
+    samples_per_link: int
+
+    @abstractmethod
+    def person_cloud(self) -> tuple[FloatArray, IntArray]:
+        """(N, 3) world points on the people and (N,) cluster labels, one per obstacle."""
+
+    def mate_links(self, mate: UR10) -> FloatArray:
+        """(2, samples, 3) the mate's upper arm and forearm as sampled centre lines."""
+        links = mate.long_links()
+        return geometry.sample_links(links[:, 0], links[:, 1], self.samples_per_link)
+
+
+class PrivilegedObstacles(ObstacleSource):
     """Exact obstacle geometry from the simulation.
 
     Args:
@@ -89,7 +116,40 @@ class PrivilegedObstacles:
         n = len(self._body_cloud)
         return np.vstack(clouds), np.repeat(np.arange(len(present), dtype=np.int64), n)
 
-    def mate_links(self, mate: UR10) -> FloatArray:
-        """(2, samples, 3) the mate's upper arm and forearm as sampled centre lines."""
-        links = mate.long_links()
-        return geometry.sample_links(links[:, 0], links[:, 1], self.samples_per_link)
+
+class CameraObstacles(ObstacleSource):
+    """The people as the camera sees them: human-labelled points clustered by DBSCAN.
+
+    Args:
+        sensor: the cell's camera as a point-cloud sensor.
+        eps, min_samples: DBSCAN's parameters (the original: 0.2 m and scikit-learn's 5).
+        segmenter: labels a cloud's (N, 3) world points with classes; None uses the
+            ground truth of the segmentation mask (``camera_labels``).
+        samples_per_link: points per mate link (the paper's 100).
+    """
+
+    def __init__(
+        self,
+        sensor: PointCloudSensor,
+        eps: float = 0.2,
+        min_samples: int = 5,
+        segmenter: Callable[[FloatArray], IntArray] | None = None,
+        samples_per_link: int = 100,
+    ) -> None:
+        if not (math.isfinite(eps) and eps > 0):
+            raise ValueError(f"dbscan_eps must be finite and > 0, got {eps}")
+        if min_samples < 1:
+            raise ValueError(f"dbscan_min_samples must be >= 1, got {min_samples}")
+        self.sensor = sensor
+        self.eps = eps
+        self.min_samples = min_samples
+        self.segmenter = segmenter
+        self.samples_per_link = samples_per_link
+
+    def person_cloud(self) -> tuple[FloatArray, IntArray]:
+        cloud = self.sensor.capture()
+        labels = cloud.labels if self.segmenter is None else self.segmenter(cloud.points)
+        human = cloud.points[labels == HUMAN]
+        clusters = geometry.dbscan(human, self.eps, self.min_samples)
+        keep = clusters >= 0
+        return human[keep], clusters[keep].astype(np.int64)

@@ -17,9 +17,12 @@ import numpy.typing as npt
 from gymnasium import spaces
 
 from mldenv import geometry
+from mldenv.camera import CameraConfig
 from mldenv.cell import Cell, CellLayout
 from mldenv.human import DEFAULT_LANES, ORIGINAL_WALK, Lane, Person, Walk
-from mldenv.obstacles import PrivilegedObstacles
+from mldenv.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
+from mldenv.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
+from mldenv.pointcloud import BodyClasses, CloudConfig, PointCloudSensor, SensorNoise
 from mldenv.robot import UR10
 from mldenv.sim import Simulation
 
@@ -35,7 +38,7 @@ POINT_BOUND = 10.0
 DISTANCE_BOUND = 20.0
 #: The original's flat observation: 7 obstacle slots of 4 points.
 FLAT_SLOTS = 7
-OBSTACLE_SOURCES = ("privileged",)
+OBSTACLE_SOURCES = ("privileged", "camera_labels", "pointnet")
 
 
 @dataclass(frozen=True)
@@ -49,6 +52,16 @@ class WorkspaceConfig:
     """The original's walk instead of drawn ones: one straight lane at 0.9 m/s, the same
     every episode (:data:`~mldenv.human.ORIGINAL_WALK`)."""
     obstacle_source: str = "privileged"
+    """``"privileged"``, ``"camera_labels"`` or ``"pointnet"`` (:mod:`mldenv.obstacles`)."""
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    """The overhead depth camera the camera sources see the cell with."""
+    cloud_points: int | None = None
+    """Points the camera sources keep per frame (None: every valid pixel)."""
+    sensor_noise: SensorNoise = field(default_factory=SensorNoise)
+    dbscan_eps: float = 0.2
+    dbscan_min_samples: int = 5
+    segmenter: str | None = None
+    """The PointNet (a ``model.pt``) of the ``pointnet`` source; None: the shipped one."""
     max_obstacles: int = 8
     weights: Sequence[float] = geometry.DEFAULT_REWARD_WEIGHTS
     safety_radius: float = 0.4
@@ -79,6 +92,18 @@ class WorkspaceConfig:
             raise ValueError(
                 f"obstacle_source must be one of {OBSTACLE_SOURCES}, got {self.obstacle_source!r}"
             )
+        if not isinstance(self.camera, CameraConfig):
+            raise ValueError(f"camera must be a CameraConfig, got {type(self.camera).__name__}")
+        if not isinstance(self.sensor_noise, SensorNoise):
+            raise ValueError(
+                f"sensor_noise must be a SensorNoise, got {type(self.sensor_noise).__name__}"
+            )
+        # Fails here, not at the first frame.
+        CloudConfig(num_points=self.cloud_points)
+        if not (np.isfinite(self.dbscan_eps) and self.dbscan_eps > 0):
+            raise ValueError(f"dbscan_eps must be finite and > 0, got {self.dbscan_eps}")
+        if self.dbscan_min_samples < 1:
+            raise ValueError(f"dbscan_min_samples must be >= 1, got {self.dbscan_min_samples}")
         if self.people < 1:
             raise ValueError(f"people must be >= 1 (use human=False for none), got {self.people}")
         if self.max_obstacles < 1:
@@ -125,7 +150,7 @@ class Workspace:
     def __init__(self, config: WorkspaceConfig, gui: bool = False) -> None:
         self.config = config
         self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
-        self.cell = Cell(self.sim, CellLayout())
+        self.cell = Cell(self.sim, CellLayout(), config.camera)
         if config.joint_limits is not None:
             lower, upper = np.array(config.joint_limits).T
             for robot in self.cell.robots.values():
@@ -140,7 +165,19 @@ class Workspace:
             for link in range(-1, c.getNumJoints(person.body)):
                 for body in static:
                     c.setCollisionFilterPair(person.body, body, link, -1, 0)
-        self.obstacles = PrivilegedObstacles(self.people)
+        self.sensor: PointCloudSensor | None = None
+        self.obstacles: ObstacleSource
+        if config.obstacle_source == "privileged":
+            self.obstacles = PrivilegedObstacles(self.people)
+        else:
+            cloud = CloudConfig(num_points=config.cloud_points, noise=config.sensor_noise)
+            self.sensor = PointCloudSensor(self.cell.camera, self.body_classes(), cloud)
+            self.obstacles = CameraObstacles(
+                self.sensor,
+                config.dbscan_eps,
+                config.dbscan_min_samples,
+                self._segmenter() if config.obstacle_source == "pointnet" else None,
+            )
         self.walks: list[Walk] = []
         self._walk_starts: list[float] = []
         self._targets: dict[str, FloatArray] = {}
@@ -149,6 +186,28 @@ class Workspace:
         arm = self.cell.robots["robot_1"]
         self.observation_space = self._observation_space(arm)
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+
+    def _segmenter(self) -> Any:
+        # Imported here: torch is needed only by the PointNet source.
+        from mldenv.segmentation import Segmenter
+        from mldenv.shipped import shipped_segmenter
+
+        path = self.config.segmenter
+        return Segmenter(shipped_segmenter() if path is None else path).labels
+
+    def body_classes(self) -> BodyClasses:
+        """The cell's bodies as the five classes: the stands count as robot, the held
+        items (links of the arms) as item, the floor as nothing."""
+        cell = self.cell
+        bodies = [(cell.table, TABLE)]
+        bodies += [(b, BOX) for b in cell.boxes.values()]
+        bodies += [(s, ROBOT) for s in cell.stands]
+        bodies += [(r.body, ROBOT) for r in cell.robots.values()]
+        bodies += [(p.body, HUMAN) for p in self.people]
+        links = [
+            (r.body, r.item_link, ITEM) for r in cell.robots.values() if r.item_link is not None
+        ]
+        return BodyClasses(bodies, links)
 
     def _observation_space(self, arm: UR10) -> spaces.Space[Any]:
         lo, hi = arm.lower.astype(np.float32), arm.upper.astype(np.float32)
@@ -180,6 +239,9 @@ class Workspace:
             else:
                 person.place((0.0, 0.0), 0.0, present=False)
         self._targets = {agent: self._pose_above_box(agent) for agent in AGENTS}
+        if self.sensor is not None:
+            # Drawn last, so the privileged source's episodes are the same draws as ever.
+            self.sensor.seed(int(rng.integers(2**63)))
 
     def reset_arm(self, agent: str, rng: np.random.Generator) -> None:
         """A new start for one arm only (its pose drawn as at :meth:`reset`, its item back

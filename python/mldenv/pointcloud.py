@@ -1,0 +1,204 @@
+"""Point clouds from the overhead depth camera, labelled with the paper's five classes.
+
+A frame is rendered by PyBullet (:class:`~mldenv.camera.DepthCamera`), optionally made
+noisy like a real depth sensor, de-projected through the camera's own intrinsics into the
+camera frame and the world, cropped (nothing hit, the floor, outside the workspace box)
+and optionally downsampled to a fixed number of points. The segmentation mask gives every
+kept point its ground-truth class (:mod:`mldenv.labels`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv import geometry
+from mldenv.camera import DepthCamera
+from mldenv.labels import FLOOR_CROP, NUM_CLASSES
+
+__all__ = ["BodyClasses", "CloudConfig", "PointCloud", "PointCloudSensor", "SensorNoise"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+_BODY_MASK = (1 << 24) - 1
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Seeded depth-sensor artefacts, applied to the metric depth image before
+    de-projection. All zero (the default) is an ideal sensor."""
+
+    depth_sigma: float = 0.0
+    """Standard deviation of Gaussian depth noise at 1 m, metres; it grows with z^2 as a
+    structured-light sensor's does (Kinect v1: about 0.0012 to 0.003)."""
+    dropout: float = 0.0
+    """Fraction of pixels that return nothing, drawn independently per pixel and frame."""
+    quantisation: float = 0.0
+    """Depth step, metres (0: continuous)."""
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.depth_sigma) and self.depth_sigma >= 0):
+            raise ValueError(f"depth_sigma must be finite and >= 0, got {self.depth_sigma}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        if not (np.isfinite(self.quantisation) and self.quantisation >= 0):
+            raise ValueError(f"quantisation must be finite and >= 0, got {self.quantisation}")
+
+    @property
+    def active(self) -> bool:
+        return self.depth_sigma > 0 or self.dropout > 0 or self.quantisation > 0
+
+
+@dataclass(frozen=True)
+class CloudConfig:
+    """What a frame's cloud keeps."""
+
+    num_points: int | None = None
+    """Points per cloud after uniform downsampling (the original used 18,000); None keeps
+    every valid pixel. A frame with fewer valid points repeats some (drawn uniformly), so
+    every cloud has exactly ``num_points``: PointNet's max-pool is blind to repeats."""
+    lower: tuple[float, float, float] = (-3.0, -3.0, FLOOR_CROP)
+    """Lower corner of the kept workspace box, world metres; its z crops the floor."""
+    upper: tuple[float, float, float] = (3.0, 3.0, 2.5)
+    noise: SensorNoise = SensorNoise()
+
+    def __post_init__(self) -> None:
+        if self.num_points is not None and self.num_points < 1:
+            raise ValueError(f"num_points must be >= 1 or None, got {self.num_points}")
+        if len(self.lower) != 3 or len(self.upper) != 3:
+            raise ValueError("lower and upper must be (x, y, z) corners")
+        if not all(lo < hi for lo, hi in zip(self.lower, self.upper, strict=True)):
+            raise ValueError(f"need lower < upper per axis, got {self.lower}, {self.upper}")
+
+
+@dataclass
+class PointCloud:
+    """One labelled frame."""
+
+    points: FloatArray
+    """(N, 3) world coordinates, metres."""
+    camera_points: FloatArray
+    """(N, 3) camera-frame coordinates: x right, y down, z along the optical axis."""
+    labels: IntArray
+    """(N,) ground-truth class (:data:`mldenv.labels.CLASSES`) from the segmentation mask;
+    -1 for a point on no classed body (the floor lifted above the crop by noise)."""
+    pixels: IntArray
+    """(N,) flat index (row * width + column) of the pixel each point came from."""
+
+
+class BodyClasses:
+    """Maps PyBullet's segmentation values (``body + ((link + 1) << 24)``) to classes.
+
+    Args:
+        bodies: (body id, class) pairs; a body not named has no class (-1).
+        links: (body id, link index, class) triples overriding the body's class for one
+            link (the items the arms hold are links of the arms).
+    """
+
+    def __init__(
+        self, bodies: Iterable[tuple[int, int]], links: Iterable[tuple[int, int, int]] = ()
+    ) -> None:
+        bodies, self._links = list(bodies), list(links)
+        for _, cls in bodies + [(b, c) for b, _, c in self._links]:
+            if not 0 <= cls < NUM_CLASSES:
+                raise ValueError(f"class must be in [0, {NUM_CLASSES}), got {cls}")
+        size = 1 + max([b for b, _ in bodies] + [b for b, _, _ in self._links] + [0])
+        self._table = np.full(size, -1, dtype=np.int64)
+        for body, cls in bodies:
+            self._table[body] = cls
+
+    def __call__(self, seg: npt.ArrayLike) -> IntArray:
+        """Class per mask value (any shape); -1 where nothing or an unclassed body was hit."""
+        s = np.asarray(seg, dtype=np.int64)
+        body, link = s & _BODY_MASK, (s >> 24) - 1
+        hit = (s >= 0) & (body < len(self._table))
+        out = np.full(s.shape, -1, dtype=np.int64)
+        out[hit] = self._table[body[hit]]
+        for b, lk, cls in self._links:
+            out[hit & (body == b) & (link == lk)] = cls
+        return out
+
+
+class PointCloudSensor:
+    """Turns the camera's frames into labelled clouds (see the module docstring).
+
+    Args:
+        camera: the cell's camera.
+        classes: the body-to-class map of the cell.
+        config: cropping, downsampling and noise.
+        seed: seeds the noise and the downsampling (:meth:`seed` reseeds).
+    """
+
+    def __init__(
+        self,
+        camera: DepthCamera,
+        classes: BodyClasses,
+        config: CloudConfig | None = None,
+        seed: int | None = None,
+    ) -> None:
+        self.camera = camera
+        self.classes = classes
+        self.config = config or CloudConfig()
+        self.rng = np.random.default_rng(seed)
+        cfg = camera.config
+        fx, fy, cx, cy = cfg.intrinsics
+        # Per-pixel ray directions in the camera frame at unit depth, sampled at pixel
+        # centres: de-projection is then one multiply by the depth.
+        u, v = np.meshgrid(np.arange(cfg.width) + 0.5, np.arange(cfg.height) + 0.5)
+        self._rays = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], -1).reshape(-1, 3)
+        self._far = cfg.far * (1.0 - 1e-5)
+
+    def seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def _noisy(self, depth: FloatArray) -> FloatArray:
+        noise = self.config.noise
+        z = depth
+        if noise.depth_sigma > 0:
+            z = z + noise.depth_sigma * z * z * self.rng.standard_normal(z.shape)
+        if noise.quantisation > 0:
+            z = np.round(z / noise.quantisation) * noise.quantisation
+        if noise.dropout > 0:
+            z = np.where(self.rng.random(z.shape) < noise.dropout, np.inf, z)
+        return z
+
+    def capture(self) -> PointCloud:
+        """Renders a frame and returns its cloud."""
+        depth, seg = self.camera.capture()
+        return self.cloud(depth, seg)
+
+    def cloud(self, depth: npt.ArrayLike, seg: npt.ArrayLike) -> PointCloud:
+        """The cloud of a rendered frame: ``depth`` (H, W) metres along the optical axis
+        and ``seg`` (H, W) PyBullet's mask."""
+        cfg = self.camera.config
+        d = np.asarray(depth, dtype=np.float64)
+        s = np.asarray(seg)
+        if d.shape != (cfg.height, cfg.width) or s.shape != d.shape:
+            raise ValueError(
+                f"depth and seg must have shape {(cfg.height, cfg.width)}, "
+                f"got {d.shape} and {s.shape}"
+            )
+        z = self._noisy(d).reshape(-1)
+        # Pixels at the far plane saw nothing; the mask is not consulted, as a real sensor
+        # has none.
+        pix = np.flatnonzero((z > 0) & (z < self._far))
+        cam = self._rays[pix] * z[pix, None]
+        world = geometry.transform_points(self.camera.camera_to_world, cam)
+        lo, hi = np.asarray(self.config.lower), np.asarray(self.config.upper)
+        keep = np.all((world >= lo) & (world <= hi), axis=1)
+        pix, cam, world = pix[keep], cam[keep], world[keep]
+        n = self.config.num_points
+        if n is not None and len(pix) > 0:
+            if len(pix) >= n:
+                idx = self.rng.choice(len(pix), size=n, replace=False)
+            else:
+                idx = np.concatenate(
+                    [np.arange(len(pix)), self.rng.integers(len(pix), size=n - len(pix))]
+                )
+            pix, cam, world = pix[idx], cam[idx], world[idx]
+        labels = self.classes(s.reshape(-1)[pix])
+        return PointCloud(world, cam, labels, pix.astype(np.int64))
