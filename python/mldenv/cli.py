@@ -22,14 +22,14 @@ ARM_HELP = (
 )
 
 
-def _config_file(path: str | None) -> dict[str, Any]:
+def _config_file(path: str | None, section: str = "train") -> dict[str, Any]:
     if path is None:
         return {}
     with open(path, "rb") as f:
         data = tomllib.load(f)
-    table = data.get("train", data)
+    table = data.get(section, data)
     if not isinstance(table, dict):
-        raise SystemExit(f"{path}: [train] must be a table")
+        raise SystemExit(f"{path}: [{section}] must be a table")
     return dict(table)
 
 
@@ -196,6 +196,34 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_dataset(args: argparse.Namespace) -> int:
+    from mldenv.dataset import DatasetConfig, generate
+
+    d = _config_file(args.config, "dataset")
+    d.update(
+        _overrides(
+            args, ["scenes", "composites", "num_points", "shard_size", "seed", "close_fraction"]
+        )
+    )
+    if args.image_size is not None:
+        d["camera"] = {
+            **d.get("camera", {}),
+            "width": args.image_size[0],
+            "height": args.image_size[1],
+        }
+    if args.depth_sigma is not None:
+        d["noise"] = {**d.get("noise", {}), "depth_sigma": args.depth_sigma}
+    try:
+        config = DatasetConfig(**d)
+    except (TypeError, ValueError) as e:
+        raise SystemExit(f"bad dataset configuration: {e}") from None
+    manifest = generate(args.output, config, progress=not args.quiet)
+    total = sum(e["samples"] for e in manifest["shards"])
+    shards = len(manifest["shards"])
+    print(f"{args.output}: {total} clouds of {config.num_points} points in {shards} shards")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mldenv", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -270,6 +298,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=2)
     _add_world(p)
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "dataset", help="annotated point clouds for PointNet (scenes and the paper's composites)"
+    )
+    p.add_argument("--config", help="TOML file of DatasetConfig options (or a [dataset] table)")
+    p.add_argument("--output", default="data/train", help="dataset directory (resumed if present)")
+    p.add_argument("--scenes", type=int, help="whole-cell clouds (240)")
+    p.add_argument(
+        "--composites", type=int, help="clouds of objects captured alone, combined (240)"
+    )
+    p.add_argument("--num-points", dest="num_points", type=int, help="points per cloud (2048)")
+    p.add_argument("--shard-size", dest="shard_size", type=int, help="clouds per shard (40)")
+    p.add_argument("--seed", type=int, help="held-out data: a seed never used in training (0)")
+    p.add_argument(
+        "--close-fraction",
+        dest="close_fraction",
+        type=float,
+        help="share of people placed right next to an arm (0.5)",
+    )
+    p.add_argument("--image-size", dest="image_size", type=int, nargs=2, metavar=("W", "H"))
+    p.add_argument("--depth-sigma", dest="depth_sigma", type=float, help="depth noise at 1 m (0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_dataset)
     return parser
 
 

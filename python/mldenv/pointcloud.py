@@ -19,7 +19,14 @@ from mldenv import geometry
 from mldenv.camera import DepthCamera
 from mldenv.labels import FLOOR_CROP, NUM_CLASSES
 
-__all__ = ["BodyClasses", "CloudConfig", "PointCloud", "PointCloudSensor", "SensorNoise"]
+__all__ = [
+    "BodyClasses",
+    "CloudConfig",
+    "PointCloud",
+    "PointCloudSensor",
+    "SensorNoise",
+    "downsample",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -88,6 +95,16 @@ class PointCloud:
     -1 for a point on no classed body (the floor lifted above the crop by noise)."""
     pixels: IntArray
     """(N,) flat index (row * width + column) of the pixel each point came from."""
+
+
+def downsample(count: int, n: int, rng: np.random.Generator) -> IntArray:
+    """Indices of ``n`` of ``count`` points drawn uniformly without replacement; when
+    ``count < n``, every point once and ``n - count`` of them again."""
+    if count < 1 or n < 1:
+        raise ValueError(f"need count >= 1 and n >= 1, got {count} and {n}")
+    if count >= n:
+        return rng.choice(count, size=n, replace=False)
+    return np.concatenate([np.arange(count), rng.integers(count, size=n - count)])
 
 
 class BodyClasses:
@@ -193,12 +210,7 @@ class PointCloudSensor:
         pix, cam, world = pix[keep], cam[keep], world[keep]
         n = self.config.num_points
         if n is not None and len(pix) > 0:
-            if len(pix) >= n:
-                idx = self.rng.choice(len(pix), size=n, replace=False)
-            else:
-                idx = np.concatenate(
-                    [np.arange(len(pix)), self.rng.integers(len(pix), size=n - len(pix))]
-                )
+            idx = downsample(len(pix), n, self.rng)
             pix, cam, world = pix[idx], cam[idx], world[idx]
         labels = self.classes(s.reshape(-1)[pix])
         return PointCloud(world, cam, labels, pix.astype(np.int64))

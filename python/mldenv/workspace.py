@@ -195,11 +195,12 @@ class Workspace:
         path = self.config.segmenter
         return Segmenter(shipped_segmenter() if path is None else path).labels
 
-    def body_classes(self) -> BodyClasses:
+    def body_classes(self, extra: Sequence[tuple[int, int]] = ()) -> BodyClasses:
         """The cell's bodies as the five classes: the stands count as robot, the held
-        items (links of the arms) as item, the floor as nothing."""
+        items (links of the arms) as item, the floor as nothing; ``extra`` adds
+        (body, class) pairs of bodies loaded beside the cell."""
         cell = self.cell
-        bodies = [(cell.table, TABLE)]
+        bodies = [(cell.table, TABLE), *extra]
         bodies += [(b, BOX) for b in cell.boxes.values()]
         bodies += [(s, ROBOT) for s in cell.stands]
         bodies += [(r.body, ROBOT) for r in cell.robots.values()]

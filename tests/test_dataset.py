@@ -1,0 +1,133 @@
+"""The segmentation dataset: deterministic, resumable, labelled like the cell."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mldenv import dataset
+from mldenv.dataset import DatasetConfig, SceneGenerator, generate, read_dataset, read_manifest
+from mldenv.labels import BOX, HUMAN, ROBOT, TABLE
+
+SMALL = DatasetConfig(scenes=3, composites=2, num_points=256, shard_size=2, seed=7)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("reference")
+    generate(out, SMALL, progress=False)
+    return out
+
+
+def digests(directory: Path) -> list[str]:
+    return [e["sha256"] for e in read_manifest(directory)["shards"]]
+
+
+def test_layout_of_a_generated_dataset(reference: Path) -> None:
+    manifest = read_manifest(reference)
+    kinds = [e["kind"] for e in manifest["shards"]]
+    assert kinds == ["scene", "scene", "composite"]
+    assert [e["samples"] for e in manifest["shards"]] == [2, 1, 2]
+    points, labels = read_dataset(reference)
+    assert points.shape == (5, 256, 3) and points.dtype == np.float32
+    assert labels.shape == (5, 256) and labels.dtype == np.uint8
+    assert manifest["config"]["seed"] == 7 and manifest["num_points"] == 256
+
+
+def test_same_seed_same_bytes_other_seed_other_clouds(reference: Path, tmp_path: Path) -> None:
+    generate(tmp_path / "again", SMALL, progress=False)
+    assert digests(tmp_path / "again") == digests(reference)
+    other = DatasetConfig(**{**SMALL.to_dict(), "seed": 8})
+    generate(tmp_path / "other", other, progress=False)
+    assert not set(digests(tmp_path / "other")) & set(digests(reference))
+
+
+def test_an_interrupted_run_resumes_without_loss_or_duplicates(
+    reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    real = dataset._sample
+    calls = {"n": 0}
+
+    def dies_on_the_fourth(*args: Any) -> Any:
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(dataset, "_sample", dies_on_the_fourth)
+    with pytest.raises(KeyboardInterrupt):
+        generate(tmp_path, SMALL, progress=False)
+    # Two shards (3 samples) were complete; the third was not written.
+    assert len(read_manifest(tmp_path)["shards"]) == 2
+    assert not (tmp_path / dataset.shard_name(2)).exists()
+    monkeypatch.setattr(dataset, "_sample", real)
+    generate(tmp_path, SMALL, progress=False)
+    assert digests(tmp_path) == digests(reference)
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == ["manifest.json"] + [dataset.shard_name(i) for i in range(3)]
+
+
+def test_another_configuration_is_refused(reference: Path) -> None:
+    with pytest.raises(ValueError, match="another configuration"):
+        generate(reference, DatasetConfig(**{**SMALL.to_dict(), "num_points": 128}))
+
+
+def test_corrupted_shard_is_detected(reference: Path, tmp_path: Path) -> None:
+    for f in reference.iterdir():
+        (tmp_path / f.name).write_bytes(f.read_bytes())
+    shard = tmp_path / dataset.shard_name(1)
+    shard.write_bytes(shard.read_bytes()[:-10] + b"0123456789")
+    with pytest.raises(ValueError, match="digest"):
+        read_dataset(tmp_path)
+
+
+def test_scenes_show_the_cell_and_people_close_to_arms() -> None:
+    gen = SceneGenerator()
+    try:
+        seen_close = False
+        for seed in range(6):
+            points, labels = gen.scene(np.random.default_rng(seed), close_fraction=1.0)
+            counts = np.bincount(labels, minlength=5)
+            assert counts[TABLE] > 500 and counts[ROBOT] > 300 and counts[BOX] > 30
+            human, robot = points[labels == HUMAN], points[labels == ROBOT]
+            if len(human):
+                gap = np.linalg.norm(human[:, None] - robot[None], axis=2).min()
+                seen_close |= gap < 0.3
+        assert seen_close
+        # A composite holds every object captured alone: one table, boxes, arms, people.
+        points, labels = gen.composite(np.random.default_rng(0))
+        assert set(np.unique(labels).tolist()) >= {TABLE, HUMAN, BOX, ROBOT}
+    finally:
+        gen.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"scenes": 0, "composites": 0}, "at least one"),
+        ({"scenes": -1}, "scenes"),
+        ({"num_points": 0}, "num_points"),
+        ({"close_fraction": 1.5}, "close_fraction"),
+    ],
+)
+def test_bad_configurations_are_rejected(kwargs: dict[str, Any], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        DatasetConfig(**kwargs)
+
+
+def test_bad_shards_and_manifests_are_rejected(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="shape"):
+        dataset.write_shard(tmp_path, 0, np.zeros((2, 5)), np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="labels must lie"):
+        dataset.write_shard(tmp_path, 0, np.zeros((1, 5, 3)), np.full((1, 5), 9))
+    with pytest.raises(ValueError, match="finite"):
+        dataset.write_shard(tmp_path, 0, np.full((1, 5, 3), np.nan), np.zeros((1, 5)))
+    with pytest.raises(FileNotFoundError, match="manifest"):
+        read_dataset(tmp_path / "nothing")
+    (tmp_path / "manifest.json").write_text(json.dumps({"version": 99}))
+    with pytest.raises(ValueError, match="version"):
+        read_manifest(tmp_path)
