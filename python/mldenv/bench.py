@@ -24,7 +24,7 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.scenes import cell_cloud
 
-__all__ = ["main", "run_geometry"]
+__all__ = ["main", "run_geometry", "run_perception"]
 
 # The `dbscan` package reads its thread count when it loads: give it the cores rayon uses.
 os.environ.setdefault("PARLAY_NUM_THREADS", str(os.cpu_count() or 1))
@@ -292,6 +292,60 @@ def _timed(obj: Any, name: str, spent: list[float]) -> None:
     setattr(obj, name, timed)
 
 
+def run_perception(steps: int, sources: list[str], points: int) -> str:
+    """Env steps per second per obstacle source, with the share of a step in each stage
+    (physics, render, de-projection and crop, PointNet, DBSCAN, features), and PointNet's
+    inference time on a cloud of ``points``."""
+    import gymnasium as gym
+
+    import mldenv  # noqa: F401  (registers the env)
+
+    stages = ("physics", "render", "de-projection", "PointNet", "DBSCAN", "features")
+    lines = [
+        "| source | steps/s | " + " | ".join(stages) + " | rest |",
+        "|---|---:|" + "---:|" * (len(stages) + 1),
+    ]
+    saved = {n: getattr(geometry, n) for n in ("dbscan", "obstacle_features")}
+    for source in sources:
+        env: Any = gym.make("mldenv/SharedWorkspace-v0", obstacle_source=source)
+        world = env.unwrapped.world
+        spent = {name: [0.0] for name in stages}
+        physics = _timed_physics(world.sim)
+        if world.sensor is not None:
+            _timed(world.sensor.camera, "capture", spent["render"])
+            _timed(world.sensor, "cloud", spent["de-projection"])
+        if getattr(world.obstacles, "segmenter", None) is not None:
+            _timed(world.obstacles, "segmenter", spent["PointNet"])
+        _timed(geometry, "dbscan", spent["DBSCAN"])
+        _timed(geometry, "obstacle_features", spent["features"])
+        try:
+            wall, _ = _run_env(env, 20, parallel=False)
+            for v in spent.values():
+                v[0] = 0.0
+            wall, _ = _run_env(env, steps, parallel=False)
+        finally:
+            for n, fn in saved.items():
+                setattr(geometry, n, fn)
+            env.close()
+        spent["physics"] = physics
+        # The cloud's time includes nothing of the render; PointNet and DBSCAN run inside
+        # the obstacle source, after the cloud.
+        shares = [spent[n][0] / wall for n in stages]
+        cells = " | ".join(f"{x:.0%}" for x in shares)
+        lines.append(f"| {source} | {steps / wall:.0f} | {cells} | {1 - sum(shares):.0%} |")
+    table = "\n".join(lines)
+    try:
+        from mldenv.segmentation import Segmenter
+        from mldenv.shipped import shipped_segmenter
+
+        seg = Segmenter(shipped_segmenter())
+    except FileNotFoundError:
+        return table
+    cloud = np.random.default_rng(0).uniform(-1.5, 1.5, (points, 3))
+    t = _median_time(lambda: seg.labels(cloud), 20, 10.0)
+    return f"{table}\n\nPointNet inference, {points} points: {t * 1e3:.1f} ms (median of 20)"
+
+
 def _train_once(policy: str, steps: int, workdir: Path) -> tuple[float, float, float]:
     """Steps per second of both arms learning, and the shares of the wall time spent
     stepping the world and in PPO's updates (the rest: SB3's acting and bookkeeping)."""
@@ -380,6 +434,10 @@ def main(argv: list[str] | None = None) -> int:
     geo.add_argument("--output", type=Path, help="also write the table to this Markdown file")
     envs = sub.add_parser("env", help="env steps per second against panda-gym")
     envs.add_argument("--steps", type=int, default=400)
+    perc = sub.add_parser("perception", help="env steps per obstacle source, per stage")
+    perc.add_argument("--steps", type=int, default=200)
+    perc.add_argument("--sources", nargs="+", default=["privileged", "camera_labels", "pointnet"])
+    perc.add_argument("--points", type=int, default=4096, help="PointNet inference cloud")
     train = sub.add_parser("train", help="PPO + LSTM against PPO + MLP training speed")
     train.add_argument("--steps", type=int, default=2048, help="steps per arm per run")
     train.add_argument("--repeat", type=int, default=2, help="runs per policy (best kept)")
@@ -389,6 +447,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.suite == "env":
         print(run_env(args.steps))
+        return 0
+    if args.suite == "perception":
+        print(run_perception(args.steps, args.sources, args.points))
         return 0
 
     rows = run_geometry(args.sizes, args.eps, args.repeat, args.budget)

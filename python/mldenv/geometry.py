@@ -24,6 +24,7 @@ __all__ = [
     "RewardCase",
     "axis_frame",
     "dbscan",
+    "deproject",
     "invert_transform",
     "matrix_to_pose",
     "nearest_points",
@@ -106,6 +107,31 @@ def dbscan(points: ArrayLike, eps: float, min_samples: int) -> IntArray:
             than 2^50 cells per axis; ``min_samples < 1``.
     """
     return _core.dbscan(points, eps, min_samples)
+
+
+def deproject(
+    depth: ArrayLike,
+    intrinsics: ArrayLike,
+    camera_to_world: ArrayLike,
+    max_depth: float,
+    lower: ArrayLike,
+    upper: ArrayLike,
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """A depth image as a cropped point cloud, in one pass.
+
+    Args:
+        depth: (H, W) metres along the optical axis; values that are not finite, not
+            positive or not below ``max_depth`` are pixels without a return.
+        intrinsics: (fx, fy, cx, cy) in pixels; pixel (row, col) is sampled at its centre
+            ``(col + 0.5, row + 0.5)``.
+        camera_to_world: (4, 4) pose of the camera frame (x right, y down, z forward).
+        lower, upper: (3,) corners of the kept world box (inclusive).
+
+    Returns:
+        Flat pixel indices ``row * W + col`` (N,), camera-frame points (N, 3) and world
+        points (N, 3), in pixel order.
+    """
+    return _core.deproject(depth, intrinsics, camera_to_world, max_depth, lower, upper)
 
 
 def sample_link(start: ArrayLike, end: ArrayLike, n: int = DEFAULT_LINK_SAMPLES) -> FloatArray:

@@ -162,11 +162,7 @@ class PointCloudSensor:
         self.config = config or CloudConfig()
         self.rng = np.random.default_rng(seed)
         cfg = camera.config
-        fx, fy, cx, cy = cfg.intrinsics
-        # Per-pixel ray directions in the camera frame at unit depth, sampled at pixel
-        # centres: de-projection is then one multiply by the depth.
-        u, v = np.meshgrid(np.arange(cfg.width) + 0.5, np.arange(cfg.height) + 0.5)
-        self._rays = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], -1).reshape(-1, 3)
+        self._intrinsics = np.array(cfg.intrinsics)
         self._far = cfg.far * (1.0 - 1e-5)
 
     def seed(self, seed: int | None) -> None:
@@ -199,15 +195,16 @@ class PointCloudSensor:
                 f"depth and seg must have shape {(cfg.height, cfg.width)}, "
                 f"got {d.shape} and {s.shape}"
             )
-        z = self._noisy(d).reshape(-1)
         # Pixels at the far plane saw nothing; the mask is not consulted, as a real sensor
         # has none.
-        pix = np.flatnonzero((z > 0) & (z < self._far))
-        cam = self._rays[pix] * z[pix, None]
-        world = geometry.transform_points(self.camera.camera_to_world, cam)
-        lo, hi = np.asarray(self.config.lower), np.asarray(self.config.upper)
-        keep = np.all((world >= lo) & (world <= hi), axis=1)
-        pix, cam, world = pix[keep], cam[keep], world[keep]
+        pix, cam, world = geometry.deproject(
+            self._noisy(d) if self.config.noise.active else d,
+            self._intrinsics,
+            self.camera.camera_to_world,
+            self._far,
+            self.config.lower,
+            self.config.upper,
+        )
         n = self.config.num_points
         if n is not None and len(pix) > 0:
             idx = downsample(len(pix), n, self.rng)

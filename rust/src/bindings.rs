@@ -4,7 +4,7 @@
 use crate::error::GeometryError;
 use crate::features::{self, FeatureInput, FeatureParams, ObstacleFeatures};
 use crate::reward::{self, RewardParams};
-use crate::{dbscan as dbscan_kernel, frames, nearest, sampling};
+use crate::{dbscan as dbscan_kernel, deproject as deproject_kernel, frames, nearest, sampling};
 use nalgebra::Isometry3;
 use numpy::ndarray::{Array, Dimension, IntoDimension};
 use numpy::{
@@ -213,6 +213,57 @@ fn nearest_arrays(near: &[nearest::Nearest], cloud: &[f64]) -> (Vec<f64>, Vec<f6
         }
     }
     (pts, dist, idx)
+}
+
+type CloudArrays<'py> = (
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+);
+
+/// A depth image (H, W) as a cropped cloud: flat pixel indices (N,), camera-frame (N, 3)
+/// and world (N, 3) points (see `deproject.rs` for the conventions).
+#[pyfunction]
+#[pyo3(signature = (depth, intrinsics, camera_to_world, max_depth, lower, upper))]
+fn deproject<'py>(
+    py: Python<'py>,
+    depth: &Bound<'py, PyAny>,
+    intrinsics: &Bound<'py, PyAny>,
+    camera_to_world: &Bound<'py, PyAny>,
+    max_depth: f64,
+    lower: &Bound<'py, PyAny>,
+    upper: &Bound<'py, PyAny>,
+) -> PyResult<CloudArrays<'py>> {
+    let d = floats_shaped(depth, "depth", &[None, None], &["H", "W"])?;
+    let (height, width) = (d.shape[0], d.shape[1]);
+    let k = floats_shaped(intrinsics, "intrinsics", &[Some(4)], &["4"])?;
+    let k = k.values();
+    let k = deproject_kernel::Intrinsics {
+        fx: k[0],
+        fy: k[1],
+        cx: k[2],
+        cy: k[3],
+    };
+    let pose = isometry_arg(camera_to_world, "camera_to_world")?;
+    let corner = |obj, name| -> PyResult<[f64; 3]> {
+        let a = floats_shaped(obj, name, &[Some(3)], &["3"])?;
+        let v = a.values();
+        Ok([v[0], v[1], v[2]])
+    };
+    let crop = deproject_kernel::Crop {
+        max_depth,
+        lower: corner(lower, "lower")?,
+        upper: corner(upper, "upper")?,
+    };
+    let values = d.values();
+    let cloud =
+        py.detach(|| deproject_kernel::deproject(values, width, height, &k, &pose, &crop))?;
+    let n = cloud.pixels.len();
+    Ok((
+        to_numpy(py, n, cloud.pixels)?,
+        to_numpy(py, (n, 3), cloud.camera)?,
+        to_numpy(py, (n, 3), cloud.world)?,
+    ))
 }
 
 /// `sklearn.cluster.DBSCAN(eps, min_samples).fit_predict(points)`: (N,) int64 labels.
@@ -717,6 +768,7 @@ fn obstacle_features_batch<'py>(
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dbscan, m)?)?;
+    m.add_function(wrap_pyfunction!(deproject, m)?)?;
     m.add_function(wrap_pyfunction!(sample_link, m)?)?;
     m.add_function(wrap_pyfunction!(sample_links, m)?)?;
     m.add_function(wrap_pyfunction!(nearest_points, m)?)?;

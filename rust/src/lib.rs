@@ -5,6 +5,7 @@
 //! `mldenv._core`.
 
 pub mod dbscan;
+pub mod deproject;
 pub mod error;
 pub mod features;
 pub mod frames;
