@@ -321,6 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth-sigma", dest="depth_sigma", type=float, help="depth noise at 1 m (0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_dataset)
+
+    from mldenv.segmentation import add_perception_parser
+
+    add_perception_parser(sub)
     return parser
 
 

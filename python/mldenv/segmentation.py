@@ -1,0 +1,726 @@
+"""Training and evaluating the point-cloud segmenter (:class:`~mldenv.pointnet.PointNetSeg`)
+on annotated datasets (:mod:`mldenv.dataset`), and the per-frame :class:`Segmenter`.
+
+A run directory holds:
+
+- ``checkpoint.pt``: model, optimiser, learning-rate schedule, finished epochs, random
+  states and config, rewritten atomically after every epoch, so ``resume`` goes on from
+  the last finished epoch;
+- ``log.csv``: one row per finished epoch (losses, accuracies, IoUs, seconds), cut back to
+  the checkpoint on resume so no epoch is lost or repeated;
+- ``tensorboard/``: the same scalars per epoch (the events after the checkpoint are
+  purged on resume);
+- ``model.pt``: the final weights and the network's constructor arguments, which
+  :func:`load_segmenter` and :class:`Segmenter` read.
+
+A seeded run is deterministic on the CPU for a fixed ``torch_threads``; an interrupted and
+resumed run ends with the same weights as one that ran through.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import inspect
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+import torch.nn.functional as F
+
+from mldenv.dataset import read_dataset
+from mldenv.labels import CLASSES, HUMAN, NUM_CLASSES
+from mldenv.pointnet import PointNetSeg, fold_batchnorm
+
+__all__ = [
+    "LOG_FIELDS",
+    "SegTrainConfig",
+    "Segmenter",
+    "accuracy",
+    "add_perception_parser",
+    "checkpoint_config",
+    "class_iou",
+    "confusion_matrix",
+    "evaluate",
+    "load_segmenter",
+    "mean_iou",
+    "plot_accuracy",
+    "read_log",
+    "train",
+]
+
+CHECKPOINT = "checkpoint.pt"
+MODEL = "model.pt"
+LOG = "log.csv"
+TENSORBOARD = "tensorboard"
+MODEL_FORMAT = 1
+LOG_FIELDS = (
+    "epoch",
+    "train_loss",
+    "train_accuracy",
+    "val_accuracy",
+    "val_miou",
+    "human_iou",
+    "seconds",
+)
+#: PointNetSeg arguments that have their own config fields.
+_OWN_MODEL_FIELDS = ("num_classes", "input_transform", "feature_transform", "dropout")
+#: Config fields a resumed run may change: neither alters what is computed (more threads
+#: may change the low bits of float sums, not the training).
+_RESUMABLE_CHANGES = ("epochs", "torch_threads")
+
+
+# --- metrics -------------------------------------------------------------------------
+
+
+def confusion_matrix(
+    pred: npt.ArrayLike, true: npt.ArrayLike, num_classes: int
+) -> npt.NDArray[np.int64]:
+    """Counts of points per (true class, predicted class): row ``i`` column ``j`` counts
+    points of class ``i`` labelled ``j`` (scikit-learn's convention).
+
+    Args:
+        pred, true: integer labels in [0, num_classes), of one shape.
+        num_classes: the matrix's size.
+    """
+    if num_classes < 1:
+        raise ValueError(f"num_classes must be >= 1, got {num_classes}")
+    p, t = np.asarray(pred), np.asarray(true)
+    if p.shape != t.shape:
+        raise ValueError(f"pred must have the shape of true {t.shape}, got {p.shape}")
+    for name, a in (("pred", p), ("true", t)):
+        if not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"{name} must hold integer labels, got dtype {a.dtype}")
+        if a.size and (a.min() < 0 or a.max() >= num_classes):
+            raise ValueError(f"{name} must lie in [0, {num_classes}), got {a.min()}..{a.max()}")
+    flat = t.ravel().astype(np.int64) * num_classes + p.ravel().astype(np.int64)
+    counts = np.bincount(flat, minlength=num_classes * num_classes)
+    return counts.reshape(num_classes, num_classes).astype(np.int64)
+
+
+def _check_confusion(cm: npt.NDArray[np.integer[Any]]) -> None:
+    if cm.ndim != 2 or cm.shape[0] != cm.shape[1]:
+        raise ValueError(f"cm must be a square matrix, got shape {cm.shape}")
+
+
+def accuracy(cm: npt.NDArray[np.integer[Any]]) -> float:
+    """The fraction of points labelled correctly (NaN for no points)."""
+    _check_confusion(cm)
+    total = int(cm.sum())
+    return float(np.trace(cm)) / total if total else math.nan
+
+
+def class_iou(cm: npt.NDArray[np.integer[Any]]) -> npt.NDArray[np.float64]:
+    """Per-class intersection over union ``TP / (TP + FP + FN)``; NaN for a class that is
+    neither in the truth nor in the prediction (it has no IoU, rather than 0 or 1)."""
+    _check_confusion(cm)
+    tp = np.diag(cm).astype(np.float64)
+    union = cm.sum(axis=0) + cm.sum(axis=1) - tp
+    out = np.full(cm.shape[0], np.nan)
+    np.divide(tp, union, out=out, where=union > 0)
+    return out
+
+
+def mean_iou(cm: npt.NDArray[np.integer[Any]]) -> float:
+    """The mean of :func:`class_iou` over the classes that have one (NaN if none has)."""
+    iou = class_iou(cm)
+    present = iou[~np.isnan(iou)]
+    return float(present.mean()) if present.size else math.nan
+
+
+# --- configuration -------------------------------------------------------------------
+
+
+def _model_parameters() -> set[str]:
+    return set(inspect.signature(PointNetSeg).parameters)
+
+
+@dataclass
+class SegTrainConfig:
+    """Options of a segmentation training run (the paper's values where it gives them)."""
+
+    epochs: int = 50
+    batch_size: int = 8
+    """Clouds per optimiser step (the paper's 8). A last batch of one cloud joins the one
+    before it, so BatchNorm always sees more than one cloud."""
+    lr: float = 1e-3
+    """Adam's learning rate (PointNet's 0.001)."""
+    weight_decay: float = 0.0
+    lr_step: int = 20
+    """Epochs between learning-rate decays (PointNet halves it on a fixed schedule)."""
+    lr_gamma: float = 0.5
+    seed: int = 0
+    num_points: int | None = None
+    """Points drawn (without replacement) from each cloud per epoch; None: all of them."""
+    input_transform: bool = False
+    feature_transform: bool = False
+    reg_weight: float = 1e-3
+    """Weight of the feature transform's orthogonality loss (the paper's 0.001)."""
+    dropout: float = 0.0
+    val_fraction: float = 0.1
+    """Clouds of the dataset held out for validation, when no ``val_dataset`` is given."""
+    val_dataset: str | None = None
+    """A separate validation dataset; the training dataset is then used whole."""
+    torch_threads: int = 1
+    model: dict[str, Any] = field(default_factory=dict)
+    """Further :class:`~mldenv.pointnet.PointNetSeg` arguments (layer widths)."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "lr_step", "torch_threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not self.lr > 0:
+            raise ValueError(f"lr must be > 0, got {self.lr}")
+        for name in ("weight_decay", "reg_weight"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0 < self.lr_gamma <= 1:
+            raise ValueError(f"lr_gamma must lie in (0, 1], got {self.lr_gamma}")
+        if self.num_points is not None and self.num_points < 1:
+            raise ValueError(f"num_points must be >= 1 or None, got {self.num_points}")
+        if not 0 <= self.val_fraction < 1:
+            raise ValueError(f"val_fraction must lie in [0, 1), got {self.val_fraction}")
+        if self.batch_size < 2 and (self.input_transform or self.feature_transform):
+            raise ValueError(
+                "batch_size must be >= 2 with input_transform or feature_transform "
+                f"(the T-Nets' BatchNorm needs two clouds), got {self.batch_size}"
+            )
+        known = _model_parameters() - set(_OWN_MODEL_FIELDS)
+        bad = sorted(set(self.model) - known)
+        if bad:
+            raise ValueError(f"model holds unknown PointNetSeg arguments {bad}; known: {known}")
+        # Lists, as TOML and a saved config give them back: so a resume compares equal.
+        self.model = {k: list(v) if isinstance(v, tuple) else v for k, v in self.model.items()}
+        if self.val_dataset is not None:
+            self.val_dataset = str(self.val_dataset)
+
+    def model_kwargs(self) -> dict[str, Any]:
+        return {
+            **self.model,
+            "num_classes": NUM_CLASSES,
+            "input_transform": self.input_transform,
+            "feature_transform": self.feature_transform,
+            "dropout": self.dropout,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SegTrainConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown perception options {unknown}; known: {sorted(names)}")
+        return cls(**d)
+
+
+# --- training ------------------------------------------------------------------------
+
+
+def _split(
+    m: int, fraction: float, rng: np.random.Generator
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """Training and validation cloud indices: ``fraction`` of ``m`` (at least one when
+    positive, never all) held out at random."""
+    held = 0 if fraction == 0 else min(max(1, round(fraction * m)), m - 1)
+    order = rng.permutation(m)
+    return np.sort(order[held:]), np.sort(order[:held])
+
+
+def _batches(order: npt.NDArray[np.intp], size: int) -> list[npt.NDArray[np.intp]]:
+    chunks = [order[i : i + size] for i in range(0, len(order), size)]
+    if len(chunks) > 1 and len(chunks[-1]) == 1:
+        chunks[-2:] = [np.concatenate(chunks[-2:])]
+    return chunks
+
+
+def _sample_points(
+    points: npt.NDArray[np.float32],
+    labels: npt.NDArray[np.uint8],
+    num_points: int | None,
+    rng: np.random.Generator,
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]]:
+    """``num_points`` points of each cloud, drawn without replacement."""
+    if num_points is None:
+        return points, labels
+    pick = rng.random(labels.shape).argsort(axis=1)[:, :num_points]
+    return (
+        np.take_along_axis(points, pick[..., None], axis=1),
+        np.take_along_axis(labels, pick, axis=1),
+    )
+
+
+def _predict_clouds(
+    model: PointNetSeg, points: npt.NDArray[np.float32], batch_size: int
+) -> npt.NDArray[np.int64]:
+    return np.concatenate(
+        [model.predict(points[i : i + batch_size]) for i in range(0, len(points), batch_size)]
+    )
+
+
+def _confusion_on(
+    model: PointNetSeg,
+    points: npt.NDArray[np.float32],
+    labels: npt.NDArray[np.uint8],
+    batch_size: int,
+) -> npt.NDArray[np.int64]:
+    if not len(points):
+        return np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
+    return confusion_matrix(_predict_clouds(model, points, batch_size), labels, NUM_CLASSES)
+
+
+def _save_atomic(obj: dict[str, Any], path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _load(path: Path) -> dict[str, Any]:
+    data: dict[str, Any] = torch.load(path, map_location="cpu", weights_only=True)
+    return data
+
+
+def read_log(path: str | os.PathLike[str]) -> list[dict[str, float]]:
+    """``log.csv``'s rows, numbers parsed (NaN where a run had no validation set)."""
+    with open(path, newline="") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _write_log(path: Path, rows: Sequence[dict[str, float]]) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, LOG_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _append_log(path: Path, row: dict[str, float]) -> None:
+    new = not path.is_file()
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, LOG_FIELDS)
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+
+
+def checkpoint_config(run_dir: str | os.PathLike[str]) -> SegTrainConfig:
+    """The config a run directory's checkpoint was trained with."""
+    return SegTrainConfig.from_dict(_load(Path(run_dir) / CHECKPOINT)["config"])
+
+
+def train(
+    dataset_dir: str | os.PathLike[str],
+    run_dir: str | os.PathLike[str],
+    config: SegTrainConfig,
+    resume: bool = False,
+    progress: bool = True,
+) -> Path:
+    """Trains a segmenter on a dataset and writes ``model.pt`` (see the module docstring).
+
+    Args:
+        dataset_dir: the training dataset (and validation, unless ``config.val_dataset``).
+        run_dir: where the checkpoint, logs and model go.
+        config: the run's options; on resume only ``epochs`` and ``torch_threads`` may
+            differ from the checkpoint's.
+        resume: go on from ``run_dir``'s checkpoint to ``config.epochs``.
+        progress: show a progress bar over the epochs.
+
+    Returns:
+        The path of ``model.pt``.
+    """
+    run_dir = Path(run_dir)
+    ckpt_path = run_dir / CHECKPOINT
+    state: dict[str, Any] | None = None
+    if resume:
+        if not ckpt_path.is_file():
+            raise FileNotFoundError(f"run_dir {run_dir} has no {CHECKPOINT} to resume from")
+        state = _load(ckpt_path)
+        saved = state["config"]
+        changed = sorted(
+            k
+            for k, v in config.to_dict().items()
+            if k not in _RESUMABLE_CHANGES and saved.get(k) != v
+        )
+        if changed:
+            raise ValueError(f"config differs from the checkpoint's in {changed}")
+    elif ckpt_path.exists():
+        raise FileExistsError(f"run_dir {run_dir} holds a run already: resume it or use another")
+
+    points, labels = read_dataset(dataset_dir)
+    if config.num_points is not None and config.num_points > points.shape[1]:
+        raise ValueError(
+            f"num_points must be at most the dataset's {points.shape[1]} points per cloud, "
+            f"got {config.num_points}"
+        )
+    split_seed, train_seed = np.random.SeedSequence(config.seed).spawn(2)
+    if config.val_dataset is not None:
+        val_points, val_labels = read_dataset(config.val_dataset)
+        train_points, train_labels = points, labels
+    else:
+        tr, va = _split(len(points), config.val_fraction, np.random.default_rng(split_seed))
+        train_points, train_labels = points[tr], labels[tr]
+        val_points, val_labels = points[va], labels[va]
+    if (config.input_transform or config.feature_transform) and len(train_points) < 2:
+        raise ValueError("dataset_dir must hold at least two training clouds for the T-Nets")
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(config.torch_threads)
+    try:
+        torch.manual_seed(config.seed)
+        rng = np.random.default_rng(train_seed)
+        model = PointNetSeg(**config.model_kwargs())
+        optimizer = torch.optim.Adam(
+            model.parameters(), lr=config.lr, weight_decay=config.weight_decay
+        )
+        scheduler = torch.optim.lr_scheduler.StepLR(optimizer, config.lr_step, config.lr_gamma)
+        start = 0
+        if state is not None:
+            model.load_state_dict(state["model"])
+            optimizer.load_state_dict(state["optimizer"])
+            scheduler.load_state_dict(state["scheduler"])
+            torch.set_rng_state(state["torch_rng"])
+            rng.bit_generator.state = state["numpy_rng"]
+            start = int(state["epoch"])
+            log_path = run_dir / LOG
+            _write_log(log_path, read_log(log_path)[:start] if log_path.is_file() else [])
+        run_dir.mkdir(parents=True, exist_ok=True)
+        _run_epochs(
+            model,
+            optimizer,
+            scheduler,
+            rng,
+            config,
+            (train_points, train_labels),
+            (val_points, val_labels),
+            run_dir,
+            start,
+            progress,
+        )
+        model_path = run_dir / MODEL
+        _save_atomic(
+            {"format": MODEL_FORMAT, "kwargs": model.kwargs, "state_dict": model.state_dict()},
+            model_path,
+        )
+    finally:
+        torch.set_num_threads(threads)
+    return model_path
+
+
+def _run_epochs(
+    model: PointNetSeg,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    rng: np.random.Generator,
+    config: SegTrainConfig,
+    train_data: tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]],
+    val_data: tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]],
+    run_dir: Path,
+    start: int,
+    progress: bool,
+) -> None:
+    from torch.utils.tensorboard import SummaryWriter
+    from tqdm import tqdm
+
+    writer = SummaryWriter(str(run_dir / TENSORBOARD), purge_step=start + 1 if start else None)
+    bar = tqdm(
+        total=config.epochs, initial=start, unit="epoch", desc="perception", disable=not progress
+    )
+    try:
+        for epoch in range(start + 1, config.epochs + 1):
+            t0 = time.perf_counter()
+            loss, acc = _train_epoch(model, optimizer, rng, config, *train_data)
+            scheduler.step()
+            cm = _confusion_on(model, *val_data, config.batch_size)
+            iou = class_iou(cm)
+            row = {
+                "epoch": epoch,
+                "train_loss": loss,
+                "train_accuracy": acc,
+                "val_accuracy": accuracy(cm),
+                "val_miou": mean_iou(cm),
+                "human_iou": float(iou[HUMAN]),
+                "seconds": time.perf_counter() - t0,
+            }
+            # The log row goes first: a crash before the checkpoint only leaves a row that
+            # resume cuts off again.
+            _append_log(run_dir / LOG, row)
+            for name in LOG_FIELDS[1:-1]:
+                writer.add_scalar(name, row[name], epoch)
+            writer.flush()
+            _save_atomic(
+                {
+                    "epoch": epoch,
+                    "model": model.state_dict(),
+                    "optimizer": optimizer.state_dict(),
+                    "scheduler": scheduler.state_dict(),
+                    "torch_rng": torch.get_rng_state(),
+                    "numpy_rng": rng.bit_generator.state,
+                    "config": config.to_dict(),
+                },
+                run_dir / CHECKPOINT,
+            )
+            bar.update(1)
+            bar.set_postfix(loss=f"{loss:.3f}", acc=f"{acc:.3f}", val=f"{row['val_accuracy']:.3f}")
+    finally:
+        bar.close()
+        writer.close()
+
+
+def _train_epoch(
+    model: PointNetSeg,
+    optimizer: torch.optim.Optimizer,
+    rng: np.random.Generator,
+    config: SegTrainConfig,
+    points: npt.NDArray[np.float32],
+    labels: npt.NDArray[np.uint8],
+) -> tuple[float, float]:
+    """One pass over the training clouds in random order: the mean loss and the accuracy
+    over the points seen (as the network labelled them while training)."""
+    model.train()
+    loss_sum, correct, seen = 0.0, 0, 0
+    for idx in _batches(rng.permutation(len(points)), config.batch_size):
+        p, lab = _sample_points(points[idx], labels[idx], config.num_points, rng)
+        x = torch.from_numpy(np.ascontiguousarray(p))
+        y = torch.from_numpy(lab.astype(np.int64))
+        logits = model(x)
+        loss = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))
+        if config.feature_transform:
+            loss = loss + config.reg_weight * model.regularization_loss()
+        optimizer.zero_grad(set_to_none=True)
+        torch.autograd.backward(loss)  # Tensor.backward has no annotations
+        optimizer.step()
+        n = y.numel()
+        loss_sum += float(loss.detach()) * n
+        correct += int((logits.detach().argmax(dim=-1) == y).sum())
+        seen += n
+    return loss_sum / seen, correct / seen
+
+
+# --- using a trained model -----------------------------------------------------------
+
+
+def load_segmenter(path: str | os.PathLike[str]) -> PointNetSeg:
+    """The network saved in ``model.pt`` by :func:`train`, in eval mode."""
+    data = _load(Path(path))
+    if data.get("format") != MODEL_FORMAT:
+        raise ValueError(f"{path}: not a segmenter model (format {data.get('format')!r})")
+    model = PointNetSeg(**data["kwargs"])
+    model.load_state_dict(data["state_dict"])
+    return model.eval()
+
+
+class Segmenter:
+    """A trained segmenter for one cloud at a time (the environment's per-frame use), its
+    BatchNorms folded for speed (:func:`~mldenv.pointnet.fold_batchnorm`).
+
+    Args:
+        model_path: a ``model.pt`` written by :func:`train`.
+        threads: torch's CPU threads (process-wide) from now on; None leaves them.
+    """
+
+    def __init__(self, model_path: str | os.PathLike[str], threads: int | None = None) -> None:
+        if threads is not None:
+            if threads < 1:
+                raise ValueError(f"threads must be >= 1, got {threads}")
+            torch.set_num_threads(threads)
+        self.model = fold_batchnorm(load_segmenter(model_path))
+
+    def labels(self, points: npt.NDArray[np.floating[Any]]) -> npt.NDArray[np.int64]:
+        """Each point's class (:data:`mldenv.labels.CLASSES`).
+
+        Args:
+            points: (N, 3) floating-point, metres, world frame.
+
+        Returns:
+            (N,) int64 labels.
+        """
+        if not isinstance(points, np.ndarray) or points.ndim != 2:
+            shape = points.shape if isinstance(points, np.ndarray) else type(points).__name__
+            raise ValueError(f"points must have shape (N, 3), got {shape}")
+        return self.model.predict(points)
+
+
+def evaluate(
+    model_path: str | os.PathLike[str], dataset_dir: str | os.PathLike[str], batch_size: int = 8
+) -> dict[str, Any]:
+    """A trained segmenter's metrics on a dataset, labelled as :class:`Segmenter` does.
+
+    Returns:
+        ``accuracy``, ``iou`` (per class name; NaN for a class absent from both truth and
+        prediction), ``miou``, ``clouds``, ``points`` and the ``confusion`` matrix (rows:
+        true class, columns: predicted).
+    """
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    model = fold_batchnorm(load_segmenter(model_path))
+    points, labels = read_dataset(dataset_dir)
+    cm = _confusion_on(model, points, labels, batch_size)
+    iou = class_iou(cm)
+    return {
+        "accuracy": accuracy(cm),
+        "iou": {name: float(v) for name, v in zip(CLASSES, iou, strict=True)},
+        "miou": mean_iou(cm),
+        "clouds": int(labels.shape[0]),
+        "points": int(labels.size),
+        "confusion": cm.tolist(),
+    }
+
+
+def plot_accuracy(log_csv: str | os.PathLike[str], png_path: str | os.PathLike[str]) -> None:
+    """Training and validation accuracy per epoch of a run (as the paper's Fig. 5)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = read_log(log_csv)
+    epochs = [r["epoch"] for r in rows]
+    fig = Figure(figsize=(6, 4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot(epochs, [r["train_accuracy"] for r in rows], marker=".", label="training")
+    ax.plot(epochs, [r["val_accuracy"] for r in rows], marker=".", label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("per-point accuracy")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+
+
+# --- command line --------------------------------------------------------------------
+
+
+def _config_file(path: str | None) -> dict[str, Any]:
+    if path is None:
+        return {}
+    with open(path, "rb") as f:
+        data = tomllib.load(f)
+    table = data.get("perception", data)
+    if not isinstance(table, dict):
+        raise SystemExit(f"{path}: [perception] must be a table")
+    return dict(table)
+
+
+def cmd_perception_train(args: argparse.Namespace) -> int:
+    names = [
+        "epochs",
+        "batch_size",
+        "lr",
+        "seed",
+        "num_points",
+        "input_transform",
+        "feature_transform",
+        "val_dataset",
+        "val_fraction",
+    ]
+    overrides = {n: getattr(args, n) for n in names if getattr(args, n) is not None}
+    if args.threads is not None:
+        overrides["torch_threads"] = args.threads
+    try:
+        if args.resume:
+            d = checkpoint_config(args.run_dir).to_dict()
+        else:
+            d = _config_file(args.config)
+        d.update(overrides)
+        config = SegTrainConfig.from_dict(d)
+        out = train(
+            args.dataset, args.run_dir, config, resume=args.resume, progress=sys.stderr.isatty()
+        )
+    except (ValueError, FileExistsError, FileNotFoundError) as e:
+        raise SystemExit(str(e)) from e
+    print(f"trained the segmenter: {out}")
+    return 0
+
+
+def _json_ready(value: Any) -> Any:
+    """NaN as null: JSON has no NaN."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    return value
+
+
+def cmd_perception_eval(args: argparse.Namespace) -> int:
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    result = evaluate(args.model, args.dataset, args.batch_size)
+    print(f"accuracy {result['accuracy']:.4f}  mIoU {result['miou']:.4f}")
+    for name, v in result["iou"].items():
+        print(f"  {name:<6} IoU {v:.4f}")
+    if args.output is not None:
+        out = Path(args.output)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(_json_ready(result), indent=1) + "\n")
+        log = Path(args.log) if args.log is not None else Path(args.model).with_name(LOG)
+        if log.is_file():
+            plot_accuracy(log, out / "accuracy.png")
+        elif args.log is not None:
+            raise SystemExit(f"--log {args.log} does not exist")
+        print(f"wrote {out}")
+    return 0
+
+
+def add_perception_parser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
+    """Registers ``perception train`` and ``perception eval`` under ``subparsers``."""
+    parser = subparsers.add_parser("perception", help="the point-cloud segmenter (PointNet)")
+    sub = parser.add_subparsers(dest="perception_command", required=True)
+
+    p = sub.add_parser("train", help="train the segmenter on an annotated dataset")
+    p.add_argument("--dataset", required=True, help="the training dataset's directory")
+    p.add_argument("--run-dir", default="runs/perception", help="where logs and models go")
+    p.add_argument("--config", help="TOML file of options (top level or [perception])")
+    p.add_argument("--resume", action="store_true", help="go on from --run-dir's checkpoint")
+    p.add_argument("--epochs", type=int, help="total epochs (50)")
+    p.add_argument("--batch-size", dest="batch_size", type=int, help="clouds per step (8)")
+    p.add_argument("--lr", type=float, help="Adam's learning rate (0.001)")
+    p.add_argument("--seed", type=int)
+    p.add_argument(
+        "--num-points", dest="num_points", type=int, help="points per cloud per epoch (all)"
+    )
+    p.add_argument(
+        "--input-transform",
+        dest="input_transform",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the 3 x 3 input T-Net (default: no)",
+    )
+    p.add_argument(
+        "--feature-transform",
+        dest="feature_transform",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the 64 x 64 feature T-Net with its regulariser (default: no)",
+    )
+    p.add_argument("--val-dataset", dest="val_dataset", help="a separate validation dataset")
+    p.add_argument(
+        "--val-fraction",
+        dest="val_fraction",
+        type=float,
+        help="clouds held out for validation without --val-dataset (0.1)",
+    )
+    p.add_argument("--threads", type=int, help="torch CPU threads (1)")
+    p.set_defaults(func=cmd_perception_train)
+
+    p = sub.add_parser("eval", help="accuracy and IoUs of a trained segmenter on a dataset")
+    p.add_argument("--model", required=True, help="a model.pt from perception train")
+    p.add_argument("--dataset", required=True, help="the dataset to evaluate on")
+    p.add_argument("--output", help="write metrics.json (and accuracy.png) here")
+    p.add_argument("--log", help="the run's log.csv for accuracy.png (default: beside --model)")
+    p.add_argument("--batch-size", dest="batch_size", type=int, default=8)
+    p.add_argument("--threads", type=int, help="torch CPU threads (as set)")
+    p.set_defaults(func=cmd_perception_eval)
+    return parser
