@@ -223,3 +223,16 @@ def test_a_new_run_starts_a_new_log(tmp_path: Path) -> None:
     (tmp_path / "episodes.csv").write_text("stale\n")
     _trainer(tmp_path).close()
     assert not (tmp_path / "episodes.csv").exists()
+
+
+def test_camera_source_trains_and_is_remembered_for_evaluation(tmp_path: Path) -> None:
+    from mldenv.training import trained_world
+
+    t = _trainer(tmp_path, obstacle_source="camera_labels")
+    try:
+        assert t.shared.world.config.obstacle_source == "camera_labels"
+        t.train()
+        out = t.save()
+    finally:
+        t.close()
+    assert trained_world(str(out / "robot_1"))["obstacle_source"] == "camera_labels"

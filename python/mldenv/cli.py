@@ -58,6 +58,12 @@ def _add_world(p: argparse.ArgumentParser) -> None:
         type=float,
         help="physics steps per simulated second (240; trained arms: as trained)",
     )
+    p.add_argument(
+        "--obstacle-source",
+        dest="obstacle_source",
+        choices=["privileged", "camera_labels", "pointnet"],
+        help="where the obstacle state comes from (privileged; trained arms: as trained)",
+    )
 
 
 def _resolve_arm(spec: str, agent: str) -> str:
@@ -88,6 +94,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                     "human",
                     "action_scale",
                     "physics_hz",
+                    "obstacle_source",
                     "n_steps",
                     "checkpoint_every",
                 ],
@@ -130,7 +137,7 @@ def _world(args: argparse.Namespace) -> dict[str, Any]:
         w["human"] = args.human
     if args.speed_range:
         w["speed_range"] = tuple(args.speed_range)
-    for name in ("action_scale", "physics_hz"):
+    for name in ("action_scale", "physics_hz", "obstacle_source"):
         if getattr(args, name) is not None:
             w[name] = getattr(args, name)
     return w
@@ -284,8 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--obstacle-source",
         dest="obstacle_source",
         default="privileged",
-        choices=["privileged"],
-        help="where the obstacle state comes from",
+        choices=["privileged", "camera_labels", "pointnet"],
+        help="where the obstacle state comes from (pointnet: the paper's full pipeline)",
     )
     p.set_defaults(func=cmd_reproduce)
 

@@ -109,6 +109,7 @@ def reproduce(config: ExperimentConfig, progress: bool = False) -> Path:
             options = {
                 **config.train,
                 **CONDITIONS[cond],
+                "obstacle_source": config.obstacle_source,
                 "seed": seed,
                 "timesteps": config.timesteps,
                 "progress": False,

@@ -79,7 +79,7 @@ TRAINING_JOINT_LIMITS = (
     (-2 * math.pi, 2 * math.pi),
 )
 #: Training options an arm's evaluation must share.
-WORLD_KEYS = ("action_scale", "physics_hz", "joint_limits")
+WORLD_KEYS = ("action_scale", "physics_hz", "joint_limits", "obstacle_source")
 #: Controllers that do not learn (besides a path to a trained arm).
 CONTROLLERS = ("learn", "idle", "scripted", "random")
 POLICIES = ("lstm", "mlp", "recurrent")
@@ -132,6 +132,9 @@ class TrainConfig:
     elbow +-pi). The default narrows the shoulder lift to [-pi, 0.5], so the upper arm
     cannot swing over the back: with the URDF's limits robot-2 got trapped there, in a
     mirrored pose with its elbow at the limit, in one seed of three."""
+    obstacle_source: str = "privileged"
+    """Where the arms' obstacle state comes from: ``privileged`` (the fastest faithful
+    source), ``camera_labels`` or ``pointnet`` (the paper's full pipeline)."""
     max_obstacles: int = 8
     episode_steps: int = 40
     n_steps: int = 512
@@ -196,6 +199,7 @@ class TrainConfig:
             action_scale=self.action_scale,
             physics_hz=self.physics_hz,
             joint_limits=self.joint_limits,
+            obstacle_source=self.obstacle_source,
             max_obstacles=self.max_obstacles,
             flat_observation=self.flat,
             **self.extra,
@@ -411,7 +415,8 @@ Controller = Callable[[str, Obs], npt.ArrayLike]
 
 
 def trained_world(*arms: str) -> dict[str, Any]:
-    """The world options a trained arm expects (action scale, physics rate), from the
+    """The world options a trained arm expects (action scale, physics rate, joint limits,
+    obstacle source), from the
     ``config.json`` of the run that trained the first of ``arms`` that has one; the
     training defaults otherwise."""
     for spec in arms:
