@@ -8,9 +8,11 @@ segmentation mask (:mod:`mldenv.pointcloud`):
   them standing right next to an arm, where segmentation is hardest) and loose bolts and
   nuts on the table;
 - ``composite``: the paper's recipe: every object (the table, each box, each arm on its
-  stand in a random configuration, each person, each item) captured alone at a random
-  position and orientation, and the per-object clouds combined into one new annotated
-  scene. Objects may overlap and occlusions between them are absent, as in the paper.
+  stand in a random configuration, each person at a random place and heading, the loose
+  items) captured alone, and the per-object clouds combined into one new annotated
+  scene. The table, boxes and stands stay where the cell has them: the camera is fixed to
+  the cell, which never looks otherwise to its camera. Objects may overlap and
+  occlusions between them are absent, as in the paper.
 
 Every sample is drawn from ``SeedSequence([seed, shard, sample])`` and sets every pose it
 needs, so a shard's contents depend only on the seed and its index: generation is
@@ -322,22 +324,19 @@ class SceneGenerator:
                 c.resetBasePositionAndOrientation(body, pos, orn)
             parts.append(self._capture(rng))
 
-        table_xy = (float(rng.uniform(-0.4, 0.4)), float(rng.uniform(-0.4, 0.4)))
-        table_yaw = float(rng.uniform(0, 2 * math.pi))
-        alone((cell.table, (*table_xy, 0.0), _yaw(table_yaw)))
-        for box in cell.boxes.values():
-            alone((box, (*self._floor_xy(rng), 0.0), _yaw(float(rng.uniform(0, 2 * math.pi)))))
-        stand_height = cell.layout.stand_height
+        # The static objects where the cell has them (the camera is fixed to the cell),
+        # each captured alone.
+        for body in [cell.table, *cell.boxes.values()]:
+            alone((body, *self._home[body]))
         for stand, arm in zip(cell.stands, cell.robots.values(), strict=True):
             arm.reset(rng.uniform(arm.lower, arm.upper))
-            xy, orn = self._floor_xy(rng), _yaw(float(rng.uniform(0, 2 * math.pi)))
-            alone((stand, (*xy, 0.0), orn), (arm.body, (*xy, stand_height), orn))
+            alone((stand, *self._home[stand]), (arm.body, *self._home[arm.body]))
         for person in self.world.people[: int(rng.integers(1, 3))]:
             self._park_all()
             person.place(self._floor_xy(rng), float(rng.uniform(0, 2 * math.pi)))
             parts.append(self._capture(rng))
         self._park_all()
-        self._loose_items(rng, table_xy, table_yaw)
+        self._loose_items(rng, (0.0, 0.0), 0.0)
         parts.append(self._capture(rng))
         return np.vstack([p for p, _ in parts]), np.concatenate([lab for _, lab in parts])
 
