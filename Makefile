@@ -10,7 +10,7 @@ RUST_SOURCES := $(shell find rust/src -name '*.rs') Cargo.toml
 PY_SOURCES := $(shell find python/mldenv -name '*.py' -o -name '*.pyi')
 
 .DEFAULT_GOAL := help
-.PHONY: help setup build-dev test test-rust test-python lint bench bench-rust bench-python bench-train main clean
+.PHONY: help setup build-dev test test-rust test-python lint bench bench-rust bench-python bench-train bench-perception perception main clean
 
 help: ## Show this help
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-14s %s\n", $$1, $$2}'
@@ -58,6 +58,18 @@ bench-python: $(BUILD_STAMP) ## mldenv against scikit-learn, dbscan, open3d, Sci
 
 main: $(BUILD_STAMP) ## The main job: the paper's experiment (mldenv reproduce), written to results/
 	$(VENV)/bin/mldenv reproduce --output results
+
+PERC := results/perception
+perception: $(BUILD_STAMP) ## PointNet as shipped: datasets, 50 epochs, held-out evaluation (results/perception)
+	$(VENV)/bin/mldenv dataset --output $(PERC)/data/train --scenes 320 --composites 320 --seed 0
+	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val --scenes 100 --composites 0 --seed 1000
+	$(VENV)/bin/mldenv dataset --output $(PERC)/data/close --scenes 60 --composites 0 --seed 2000 --close-fraction 1.0
+	$(VENV)/bin/mldenv perception train --dataset $(PERC)/data/train --val-dataset $(PERC)/data/val --run-dir $(PERC)/run --threads 2
+	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val --output $(PERC)/eval-val
+	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/close --output $(PERC)/eval-close
+
+bench-perception: $(BUILD_STAMP) ## env steps per obstacle source with a per-stage breakdown; PointNet inference
+	$(PY) -m mldenv.bench perception
 
 bench-train: $(BUILD_STAMP) ## PPO + LSTM against PPO + MLP training speed, env vs SB3 shares
 	$(PY) -m mldenv.bench train

@@ -37,6 +37,7 @@ from mldenv.segmentation import (
     mean_iou,
     plot_accuracy,
     read_log,
+    recalibrate_batchnorm,
     train,
 )
 
@@ -144,6 +145,25 @@ def test_folded_batchnorm_gives_the_same_logits() -> None:
         torch.testing.assert_close(folded(x), model(x), atol=1e-5, rtol=1e-5)
     with pytest.raises(ValueError, match="model"):
         fold_batchnorm(folded)
+
+
+def test_recalibrated_batchnorm_holds_the_average_batch_statistics() -> None:
+    torch.manual_seed(0)
+    model = PointNetSeg(**SMALL)
+    clouds = np.random.default_rng(0).normal(size=(6, 50, 3)).astype(np.float32)
+    bn = model.head_rest[0]
+    seen: list[tuple[torch.Tensor, torch.Tensor]] = []
+    hook = bn.register_forward_hook(
+        lambda _m, inp, _out: seen.append((inp[0].mean(0), inp[0].var(0, unbiased=True)))
+    )
+    model.eval()
+    recalibrate_batchnorm(model, clouds, batch_size=2)
+    hook.remove()
+    assert len(seen) == 3 and not model.training and bn.momentum == 0.1
+    mean = torch.stack([m for m, _ in seen]).mean(0)
+    var = torch.stack([v for _, v in seen]).mean(0)
+    torch.testing.assert_close(bn.running_mean, mean, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(bn.running_var, var, atol=1e-5, rtol=1e-5)
 
 
 @pytest.mark.parametrize("it", [False, True])

@@ -57,6 +57,7 @@ __all__ = [
     "mean_iou",
     "plot_accuracy",
     "read_log",
+    "recalibrate_batchnorm",
     "train",
 ]
 
@@ -441,6 +442,7 @@ def _run_epochs(
             t0 = time.perf_counter()
             loss, acc = _train_epoch(model, optimizer, rng, config, *train_data)
             scheduler.step()
+            recalibrate_batchnorm(model, train_data[0][::BN_STRIDE], config.batch_size)
             cm = _confusion_on(model, *val_data, config.batch_size)
             iou = class_iou(cm)
             row = {
@@ -475,6 +477,40 @@ def _run_epochs(
     finally:
         bar.close()
         writer.close()
+
+
+#: Every this many-th training cloud re-estimates the BatchNorm statistics after an epoch.
+BN_STRIDE = 4
+
+
+def recalibrate_batchnorm(
+    model: PointNetSeg, points: npt.NDArray[np.float32], batch_size: int
+) -> None:
+    """Precise BatchNorm (Wu and Johnson 2021): replaces every BatchNorm's running mean and
+    variance by their average over ``points`` in batches of ``batch_size``, under the
+    current weights, instead of the exponential average that lagged behind training.
+
+    Why: with batches of 8 clouds the running statistics are too noisy for eval mode. In
+    a first 50-epoch run, held-out scene accuracy in eval mode swung between 0.39 and 0.87
+    from epoch to epoch while the same weights scored 0.93 to 0.96 with batch statistics;
+    recalibrated statistics gave 0.96.
+    """
+    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    momenta = [m.momentum for m in norms]
+    for m in norms:
+        m.reset_running_stats()
+        # None: a cumulative average over the batches that follow.
+        m.momentum = None
+    was_training = model.training
+    model.train()
+    try:
+        with torch.no_grad():
+            for batch in _batches(np.arange(len(points)), batch_size):
+                model(torch.from_numpy(np.ascontiguousarray(points[batch])))
+    finally:
+        for m, momentum in zip(norms, momenta, strict=True):
+            m.momentum = momentum
+        model.train(was_training)
 
 
 def _train_epoch(
