@@ -63,7 +63,7 @@ PERC := results/perception
 perception: $(BUILD_STAMP) ## PointNet as shipped: datasets, 50 epochs, held-out evaluation (results/perception)
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/train --scenes 320 --composites 320 --seed 0
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val --scenes 100 --composites 0 --seed 1000
-	$(VENV)/bin/mldenv dataset --output $(PERC)/data/close --scenes 60 --composites 0 --seed 2000 --close-fraction 1.0
+	$(VENV)/bin/mldenv dataset --output $(PERC)/data/close --scenes 100 --composites 0 --seed 2000 --close-fraction 1.0
 	$(VENV)/bin/mldenv perception train --dataset $(PERC)/data/train --val-dataset $(PERC)/data/val --run-dir $(PERC)/run --threads 2
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val --output $(PERC)/eval-val
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/close --output $(PERC)/eval-close

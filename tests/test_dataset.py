@@ -87,10 +87,22 @@ def test_corrupted_shard_is_detected(reference: Path, tmp_path: Path) -> None:
 
 def test_scenes_show_the_cell_and_people_close_to_arms() -> None:
     gen = SceneGenerator()
+    cell = gen.world.cell
+    solid = [
+        cell.table,
+        *cell.stands,
+        *cell.boxes.values(),
+        *(r.body for r in cell.robots.values()),
+    ]
     try:
         seen_close = False
         for seed in range(6):
-            points, labels = gen.scene(np.random.default_rng(seed), close_fraction=1.0)
+            poses = ("task", "uniform")[seed % 2]
+            points, labels = gen.scene(np.random.default_rng(seed), 1.0, poses)
+            # Nobody stands inside an arm, a stand, the table or a box.
+            for person in gen.world.people:
+                if person.present:
+                    assert not any(gen.client.getClosestPoints(person.body, b, 0.0) for b in solid)
             counts = np.bincount(labels, minlength=5)
             assert counts[TABLE] > 500 and counts[ROBOT] > 300 and counts[BOX] > 30
             human, robot = points[labels == HUMAN], points[labels == ROBOT]
@@ -101,6 +113,18 @@ def test_scenes_show_the_cell_and_people_close_to_arms() -> None:
         # A composite holds every object captured alone: one table, boxes, arms, people.
         points, labels = gen.composite(np.random.default_rng(0))
         assert set(np.unique(labels).tolist()) >= {TABLE, HUMAN, BOX, ROBOT}
+        # Task poses lie between the start pose and the pose above the box; uniform ones
+        # anywhere within the limits: over many draws their spread differs.
+        spread = {}
+        for poses in ("task", "uniform"):
+            qs = []
+            for seed in range(12):
+                gen.scene(np.random.default_rng(seed), 0.5, poses)
+                qs.append(cell.robots["robot_1"].joint_positions())
+            spread[poses] = np.std(qs, axis=0).mean()
+        assert spread["task"] < 0.5 * spread["uniform"], spread
+        with pytest.raises(ValueError, match="arm_poses"):
+            gen.scene(np.random.default_rng(0), 0.5, "random")
     finally:
         gen.close()
 
@@ -112,6 +136,7 @@ def test_scenes_show_the_cell_and_people_close_to_arms() -> None:
         ({"scenes": -1}, "scenes"),
         ({"num_points": 0}, "num_points"),
         ({"close_fraction": 1.5}, "close_fraction"),
+        ({"arm_poses": "random"}, "arm_poses"),
     ],
 )
 def test_bad_configurations_are_rejected(kwargs: dict[str, Any], match: str) -> None:

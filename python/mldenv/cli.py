@@ -209,7 +209,16 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     d = _config_file(args.config, "dataset")
     d.update(
         _overrides(
-            args, ["scenes", "composites", "num_points", "shard_size", "seed", "close_fraction"]
+            args,
+            [
+                "scenes",
+                "composites",
+                "num_points",
+                "shard_size",
+                "seed",
+                "close_fraction",
+                "arm_poses",
+            ],
         )
     )
     if args.image_size is not None:
@@ -323,6 +332,12 @@ def build_parser() -> argparse.ArgumentParser:
         dest="close_fraction",
         type=float,
         help="share of people placed right next to an arm (0.5)",
+    )
+    p.add_argument(
+        "--arm-poses",
+        dest="arm_poses",
+        choices=["uniform", "task", "mixed"],
+        help="the scenes' arm configurations: any, the episodes' kind, or both (mixed)",
     )
     p.add_argument("--image-size", dest="image_size", type=int, nargs=2, metavar=("W", "H"))
     p.add_argument("--depth-sigma", dest="depth_sigma", type=float, help="depth noise at 1 m (0)")

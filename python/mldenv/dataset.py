@@ -152,6 +152,11 @@ class DatasetConfig:
     seed: int = 0
     close_fraction: float = 0.5
     """Share of the scenes' people placed 0.2 to 0.6 m from an arm's links."""
+    arm_poses: str = "mixed"
+    """The scenes' arm configurations: ``uniform`` within the joint limits (any pose,
+    reaching to the floor where people stand), ``task`` (somewhere between a seeded start
+    pose and the pose above the own box, plus 0.15 rad of noise per joint: what the
+    environments' episodes show) or ``mixed`` (either, half and half)."""
     camera: CameraConfig = field(default_factory=CameraConfig)
     noise: SensorNoise = field(default_factory=SensorNoise)
 
@@ -175,6 +180,8 @@ class DatasetConfig:
             )
         if not 0 <= self.close_fraction <= 1:
             raise ValueError(f"close_fraction must be in [0, 1], got {self.close_fraction}")
+        if self.arm_poses not in ARM_POSES:
+            raise ValueError(f"arm_poses must be one of {ARM_POSES}, got {self.arm_poses!r}")
 
     def shards(self) -> list[tuple[str, int]]:
         """(kind, samples) of every shard in order: the scenes' shards, then the
@@ -189,6 +196,7 @@ class DatasetConfig:
         return dataclasses.asdict(self)
 
 
+ARM_POSES = ("uniform", "task", "mixed")
 #: Loose items on the table per scene, drawn from 0 to this.
 MAX_LOOSE_ITEMS = 6
 #: Where bodies wait while a composite captures another object alone.
@@ -266,6 +274,14 @@ class SceneGenerator:
         for arm in self.world.cell.robots.values():
             arm.reset(rng.uniform(arm.lower, arm.upper))
 
+    def _task_arm_poses(self, rng: np.random.Generator) -> None:
+        self.world.cell.reset(rng)
+        for agent, arm in self.world.cell.robots.items():
+            start = arm.joint_positions()
+            target = self.world.pose_above_box(agent)
+            q = start + rng.uniform() * (target - start) + rng.normal(0.0, 0.15, 6)
+            arm.reset(np.clip(q, arm.lower, arm.upper))
+
     def _floor_xy(self, rng: np.random.Generator) -> tuple[float, float]:
         x0, x1, y0, y1 = self.footprint
         return float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1))
@@ -278,11 +294,20 @@ class SceneGenerator:
             p = point[0] + rng.uniform() * (point[1] - point[0])
             r, phi = rng.uniform(0.2, 0.6), rng.uniform(0, 2 * math.pi)
             return float(p[0] + r * math.cos(phi)), float(p[1] + r * math.sin(phi))
-        # Anywhere in view but inside the table (1.2 x 0.8 m, plus a body's width).
-        while True:
-            x, y = self._floor_xy(rng)
-            if abs(x) > 0.8 or abs(y) > 0.6:
-                return x, y
+        return self._floor_xy(rng)
+
+    def _place_person(self, person: Any, rng: np.random.Generator, close: bool) -> None:
+        """Places ``person`` where its body touches nothing (no one stands inside an arm,
+        a stand, the table, a box or another person); parked after 100 tries."""
+        cell = self.world.cell
+        others = [p.body for p in self.world.people if p is not person and p.present]
+        solid = [cell.table, *cell.stands, *cell.boxes.values(), *others]
+        solid += [r.body for r in cell.robots.values()]
+        for _ in range(100):
+            person.place(self._person_xy(rng, close), float(rng.uniform(0, 2 * math.pi)))
+            if not any(self.client.getClosestPoints(person.body, b, 0.0) for b in solid):
+                return
+        person.place((0.0, 0.0), 0.0, present=False)
 
     def _loose_items(self, rng: np.random.Generator, centre: Sequence[float], yaw: float) -> None:
         for item in self.items[: int(rng.integers(MAX_LOOSE_ITEMS + 1))]:
@@ -301,14 +326,23 @@ class SceneGenerator:
         keep = cloud.labels >= 0
         return cloud.points[keep], cloud.labels[keep]
 
-    def scene(self, rng: np.random.Generator, close_fraction: float = 0.5) -> tuple[Any, Any]:
-        """One whole-cell sample: (P, 3) world points and (P,) labels."""
+    def scene(
+        self, rng: np.random.Generator, close_fraction: float = 0.5, arm_poses: str = "mixed"
+    ) -> tuple[Any, Any]:
+        """One whole-cell sample: (P, 3) world points and (P,) labels (``arm_poses`` as in
+        :class:`DatasetConfig`)."""
+        if arm_poses not in ARM_POSES:
+            raise ValueError(f"arm_poses must be one of {ARM_POSES}, got {arm_poses!r}")
         self._restore()
-        self._random_arm_poses(rng)
+        if arm_poses == "mixed":
+            arm_poses = "task" if rng.uniform() < 0.5 else "uniform"
+        if arm_poses == "task":
+            self._task_arm_poses(rng)
+        else:
+            self._random_arm_poses(rng)
         people = int(rng.choice(3, p=[0.15, 0.65, 0.2]))
         for person in self.world.people[:people]:
-            xy = self._person_xy(rng, close=bool(rng.uniform() < close_fraction))
-            person.place(xy, float(rng.uniform(0, 2 * math.pi)))
+            self._place_person(person, rng, close=bool(rng.uniform() < close_fraction))
         self._loose_items(rng, (0.0, 0.0), 0.0)
         return self._capture(rng)
 
@@ -350,9 +384,10 @@ class SceneGenerator:
 def _sample(
     gen: SceneGenerator, kind: str, rng: np.random.Generator, config: DatasetConfig
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]]:
-    points, labels = (
-        gen.scene(rng, config.close_fraction) if kind == "scene" else gen.composite(rng)
-    )
+    if kind == "scene":
+        points, labels = gen.scene(rng, config.close_fraction, config.arm_poses)
+    else:
+        points, labels = gen.composite(rng)
     idx = downsample(len(points), config.num_points, rng)
     return points[idx].astype(np.float32), labels[idx].astype(np.uint8)
 

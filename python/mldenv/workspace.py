@@ -239,7 +239,7 @@ class Workspace:
                 person.follow(self.walks[i], 0.0)
             else:
                 person.place((0.0, 0.0), 0.0, present=False)
-        self._targets = {agent: self._pose_above_box(agent) for agent in AGENTS}
+        self._targets = {agent: self.pose_above_box(agent) for agent in AGENTS}
         if self.sensor is not None:
             # Drawn last, so the privileged source's episodes are the same draws as ever.
             self.sensor.seed(int(rng.integers(2**63)))
@@ -251,7 +251,7 @@ class Workspace:
         self.cell.reset_arm(agent, rng)
         self.cell.robots[agent].command_velocities(np.zeros(6))
         self._cloud = None
-        self._targets[agent] = self._pose_above_box(agent)
+        self._targets[agent] = self.pose_above_box(agent)
 
     def renew_walks(self, rng: np.random.Generator) -> None:
         """Gives every person whose walk is over a new one starting now, so that people
@@ -267,7 +267,7 @@ class Workspace:
         walk = Person.draw_walk(rng, self.config.lanes, self.config.speed_range)
         return Walk(walk.lane, walk.speed, walk.pause, float(rng.uniform(0.0, 3.0)))
 
-    def _pose_above_box(self, agent: str) -> FloatArray:
+    def pose_above_box(self, agent: str) -> FloatArray:
         """Joint angles (IK from the arm's current pose) that put the tool at its goal."""
         arm = self.cell.robots[agent]
         ik = self.sim.client.calculateInverseKinematics(
