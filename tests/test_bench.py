@@ -35,3 +35,13 @@ def test_command_line_writes_the_table(tmp_path: Path, monkeypatch: pytest.Monke
     text = out.read_text()
     assert "python -m mldenv.bench geometry --sizes 300" in text
     assert "| dbscan n=300 eps=0.2 | mldenv |" in text
+
+
+def test_camera_and_perception_suites_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(bench, "SETTLE_S", 0.0)
+    table = bench.run_camera(frames=1, steps=3)
+    assert "| 160 x 120 |" in table and "| 640 x 480 |" in table
+    assert "| privileged | " in table and "| camera_labels, rust |" in table
+    table = bench.run_perception(3, ["privileged", "camera_labels"], 256)
+    rows = [r for r in table.splitlines() if r.startswith("| camera_labels")]
+    assert len(rows) == 1 and rows[0].count("%") == 7

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mldenv.camera import CameraConfig
+from mldenv.camera import CameraConfig, DepthCamera
 from mldenv.cell import Cell
 from mldenv.sim import Simulation
 
@@ -16,13 +16,14 @@ def test_overhead_view_measures_table_and_floor() -> None:
     sim = Simulation()
     try:
         cell = Cell(sim)
-        depth, seg = cell.camera.capture()
+        camera = DepthCamera(sim)
+        depth, seg = camera.capture()
         h, w = depth.shape
         assert (h, w) == (120, 160) and depth.dtype == np.float32
         # Straight down from 4 m: the table top (0.75 m high) and the floor 4 m down along
         # the optical axis; the camera looks at (-0.2, -0.6), off the table's -y edge, so
         # the table's centre (the world origin) is 0.6 m up the image from its centre.
-        fx, fy, cx, cy = cell.camera.config.intrinsics
+        fx, fy, cx, cy = camera.config.intrinsics
         row, col = int(cy - 0.6 * fy / 3.25), int(cx + 0.2 * fx / 3.25)
         assert depth[row, col] == pytest.approx(4.0 - 0.75, abs=0.01)
         assert seg[row, col] & ((1 << 24) - 1) == cell.table

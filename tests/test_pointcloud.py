@@ -4,12 +4,13 @@ the mask, cropping, downsampling and seeded sensor noise."""
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pytest
 
 from mldenv import geometry
-from mldenv.camera import CameraConfig, DepthCamera
+from mldenv.camera import CameraConfig, make_camera
 from mldenv.human import BODY
 from mldenv.labels import BOX, CLASSES, FLOOR_CROP, HUMAN, ITEM, ROBOT, TABLE
 from mldenv.pointcloud import BodyClasses, CloudConfig, PointCloudSensor, SensorNoise
@@ -29,9 +30,9 @@ def world() -> Iterator[Workspace]:
 
 
 def sensor(
-    world: Workspace, config: CloudConfig | None = None, **camera: object
+    world: Workspace, config: CloudConfig | None = None, backend: str = "rust", **camera: Any
 ) -> PointCloudSensor:
-    cam = DepthCamera(world.sim, CameraConfig(**camera)) if camera else world.cell.camera
+    cam = make_camera(world.sim, CameraConfig(**camera), backend)
     return PointCloudSensor(cam, world.body_classes(), config, seed=0)
 
 
@@ -46,27 +47,40 @@ def person_surface_distance(world: Workspace, points: np.ndarray) -> np.ndarray:
     )
 
 
+@pytest.mark.parametrize("backend", ["rust", "pybullet"])
 @pytest.mark.parametrize("size", [(160, 120), (640, 480)])
-def test_person_points_lie_on_the_persons_capsules(world: Workspace, size: tuple[int, int]) -> None:
-    cloud = sensor(world, width=size[0], height=size[1]).capture()
+def test_person_points_lie_on_the_persons_capsules(
+    world: Workspace, size: tuple[int, int], backend: str
+) -> None:
+    cloud = sensor(world, backend=backend, width=size[0], height=size[1]).capture()
     person = cloud.points[cloud.labels == HUMAN]
     assert len(person) > 200
     d = np.abs(person_surface_distance(world, person))
-    # TinyRenderer draws capsules as coarse inscribed meshes (measured medians: 1.7 cm at
-    # 160 x 120, 6 mm at 640 x 480); a wrong pixel convention or intrinsic is worse.
-    assert np.median(d) < (0.025 if size[0] == 160 else 0.009)
-    assert np.percentile(d, 95) < 0.05
+    if backend == "rust":
+        # Ray casting of the physics' own capsules: exact up to float rounding.
+        assert d.max() < 1e-4
+    else:
+        # TinyRenderer draws capsules as coarse inscribed polyhedra (measured medians:
+        # 6.6 mm at 160 x 120, 6.3 mm at 640 x 480); de-projecting its images at pixel
+        # centres instead of where it samples gave 1.7 cm at 160 x 120.
+        assert np.median(d) < 0.009
+        assert np.percentile(d, 95) < 0.05
 
 
-def test_table_top_is_flat_at_its_height_and_inside_its_extent(world: Workspace) -> None:
-    cloud = sensor(world, width=320, height=240).capture()
+@pytest.mark.parametrize("backend", ["rust", "pybullet"])
+def test_table_top_is_flat_at_its_height_and_inside_its_extent(
+    world: Workspace, backend: str
+) -> None:
+    cloud = sensor(world, backend=backend, width=320, height=240).capture()
     top = cloud.points[(cloud.labels == TABLE) & (cloud.points[:, 2] > 0.7)]
     assert len(top) > 1000
     np.testing.assert_allclose(top[:, 2], 0.75, atol=2e-3)
-    # 1.2 x 0.8 m top; a pixel at the table's depth spans about 1.1 cm.
-    assert np.abs(top[:, 0]).max() <= 0.6 + 0.012
-    assert np.abs(top[:, 1]).max() <= 0.4 + 0.012
-    assert np.abs(top[:, 0]).max() > 0.6 - 0.012
+    # 1.2 x 0.8 m top, centred on the origin: a pixel at its depth spans 1.6 cm, so each
+    # edge lies within a pixel inside the true one (TinyRenderer's images de-projected at
+    # pixel centres put the -x edge 4 cm in).
+    for axis, half in ((0, 0.6), (1, 0.4)):
+        lo, hi = top[:, axis].min(), top[:, axis].max()
+        assert -half - 0.001 <= lo < -half + 0.017 and half - 0.017 < hi <= half + 0.001
 
 
 def test_camera_frame_and_world_agree(world: Workspace) -> None:

@@ -9,6 +9,7 @@ import numpy.typing as npt
 __all__ = [
     "__version__",
     "dbscan",
+    "deproject",
     "invert_transform",
     "matrix_to_pose",
     "nearest_points",
@@ -20,6 +21,8 @@ __all__ = [
     "point_capsule_distance",
     "point_segment_distance",
     "pose_to_matrix",
+    "poses_to_matrices",
+    "render_depth",
     "sample_link",
     "sample_links",
     "transform_points",
@@ -40,6 +43,19 @@ def deproject(
     lower: npt.ArrayLike,
     upper: npt.ArrayLike,
 ) -> tuple[_I, _F, _F]: ...
+def render_depth(
+    width: int,
+    height: int,
+    intrinsics: npt.ArrayLike,
+    camera_to_world: npt.ArrayLike,
+    near: float,
+    far: float,
+    kinds: npt.ArrayLike,
+    params: npt.ArrayLike,
+    poses: npt.ArrayLike,
+    seg_ids: npt.ArrayLike,
+    pixel_offset: npt.ArrayLike | None = None,
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]: ...
 def sample_link(start: npt.ArrayLike, end: npt.ArrayLike, n: int = 100) -> _F: ...
 def sample_links(starts: npt.ArrayLike, ends: npt.ArrayLike, n: int = 100) -> _F: ...
 def nearest_points(cloud: npt.ArrayLike, queries: npt.ArrayLike) -> tuple[_F, _F, _I]: ...
@@ -52,6 +68,7 @@ def point_capsule_distance(
 ) -> _F: ...
 def transform_points(transform: npt.ArrayLike, points: npt.ArrayLike) -> _F: ...
 def pose_to_matrix(position: npt.ArrayLike, quaternion: npt.ArrayLike) -> _F: ...
+def poses_to_matrices(positions: npt.ArrayLike, quaternions: npt.ArrayLike) -> _F: ...
 def matrix_to_pose(transform: npt.ArrayLike) -> tuple[_F, _F]: ...
 def invert_transform(transform: npt.ArrayLike) -> _F: ...
 def world_to_base(

@@ -24,7 +24,7 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.scenes import cell_cloud
 
-__all__ = ["main", "run_geometry", "run_perception"]
+__all__ = ["main", "run_camera", "run_geometry", "run_perception"]
 
 # The `dbscan` package reads its thread count when it loads: give it the cores rayon uses.
 os.environ.setdefault("PARLAY_NUM_THREADS", str(os.cpu_count() or 1))
@@ -292,7 +292,9 @@ def _timed(obj: Any, name: str, spent: list[float]) -> None:
     setattr(obj, name, timed)
 
 
-def run_perception(steps: int, sources: list[str], points: int) -> str:
+def run_perception(
+    steps: int, sources: list[str], points: int, camera_backend: str = "rust"
+) -> str:
     """Env steps per second per obstacle source, with the share of a step in each stage
     (physics, render, de-projection and crop, PointNet, DBSCAN, features), and PointNet's
     inference time on a cloud of ``points``."""
@@ -307,7 +309,9 @@ def run_perception(steps: int, sources: list[str], points: int) -> str:
     ]
     saved = {n: getattr(geometry, n) for n in ("dbscan", "obstacle_features")}
     for source in sources:
-        env: Any = gym.make("mldenv/SharedWorkspace-v0", obstacle_source=source)
+        env: Any = gym.make(
+            "mldenv/SharedWorkspace-v0", obstacle_source=source, camera_backend=camera_backend
+        )
         world = env.unwrapped.world
         spent = {name: [0.0] for name in stages}
         physics = _timed_physics(world.sim)
@@ -344,6 +348,64 @@ def run_perception(steps: int, sources: list[str], points: int) -> str:
     cloud = np.random.default_rng(0).uniform(-1.5, 1.5, (points, 3))
     t = _median_time(lambda: seg.labels(cloud), 20, 10.0)
     return f"{table}\n\nPointNet inference, {points} points: {t * 1e3:.1f} ms (median of 20)"
+
+
+def run_camera(frames: int, steps: int) -> str:
+    """Frame times of TinyRenderer against the Rust ray caster (pose reads included) at
+    three image sizes, and a ``camera_labels`` env step against a privileged one, with
+    each backend, in one process."""
+    import gymnasium as gym
+
+    import mldenv  # noqa: F401  (registers the env)
+    from mldenv.camera import CameraConfig, DepthCamera
+    from mldenv.raycam import RayCamera
+    from mldenv.workspace import Workspace, WorkspaceConfig
+
+    w = Workspace(WorkspaceConfig())
+    rng = np.random.default_rng(0)
+    w.reset(rng)
+    for arm in w.cell.robots.values():
+        arm.reset(rng.uniform(arm.lower, arm.upper))
+    w.people[0].place((-0.6, -1.4), 0.5)
+    lines = [
+        "| image | TinyRenderer | Rust, collision shapes | vs TinyRenderer | Rust, visual shapes "
+        "| vs TinyRenderer |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    try:
+        for width, height in ((160, 120), (320, 240), (640, 480)):
+            cfg = CameraConfig(width=width, height=height)
+            tiny = _median_time(DepthCamera(w.sim, cfg).capture, frames, 30.0)
+            ray = [
+                _median_time(RayCamera(w.sim, cfg, g).capture, frames, 30.0)
+                for g in ("collision", "visual")
+            ]
+            lines.append(
+                f"| {width} x {height} | {_fmt_time(tiny)} | {_fmt_time(ray[0])} | "
+                f"{tiny / ray[0]:.1f}x | {_fmt_time(ray[1])} | {tiny / ray[1]:.1f}x |"
+            )
+    finally:
+        w.close()
+    lines += ["", "| env step (160 x 120) | steps/s | time vs privileged |", "|---|---:|---:|"]
+    rates = {}
+    cases: tuple[tuple[str, dict[str, Any]], ...] = (
+        ("privileged", {}),
+        ("camera_labels, rust", {"obstacle_source": "camera_labels", "camera_backend": "rust"}),
+        (
+            "camera_labels, pybullet",
+            {"obstacle_source": "camera_labels", "camera_backend": "pybullet"},
+        ),
+    )
+    for name, kwargs in cases:
+        env: Any = gym.make("mldenv/SharedWorkspace-v0", **kwargs)
+        try:
+            _run_env(env, 20, parallel=False)
+            wall, _ = _run_env(env, steps, parallel=False)
+        finally:
+            env.close()
+        rates[name] = steps / wall
+        lines.append(f"| {name} | {rates[name]:.0f} | {rates['privileged'] / rates[name]:.2f}x |")
+    return "\n".join(lines)
 
 
 def _train_once(policy: str, steps: int, workdir: Path) -> tuple[float, float, float]:
@@ -434,10 +496,14 @@ def main(argv: list[str] | None = None) -> int:
     geo.add_argument("--output", type=Path, help="also write the table to this Markdown file")
     envs = sub.add_parser("env", help="env steps per second against panda-gym")
     envs.add_argument("--steps", type=int, default=400)
+    cam = sub.add_parser("camera", help="TinyRenderer against the Rust ray caster")
+    cam.add_argument("--frames", type=int, default=20, help="frames per case (median)")
+    cam.add_argument("--steps", type=int, default=200, help="env steps per source")
     perc = sub.add_parser("perception", help="env steps per obstacle source, per stage")
     perc.add_argument("--steps", type=int, default=200)
     perc.add_argument("--sources", nargs="+", default=["privileged", "camera_labels", "pointnet"])
     perc.add_argument("--points", type=int, default=4096, help="PointNet inference cloud")
+    perc.add_argument("--camera-backend", default="rust", choices=["rust", "pybullet"])
     train = sub.add_parser("train", help="PPO + LSTM against PPO + MLP training speed")
     train.add_argument("--steps", type=int, default=2048, help="steps per arm per run")
     train.add_argument("--repeat", type=int, default=2, help="runs per policy (best kept)")
@@ -448,8 +514,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.suite == "env":
         print(run_env(args.steps))
         return 0
+    if args.suite == "camera":
+        print(run_camera(args.frames, args.steps))
+        return 0
     if args.suite == "perception":
-        print(run_perception(args.steps, args.sources, args.points))
+        print(run_perception(args.steps, args.sources, args.points, args.camera_backend))
         return 0
 
     rows = run_geometry(args.sizes, args.eps, args.repeat, args.budget)

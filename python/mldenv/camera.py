@@ -1,5 +1,10 @@
-"""The overhead depth camera of the cell: PyBullet's renderer, with the depth buffer
-turned into metres (:mod:`mldenv.pointcloud` turns the images into point clouds).
+"""The overhead depth camera of the cell (:mod:`mldenv.pointcloud` turns its images into
+point clouds), with two backends that render the same camera model:
+
+- ``"rust"`` (:class:`~mldenv.raycam.RayCamera`, the default): ray casting of the
+  physics' exact shapes in Rust, 20 to 30 times faster;
+- ``"pybullet"`` (:class:`DepthCamera`): PyBullet's TinyRenderer, its depth buffer
+  turned into metres.
 
 The default camera hangs 4 m above the floor, looking straight down at a point between
 the table and the person's lanes, with a Kinect-like 60 degree vertical field of view:
@@ -12,13 +17,30 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 
 from mldenv.sim import Simulation
 
-__all__ = ["CameraConfig", "DepthCamera"]
+__all__ = [
+    "CAMERA_BACKENDS",
+    "TINYRENDERER_PIXEL_OFFSET",
+    "Camera",
+    "CameraConfig",
+    "DepthCamera",
+    "camera_to_world",
+    "make_camera",
+]
+
+CAMERA_BACKENDS = ("rust", "pybullet")
+#: Where TinyRenderer samples each pixel, as image point ``(col + ox, row + oy)``: the
+#: pixel's bottom-left corner (it rasterises at integer coordinates of an image whose rows
+#: it then flips). De-projecting its images at pixel centres instead shifts every point by
+#: half a pixel: the person's points then lay 1.7 cm from the body (median, 160 x 120)
+#: instead of 0.7 cm.
+TINYRENDERER_PIXEL_OFFSET = (0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -49,8 +71,45 @@ class CameraConfig:
         return fy, fy, self.width / 2.0, self.height / 2.0
 
 
+class Camera(Protocol):
+    """What a depth camera backend offers (:class:`DepthCamera`, ``RayCamera``)."""
+
+    config: CameraConfig
+    camera_to_world: npt.NDArray[np.float64]
+    pixel_offset: tuple[float, float]
+    """Pixel (row, col) looks through image point ``(col + ox, row + oy)``."""
+
+    def capture(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]: ...
+
+
+def camera_to_world(sim: Simulation, config: CameraConfig) -> npt.NDArray[np.float64]:
+    """(4, 4) pose of the camera frame (x right, y down, z along the optical axis, the
+    convention of depth-image de-projection) in the world, from PyBullet's view matrix."""
+    c = sim.client
+    view = c.computeViewMatrix(list(config.position), list(config.target), list(config.up))
+    # PyBullet's matrices are column-major; the eye looks along its -z with y up.
+    world_to_eye = np.array(view, dtype=np.float64).reshape(4, 4).T
+    pose = np.linalg.inv(world_to_eye) @ np.diag([1.0, -1.0, -1.0, 1.0])
+    return np.asarray(pose, dtype=np.float64)
+
+
+def make_camera(sim: Simulation, config: CameraConfig, backend: str = "rust") -> Camera:
+    """The camera of ``backend`` (see the module docstring). The Rust camera reads the
+    simulation's bodies now: make it after every body is loaded."""
+    if backend == "pybullet":
+        return DepthCamera(sim, config)
+    if backend == "rust":
+        from mldenv.raycam import RayCamera
+
+        return RayCamera(sim, config)
+    raise ValueError(f"camera_backend must be one of {CAMERA_BACKENDS}, got {backend!r}")
+
+
 class DepthCamera:
-    """Renders metric depth and PyBullet's segmentation mask of a :class:`Simulation`."""
+    """Renders metric depth and PyBullet's segmentation mask of a :class:`Simulation` with
+    PyBullet's TinyRenderer."""
+
+    pixel_offset = TINYRENDERER_PIXEL_OFFSET
 
     def __init__(self, sim: Simulation, config: CameraConfig | None = None) -> None:
         self.sim = sim
@@ -60,11 +119,7 @@ class DepthCamera:
         self.projection = c.computeProjectionMatrixFOV(
             config.fov_y_deg, config.width / config.height, config.near, config.far
         )
-        # PyBullet's matrices are column-major; the eye looks along its -z with y up.
-        world_to_eye = np.array(self.view, dtype=np.float64).reshape(4, 4).T
-        self.camera_to_world = np.linalg.inv(world_to_eye) @ np.diag([1.0, -1.0, -1.0, 1.0])
-        """(4, 4) pose of the camera frame (x right, y down, z along the optical axis, the
-        convention of depth-image de-projection) in the world."""
+        self.camera_to_world = camera_to_world(sim, config)
 
     def capture(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
         """Depth along the optical axis in metres (H, W) and the segmentation mask (H, W),

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mldenv.camera import CameraConfig, DepthCamera
 from mldenv.robot import UR10
 from mldenv.sim import Simulation
 
@@ -66,9 +65,7 @@ BOX_HEIGHT = 0.25
 class Cell:
     """The static cell and its two arms, loaded into one :class:`Simulation`."""
 
-    def __init__(
-        self, sim: Simulation, layout: CellLayout | None = None, camera: CameraConfig | None = None
-    ) -> None:
+    def __init__(self, sim: Simulation, layout: CellLayout | None = None) -> None:
         self.sim = sim
         self.layout = layout = layout or CellLayout()
         c = sim.client
@@ -95,8 +92,6 @@ class Cell:
                 "cell/box_white.urdf", basePosition=[*layout.white_box_xy, 0.0], useFixedBase=True
             ),
         }
-        # The overhead depth camera (the perception issue turns its images into obstacles).
-        self.camera = DepthCamera(sim, camera)
         self.reset()
 
     def reset(self, rng: np.random.Generator | None = None) -> None:

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mldenv.camera import CameraConfig
+from mldenv.camera import CAMERA_BACKENDS, CameraConfig, make_camera
 from mldenv.labels import CLASSES, ITEM, NUM_CLASSES
 from mldenv.pointcloud import CloudConfig, PointCloudSensor, SensorNoise, downsample
 
@@ -158,6 +158,8 @@ class DatasetConfig:
     pose and the pose above the own box, plus 0.15 rad of noise per joint: what the
     environments' episodes show) or ``mixed`` (either, half and half)."""
     camera: CameraConfig = field(default_factory=CameraConfig)
+    camera_backend: str = "rust"
+    """``"rust"`` or ``"pybullet"`` (:mod:`mldenv.camera`)."""
     noise: SensorNoise = field(default_factory=SensorNoise)
 
     def __post_init__(self) -> None:
@@ -182,6 +184,10 @@ class DatasetConfig:
             raise ValueError(f"close_fraction must be in [0, 1], got {self.close_fraction}")
         if self.arm_poses not in ARM_POSES:
             raise ValueError(f"arm_poses must be one of {ARM_POSES}, got {self.arm_poses!r}")
+        if self.camera_backend not in CAMERA_BACKENDS:
+            raise ValueError(
+                f"camera_backend must be one of {CAMERA_BACKENDS}, got {self.camera_backend!r}"
+            )
 
     def shards(self) -> list[tuple[str, int]]:
         """(kind, samples) of every shard in order: the scenes' shards, then the
@@ -222,10 +228,14 @@ class SceneGenerator:
     Args:
         camera: the depth camera (the environments' default unless given).
         noise: sensor noise of the captures.
+        camera_backend: ``"rust"`` or ``"pybullet"`` (:mod:`mldenv.camera`).
     """
 
     def __init__(
-        self, camera: CameraConfig | None = None, noise: SensorNoise | None = None
+        self,
+        camera: CameraConfig | None = None,
+        noise: SensorNoise | None = None,
+        camera_backend: str = "rust",
     ) -> None:
         from mldenv.workspace import Workspace, WorkspaceConfig
 
@@ -240,7 +250,10 @@ class SceneGenerator:
         ]
         classes = self.world.body_classes([(b, ITEM) for b in self.items])
         self.sensor = PointCloudSensor(
-            cell.camera, classes, CloudConfig(noise=noise or SensorNoise())
+            # Made after the loose items: the Rust camera reads the bodies once.
+            make_camera(sim, self.world.config.camera, camera_backend),
+            classes,
+            CloudConfig(noise=noise or SensorNoise()),
         )
         robots = list(cell.robots.values())
         # Nominal poses, restored before every sample.
@@ -252,7 +265,7 @@ class SceneGenerator:
 
     def _footprint(self) -> tuple[float, float, float, float]:
         """(x0, x1, y0, y1) of the floor area the camera sees at a person's head height."""
-        cam = self.world.cell.camera.config
+        cam = self.world.config.camera
         height = cam.position[2] - 1.75
         half_y = height * math.tan(math.radians(cam.fov_y_deg) / 2)
         half_x = half_y * cam.width / cam.height
@@ -412,7 +425,7 @@ def generate(
         # does not name yet is rewritten, with the same contents.
         done = [e for e in manifest["shards"] if (directory / e["file"]).is_file()]
     plan = config.shards()
-    gen = SceneGenerator(config.camera, config.noise)
+    gen = SceneGenerator(config.camera, config.noise, config.camera_backend)
     try:
         with tqdm(
             total=sum(n for _, n in plan),

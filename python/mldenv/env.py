@@ -68,6 +68,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         lanes: the paths the person's walk is drawn from.
         flat_observation: the original's 90-vector instead of the Dict.
         camera: the overhead depth camera (:class:`~mldenv.camera.CameraConfig`).
+        camera_backend: ``"rust"`` (ray casting of the physics' shapes, the default) or
+            ``"pybullet"`` (TinyRenderer).
         cloud_points: points a camera source keeps per frame (None: all valid pixels).
         sensor_noise: seeded depth noise, dropout, quantisation
             (:class:`~mldenv.pointcloud.SensorNoise`).
@@ -100,6 +102,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         lanes: Sequence[Lane] = DEFAULT_LANES,
         flat_observation: bool = False,
         camera: CameraConfig | None = None,
+        camera_backend: str = "rust",
         cloud_points: int | None = None,
         sensor_noise: SensorNoise | None = None,
         dbscan_eps: float = 0.2,
@@ -130,6 +133,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             lanes=lanes,
             flat_observation=flat_observation,
             camera=camera or CameraConfig(),
+            camera_backend=camera_backend,
             cloud_points=cloud_points,
             sensor_noise=sensor_noise or SensorNoise(),
             dbscan_eps=dbscan_eps,

@@ -21,6 +21,7 @@ __all__ = [
     "DEFAULT_LINK_SAMPLES",
     "DEFAULT_REWARD_WEIGHTS",
     "ObstacleFeatures",
+    "PrimitiveKind",
     "RewardCase",
     "axis_frame",
     "dbscan",
@@ -37,6 +38,8 @@ __all__ = [
     "point_capsule_distance",
     "point_segment_distance",
     "pose_to_matrix",
+    "poses_to_matrices",
+    "render_depth",
     "sample_link",
     "sample_links",
     "transform_points",
@@ -134,6 +137,78 @@ def deproject(
     return _core.deproject(depth, intrinsics, camera_to_world, max_depth, lower, upper)
 
 
+class PrimitiveKind(enum.IntEnum):
+    """The solids :func:`render_depth` draws, each in its own frame, with its row of
+    ``params``. Capsules and cylinders run along the local z axis (PyBullet's convention)."""
+
+    PLANE = 0
+    """The plane ``z = 0``, seen from both sides; ``params`` unused."""
+    BOX = 1
+    """``params`` = half extents ``(hx, hy, hz)``."""
+    SPHERE = 2
+    """``params`` = ``(radius, -, -)``."""
+    CAPSULE = 3
+    """``params`` = ``(radius, half_height, -)``: hemispheres of ``radius`` capping a
+    cylinder from ``z = -half_height`` to ``+half_height`` (PyBullet's ``height`` is the
+    cylinder part alone, ``2 * half_height``)."""
+    CYLINDER = 4
+    """``params`` = ``(radius, half_height, -)``, flat caps at ``z = +-half_height``."""
+
+
+def render_depth(
+    width: int,
+    height: int,
+    intrinsics: ArrayLike,
+    camera_to_world: ArrayLike,
+    near: float,
+    far: float,
+    kinds: ArrayLike,
+    params: ArrayLike,
+    poses: ArrayLike,
+    seg_ids: ArrayLike,
+    pixel_offset: ArrayLike = (0.5, 0.5),
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
+    """Depth and segmentation images of P primitives by ray casting (on rayon's threads
+    from 32768 pixels on, e.g. 320 x 240).
+
+    Args:
+        width, height: image size, pixels, >= 1.
+        intrinsics: (fx, fy, cx, cy) in pixels, fx and fy > 0.
+        camera_to_world: (4, 4) pose of the camera frame (x right, y down, z forward).
+        near, far: clip planes, metres along the optical axis, ``0 < near < far``.
+        kinds: (P,) :class:`PrimitiveKind` codes.
+        params: (P, 3) dimensions per kind, metres, > 0 where used.
+        poses: (P, 4, 4) rigid pose of each primitive's frame in the world.
+        seg_ids: (P,) int32 value each primitive writes to ``seg``.
+        pixel_offset: (2,) where in its pixel each ray passes: pixel (row, col) looks
+            through image point ``(col + ox, row + oy)``; (0.5, 0.5) is the pixel's centre,
+            as :func:`deproject` assumes.
+
+    Returns:
+        ``(depth (H, W) float32, seg (H, W) int32)``: per pixel the nearest surface at or
+        beyond ``near`` (where the near plane cuts a solid, its inside shows), depth along
+        the optical axis; ``far`` and -1 where nothing is seen up to ``far``, as PyBullet
+        writes them. Equal depths go to the lower primitive index.
+
+    Raises:
+        ValueError: a wrong shape, a NaN or inf, an unknown kind, a dimension <= 0, a pose
+            that is not rigid, or bad camera parameters, naming the argument.
+    """
+    return _core.render_depth(
+        width,
+        height,
+        intrinsics,
+        camera_to_world,
+        near,
+        far,
+        kinds,
+        params,
+        poses,
+        seg_ids,
+        pixel_offset,
+    )
+
+
 def sample_link(start: ArrayLike, end: ArrayLike, n: int = DEFAULT_LINK_SAMPLES) -> FloatArray:
     """``n`` points uniformly spaced on the segment from ``start`` to ``end``.
 
@@ -210,6 +285,12 @@ def pose_to_matrix(position: ArrayLike, quaternion: ArrayLike) -> FloatArray:
     """The (4, 4) matrix of a PyBullet pose: ``position`` (3,) and ``quaternion`` (4,)
     in PyBullet's ``[x, y, z, w]`` order (normalised here)."""
     return _core.pose_to_matrix(position, quaternion)
+
+
+def poses_to_matrices(positions: ArrayLike, quaternions: ArrayLike) -> FloatArray:
+    """:func:`pose_to_matrix` for N poses at once: ``positions`` (N, 3) and ``quaternions``
+    (N, 4), ``[x, y, z, w]``, to (N, 4, 4)."""
+    return _core.poses_to_matrices(positions, quaternions)
 
 
 def matrix_to_pose(transform: ArrayLike) -> tuple[FloatArray, FloatArray]:

@@ -1,8 +1,9 @@
 """Point clouds from the overhead depth camera, labelled with the paper's five classes.
 
-A frame is rendered by PyBullet (:class:`~mldenv.camera.DepthCamera`), optionally made
-noisy like a real depth sensor, de-projected through the camera's own intrinsics into the
-camera frame and the world, cropped (nothing hit, the floor, outside the workspace box)
+A frame is rendered by a camera backend (:mod:`mldenv.camera`), optionally made noisy
+like a real depth sensor, de-projected through the camera's own intrinsics (at the image
+points the backend sampled: TinyRenderer's pixel corners, the ray caster's centres) into
+the camera frame and the world, cropped (nothing hit, the floor, outside the workspace box)
 and optionally downsampled to a fixed number of points. The segmentation mask gives every
 kept point its ground-truth class (:mod:`mldenv.labels`).
 """
@@ -16,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mldenv import geometry
-from mldenv.camera import DepthCamera
+from mldenv.camera import Camera
 from mldenv.labels import FLOOR_CROP, NUM_CLASSES
 
 __all__ = [
@@ -152,7 +153,7 @@ class PointCloudSensor:
 
     def __init__(
         self,
-        camera: DepthCamera,
+        camera: Camera,
         classes: BodyClasses,
         config: CloudConfig | None = None,
         seed: int | None = None,
@@ -161,9 +162,12 @@ class PointCloudSensor:
         self.classes = classes
         self.config = config or CloudConfig()
         self.rng = np.random.default_rng(seed)
-        cfg = camera.config
-        self._intrinsics = np.array(cfg.intrinsics)
-        self._far = cfg.far * (1.0 - 1e-5)
+        fx, fy, cx, cy = camera.config.intrinsics
+        # De-projection reads pixel (row, col) at (col + 0.5, row + 0.5); moving the
+        # principal point by the difference de-projects where the backend sampled.
+        ox, oy = camera.pixel_offset
+        self._intrinsics = np.array([fx, fy, cx + 0.5 - ox, cy + 0.5 - oy])
+        self._far = camera.config.far * (1.0 - 1e-5)
 
     def seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)

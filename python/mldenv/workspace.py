@@ -17,7 +17,7 @@ import numpy.typing as npt
 from gymnasium import spaces
 
 from mldenv import geometry
-from mldenv.camera import CameraConfig
+from mldenv.camera import CAMERA_BACKENDS, Camera, CameraConfig, make_camera
 from mldenv.cell import Cell, CellLayout
 from mldenv.human import DEFAULT_LANES, ORIGINAL_WALK, Lane, Person, Walk
 from mldenv.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
@@ -55,6 +55,8 @@ class WorkspaceConfig:
     """``"privileged"``, ``"camera_labels"`` or ``"pointnet"`` (:mod:`mldenv.obstacles`)."""
     camera: CameraConfig = field(default_factory=CameraConfig)
     """The overhead depth camera the camera sources see the cell with."""
+    camera_backend: str = "rust"
+    """``"rust"`` (ray casting of the physics' shapes) or ``"pybullet"`` (TinyRenderer)."""
     cloud_points: int | None = None
     """Points the camera sources keep per frame (None: every valid pixel)."""
     sensor_noise: SensorNoise = field(default_factory=SensorNoise)
@@ -94,6 +96,10 @@ class WorkspaceConfig:
             )
         if not isinstance(self.camera, CameraConfig):
             raise ValueError(f"camera must be a CameraConfig, got {type(self.camera).__name__}")
+        if self.camera_backend not in CAMERA_BACKENDS:
+            raise ValueError(
+                f"camera_backend must be one of {CAMERA_BACKENDS}, got {self.camera_backend!r}"
+            )
         if not isinstance(self.sensor_noise, SensorNoise):
             raise ValueError(
                 f"sensor_noise must be a SensorNoise, got {type(self.sensor_noise).__name__}"
@@ -150,7 +156,7 @@ class Workspace:
     def __init__(self, config: WorkspaceConfig, gui: bool = False) -> None:
         self.config = config
         self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
-        self.cell = Cell(self.sim, CellLayout(), config.camera)
+        self.cell = Cell(self.sim, CellLayout())
         if config.joint_limits is not None:
             lower, upper = np.array(config.joint_limits).T
             for robot in self.cell.robots.values():
@@ -166,12 +172,13 @@ class Workspace:
                 for body in static:
                     c.setCollisionFilterPair(person.body, body, link, -1, 0)
         self.sensor: PointCloudSensor | None = None
+        self._camera: Camera | None = None
         self.obstacles: ObstacleSource
         if config.obstacle_source == "privileged":
             self.obstacles = PrivilegedObstacles(self.people)
         else:
             cloud = CloudConfig(num_points=config.cloud_points, noise=config.sensor_noise)
-            self.sensor = PointCloudSensor(self.cell.camera, self.body_classes(), cloud)
+            self.sensor = PointCloudSensor(self.camera, self.body_classes(), cloud)
             self.obstacles = CameraObstacles(
                 self.sensor,
                 config.dbscan_eps,
@@ -186,6 +193,14 @@ class Workspace:
         arm = self.cell.robots["robot_1"]
         self.observation_space = self._observation_space(arm)
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+
+    @property
+    def camera(self) -> Camera:
+        """The overhead depth camera, made on first use (after the cell and the people are
+        loaded: the Rust camera reads the bodies once)."""
+        if self._camera is None:
+            self._camera = make_camera(self.sim, self.config.camera, self.config.camera_backend)
+        return self._camera
 
     def _segmenter(self) -> Any:
         # Imported here: torch is needed only by the PointNet source.

@@ -3,6 +3,7 @@
 
 use crate::error::GeometryError;
 use crate::features::{self, FeatureInput, FeatureParams, ObstacleFeatures};
+use crate::render::{self, Primitive, Shape};
 use crate::reward::{self, RewardParams};
 use crate::{dbscan as dbscan_kernel, deproject as deproject_kernel, frames, nearest, sampling};
 use nalgebra::Isometry3;
@@ -266,6 +267,129 @@ fn deproject<'py>(
     ))
 }
 
+/// The solid of primitive `i` from its kind code (`mldenv.geometry.PrimitiveKind`) and its
+/// row of `params`.
+fn shape_of(kind: i64, p: &[f64], i: usize) -> PyResult<Shape> {
+    Ok(match kind {
+        0 => Shape::Plane,
+        1 => Shape::Box {
+            half_extents: [p[0], p[1], p[2]],
+        },
+        2 => Shape::Sphere { radius: p[0] },
+        3 => Shape::Capsule {
+            radius: p[0],
+            half_height: p[1],
+        },
+        4 => Shape::Cylinder {
+            radius: p[0],
+            half_height: p[1],
+        },
+        _ => {
+            return Err(value_error(format!(
+                "kinds must hold 0 (plane), 1 (box), 2 (sphere), 3 (capsule) or 4 (cylinder), \
+                 got {kind} at index {i}"
+            )))
+        }
+    })
+}
+
+type FrameArrays<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<i32>>);
+
+/// Depth (H, W) float32 and segmentation (H, W) int32 images of P primitives by ray
+/// casting (see `render.rs` for the conventions).
+#[pyfunction]
+#[pyo3(signature = (width, height, intrinsics, camera_to_world, near, far, kinds, params, poses, seg_ids, pixel_offset = None))]
+#[allow(clippy::too_many_arguments)]
+fn render_depth<'py>(
+    py: Python<'py>,
+    width: i64,
+    height: i64,
+    intrinsics: &Bound<'py, PyAny>,
+    camera_to_world: &Bound<'py, PyAny>,
+    near: f64,
+    far: f64,
+    kinds: &Bound<'py, PyAny>,
+    params: &Bound<'py, PyAny>,
+    poses: &Bound<'py, PyAny>,
+    seg_ids: &Bound<'py, PyAny>,
+    pixel_offset: Option<&Bound<'py, PyAny>>,
+) -> PyResult<FrameArrays<'py>> {
+    let size = |n: i64, name: &str| -> PyResult<usize> {
+        usize::try_from(n)
+            .ok()
+            .filter(|&n| n >= 1)
+            .ok_or_else(|| value_error(format!("{name} must be >= 1, got {n}")))
+    };
+    let (w, h) = (size(width, "width")?, size(height, "height")?);
+    let k = floats_shaped(intrinsics, "intrinsics", &[Some(4)], &["4"])?;
+    let k = k.values();
+    let pose = isometry_arg(camera_to_world, "camera_to_world")?;
+    let (kinds, kshape) = int_array(kinds, "kinds")?;
+    check_shape("kinds", &kshape, &[None], &["P"])?;
+    let n = kinds.len();
+    let params = floats_shaped(params, "params", &[Some(n), Some(3)], &["P", "3"])?;
+    let poses = floats_shaped(
+        poses,
+        "poses",
+        &[Some(n), Some(4), Some(4)],
+        &["P", "4", "4"],
+    )?;
+    let (segs, sshape) = int_array(seg_ids, "seg_ids")?;
+    check_shape("seg_ids", &sshape, &[Some(n)], &["P"])?;
+    let pixel_offset = match pixel_offset {
+        None => [0.5, 0.5],
+        Some(obj) => {
+            let o = floats_shaped(obj, "pixel_offset", &[Some(2)], &["2"])?;
+            [o.values()[0], o.values()[1]]
+        }
+    };
+    let (pv, mv) = (params.values(), poses.values());
+    // Unused entries too: a NaN anywhere is a caller's bug.
+    crate::error::check_finite("params", pv)?;
+    let mut primitives = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut m = [0.0; 16];
+        m.copy_from_slice(&mv[16 * i..16 * i + 16]);
+        let pose = frames::isometry_from_matrix(&m).map_err(|e| match e {
+            GeometryError::Range { what, .. } => value_error(format!("poses[{i}] {what}")),
+            GeometryError::NonFinite { index, .. } => value_error(format!(
+                "poses[{i}] must be finite, found NaN or inf at flat index {index}"
+            )),
+            other => value_error(format!("poses[{i}]: {other}")),
+        })?;
+        let seg = i32::try_from(segs[i]).map_err(|_| {
+            value_error(format!(
+                "seg_ids must fit int32, got {} at index {i}",
+                segs[i]
+            ))
+        })?;
+        primitives.push(Primitive {
+            shape: shape_of(kinds[i], &pv[3 * i..3 * i + 3], i)?,
+            pose,
+            seg,
+        });
+    }
+    let camera = render::Camera {
+        width: w,
+        height: h,
+        intrinsics: deproject_kernel::Intrinsics {
+            fx: k[0],
+            fy: k[1],
+            cx: k[2],
+            cy: k[3],
+        },
+        pose,
+        near,
+        far,
+        pixel_offset,
+    };
+    let frame = py.detach(|| render::render(&camera, &primitives))?;
+    Ok((
+        to_numpy(py, (h, w), frame.depth)?,
+        to_numpy(py, (h, w), frame.seg)?,
+    ))
+}
+
 /// `sklearn.cluster.DBSCAN(eps, min_samples).fit_predict(points)`: (N,) int64 labels.
 #[pyfunction]
 #[pyo3(signature = (points, eps, min_samples))]
@@ -468,6 +592,31 @@ fn pose_to_matrix<'py>(
         py,
         &pose_arg(position, quaternion, ("position", "quaternion"))?,
     )
+}
+
+/// The (N, 4, 4) matrices of N PyBullet poses: positions (N, 3), `[x, y, z, w]`
+/// quaternions (N, 4).
+#[pyfunction]
+fn poses_to_matrices<'py>(
+    py: Python<'py>,
+    positions: &Bound<'py, PyAny>,
+    quaternions: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let p = points_arg(positions, "positions")?;
+    let n = p.shape[0];
+    let q = floats_shaped(quaternions, "quaternions", &[Some(n), Some(4)], &["N", "4"])?;
+    let (pv, qv) = (p.values(), q.values());
+    crate::error::check_coordinates("positions", pv)?;
+    crate::error::check_finite("quaternions", qv)?;
+    let mut out = Vec::with_capacity(16 * n);
+    for (i, (t, r)) in pv.chunks_exact(3).zip(qv.chunks_exact(4)).enumerate() {
+        // Finite, so only a zero quaternion fails.
+        let rotation = frames::rotation_from_xyzw([r[0], r[1], r[2], r[3]])
+            .map_err(|_| value_error(format!("quaternions[{i}] must have a non-zero norm")))?;
+        let iso = Isometry3::from_parts(nalgebra::Translation3::new(t[0], t[1], t[2]), rotation);
+        out.extend_from_slice(&frames::isometry_to_matrix(&iso));
+    }
+    to_numpy(py, (n, 4, 4), out)
 }
 
 /// The PyBullet pose of a rigid (4, 4) matrix: position (3,), `[x, y, z, w]` quaternion (4,).
@@ -769,6 +918,7 @@ fn obstacle_features_batch<'py>(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dbscan, m)?)?;
     m.add_function(wrap_pyfunction!(deproject, m)?)?;
+    m.add_function(wrap_pyfunction!(render_depth, m)?)?;
     m.add_function(wrap_pyfunction!(sample_link, m)?)?;
     m.add_function(wrap_pyfunction!(sample_links, m)?)?;
     m.add_function(wrap_pyfunction!(nearest_points, m)?)?;
@@ -778,6 +928,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(transform_points, m)?)?;
     m.add_function(wrap_pyfunction!(pose_to_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(matrix_to_pose, m)?)?;
+    m.add_function(wrap_pyfunction!(poses_to_matrices, m)?)?;
     m.add_function(wrap_pyfunction!(invert_transform, m)?)?;
     m.add_function(wrap_pyfunction!(world_to_base, m)?)?;
     m.add_function(wrap_pyfunction!(piecewise_reward, m)?)?;

@@ -10,6 +10,7 @@ pub mod error;
 pub mod features;
 pub mod frames;
 pub mod nearest;
+pub mod render;
 pub mod reward;
 pub mod sampling;
 pub mod simd;
