@@ -67,6 +67,8 @@ perception: $(BUILD_STAMP) ## PointNet as shipped: datasets, 50 epochs, held-out
 	$(VENV)/bin/mldenv perception train --dataset $(PERC)/data/train --val-dataset $(PERC)/data/val --run-dir $(PERC)/run --threads 2
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val --output $(PERC)/eval-val
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/close --output $(PERC)/eval-close
+	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val-pybullet --scenes 100 --composites 0 --seed 1000 --camera-backend pybullet
+	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val-pybullet --output $(PERC)/eval-val-pybullet
 
 bench-perception: $(BUILD_STAMP) ## env steps per obstacle source with a per-stage breakdown; PointNet inference
 	$(PY) -m mldenv.bench perception

@@ -218,6 +218,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
                 "seed",
                 "close_fraction",
                 "arm_poses",
+                "camera_backend",
             ],
         )
     )
@@ -338,6 +339,12 @@ def build_parser() -> argparse.ArgumentParser:
         dest="arm_poses",
         choices=["uniform", "task", "mixed"],
         help="the scenes' arm configurations: any, the episodes' kind, or both (mixed)",
+    )
+    p.add_argument(
+        "--camera-backend",
+        dest="camera_backend",
+        choices=["rust", "pybullet"],
+        help="the renderer: Rust ray casting of the physics' shapes (rust) or TinyRenderer",
     )
     p.add_argument("--image-size", dest="image_size", type=int, nargs=2, metavar=("W", "H"))
     p.add_argument("--depth-sigma", dest="depth_sigma", type=float, help="depth noise at 1 m (0)")
