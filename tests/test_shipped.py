@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mldenv.cli import main
@@ -37,3 +38,27 @@ def test_evaluate_and_demo_default_to_the_shipped_pair(tmp_path: Path) -> None:
 def test_unknown_arm() -> None:
     with pytest.raises(ValueError, match="agent must be one of"):
         shipped_arm("robot_3")
+
+
+def test_shipped_pointnet_segments_unseen_scenes() -> None:
+    from mldenv.dataset import SceneGenerator
+    from mldenv.labels import HUMAN
+    from mldenv.segmentation import Segmenter, accuracy, class_iou, confusion_matrix
+    from mldenv.shipped import shipped_segmenter
+
+    seg = Segmenter(shipped_segmenter())
+    gen = SceneGenerator()
+    try:
+        # Seeds no dataset of the recipe draws from (those are SeedSequence([seed, ...])),
+        # every person right next to an arm.
+        clouds = [
+            gen.scene(np.random.default_rng(90_000 + i), close_fraction=1.0) for i in range(8)
+        ]
+    finally:
+        gen.close()
+    cm = sum(confusion_matrix(seg.labels(p), lab, 5) for p, lab in clouds)
+    # The shipped network's level on such scenes (100 held-out ones: accuracy 0.976,
+    # human IoU 0.865; the perception issue's targets, 0.995 and 0.98, are not reached).
+    assert accuracy(cm) > 0.96
+    assert class_iou(cm)[HUMAN] > 0.85
+    assert "mldenv perception train" in (shipped_segmenter().parent / "TRAINED.md").read_text()

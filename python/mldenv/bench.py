@@ -397,6 +397,8 @@ def run_camera(frames: int, steps: int) -> str:
         ),
     )
     for name, kwargs in cases:
+        # rayon's workers spin a while after the large renders above.
+        time.sleep(SETTLE_S)
         env: Any = gym.make("mldenv/SharedWorkspace-v0", **kwargs)
         try:
             _run_env(env, 20, parallel=False)
