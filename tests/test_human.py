@@ -111,3 +111,17 @@ def test_bad_walks_are_rejected() -> None:
         Person.draw_walk(np.random.default_rng(0), speed_range=(1.0, 0.5))
     with pytest.raises(ValueError, match="at least one lane"):
         Person.draw_walk(np.random.default_rng(0), lanes=())
+
+
+def test_surface_distance_is_the_nearest_capsules() -> None:
+    from mldenv.sim import Simulation
+
+    sim = Simulation()
+    try:
+        person = Person(sim)
+        person.place((1.0, 2.0), 0.0)
+        # Above the head (top at 1.75 m), on the torso's axis, 3 m in front of it.
+        d = person.surface_distance([[1.0, 2.0, 2.0], [1.0, 2.0, 1.2], [4.0, 2.0, 1.2]])
+        np.testing.assert_allclose(d, [0.25, -0.17, 3.0 - 0.17], atol=1e-5)
+    finally:
+        sim.close()

@@ -12,7 +12,6 @@ import pytest
 
 import mldenv  # noqa: F401  (registers the env)
 from mldenv import geometry
-from mldenv.human import BODY
 from mldenv.pointcloud import SensorNoise
 from mldenv.workspace import Workspace, WorkspaceConfig
 
@@ -43,17 +42,6 @@ def person_obstacle(world: Workspace) -> geometry.ObstacleFeatures:
     )
 
 
-def surface_distance(world: Workspace, points: np.ndarray) -> np.ndarray:
-    caps = world.people[0].capsules()
-    return np.min(
-        [
-            geometry.point_capsule_distance(points, a, b, r)
-            for (a, b), (*_, r) in zip(caps, BODY, strict=True)
-        ],
-        axis=0,
-    )
-
-
 @pytest.mark.parametrize("source", ["camera_labels", "pointnet"])
 def test_camera_sources_find_the_person_on_its_surface(
     worlds: dict[str, Workspace], source: str
@@ -65,7 +53,7 @@ def test_camera_sources_find_the_person_on_its_surface(
     arm = world.cell.robots["robot_1"]
     base = geometry.pose_to_matrix(arm.base_position, arm.base_orientation)
     nearest = geometry.transform_points(base, feats.points[feats.mask].reshape(-1, 3))
-    assert np.abs(surface_distance(world, nearest)).max() < 0.04
+    assert np.abs(world.people[0].surface_distance(nearest)).max() < 0.04
     # The camera sees the person's top and front, so its nearest points are at most a few
     # centimetres farther than the exact body's.
     exact = person_obstacle(worlds["privileged"])

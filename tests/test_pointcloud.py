@@ -11,7 +11,6 @@ import pytest
 
 from mldenv import geometry
 from mldenv.camera import CameraConfig, make_camera
-from mldenv.human import BODY
 from mldenv.labels import BOX, CLASSES, FLOOR_CROP, HUMAN, ITEM, ROBOT, TABLE
 from mldenv.pointcloud import BodyClasses, CloudConfig, PointCloudSensor, SensorNoise
 from mldenv.workspace import Workspace, WorkspaceConfig
@@ -36,17 +35,6 @@ def sensor(
     return PointCloudSensor(cam, world.body_classes(), config, seed=0)
 
 
-def person_surface_distance(world: Workspace, points: np.ndarray) -> np.ndarray:
-    caps = world.people[0].capsules()
-    return np.min(
-        [
-            geometry.point_capsule_distance(points, a, b, r)
-            for (a, b), (*_, r) in zip(caps, BODY, strict=True)
-        ],
-        axis=0,
-    )
-
-
 @pytest.mark.parametrize("backend", ["rust", "pybullet"])
 @pytest.mark.parametrize("size", [(160, 120), (640, 480)])
 def test_person_points_lie_on_the_persons_capsules(
@@ -55,7 +43,7 @@ def test_person_points_lie_on_the_persons_capsules(
     cloud = sensor(world, backend=backend, width=size[0], height=size[1]).capture()
     person = cloud.points[cloud.labels == HUMAN]
     assert len(person) > 200
-    d = np.abs(person_surface_distance(world, person))
+    d = np.abs(world.people[0].surface_distance(person))
     if backend == "rust":
         # Ray casting of the physics' own capsules: exact up to float rounding.
         assert d.max() < 1e-4

@@ -173,6 +173,17 @@ class Person:
         world: FloatArray = ends @ rot.T + np.asarray(pos)
         return world
 
+    def surface_distance(self, points: npt.ArrayLike) -> FloatArray:
+        """Signed distance (N,) of (N, 3) world points to the body: the nearest of its
+        capsules' surfaces, negative inside."""
+        radii = [r for *_, r in BODY]
+        per_part = [
+            geometry.point_capsule_distance(points, a, b, r)
+            for (a, b), r in zip(self.capsules(), radii, strict=True)
+        ]
+        out: FloatArray = np.min(per_part, axis=0)
+        return out
+
     @staticmethod
     def draw_walk(
         rng: np.random.Generator,
