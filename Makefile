@@ -48,8 +48,8 @@ lint: $(BUILD_STAMP) ## rustfmt, clippy (with and without the binding), ruff, my
 
 bench: bench-rust bench-python ## Every benchmark
 
-bench-rust: ## criterion benchmarks of the kernels at 2k / 20k / 100k points
-	cargo bench --bench geometry
+bench-rust: ## criterion benchmarks of the kernels at 2k / 20k / 100k points, and of the ray-cast camera
+	cargo bench --bench geometry --bench render
 
 bench-python: $(BUILD_STAMP) ## mldenv against scikit-learn, dbscan, open3d, SciPy and NumPy; writes bench-results/geometry.md
 	-$(PY) -m pip install --quiet open3d
