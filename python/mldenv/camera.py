@@ -31,6 +31,7 @@ __all__ = [
     "CameraConfig",
     "DepthCamera",
     "camera_to_world",
+    "check_camera_backend",
     "make_camera",
 ]
 
@@ -93,16 +94,21 @@ def camera_to_world(sim: Simulation, config: CameraConfig) -> npt.NDArray[np.flo
     return np.asarray(pose, dtype=np.float64)
 
 
+def check_camera_backend(backend: str) -> None:
+    """Raises ``ValueError`` unless ``backend`` is one of :data:`CAMERA_BACKENDS`."""
+    if backend not in CAMERA_BACKENDS:
+        raise ValueError(f"camera_backend must be one of {CAMERA_BACKENDS}, got {backend!r}")
+
+
 def make_camera(sim: Simulation, config: CameraConfig, backend: str = "rust") -> Camera:
     """The camera of ``backend`` (see the module docstring). The Rust camera reads the
     simulation's bodies now: make it after every body is loaded."""
+    check_camera_backend(backend)
     if backend == "pybullet":
         return DepthCamera(sim, config)
-    if backend == "rust":
-        from mldenv.raycam import RayCamera
+    from mldenv.raycam import RayCamera
 
-        return RayCamera(sim, config)
-    raise ValueError(f"camera_backend must be one of {CAMERA_BACKENDS}, got {backend!r}")
+    return RayCamera(sim, config)
 
 
 class DepthCamera:

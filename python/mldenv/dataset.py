@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mldenv.camera import CAMERA_BACKENDS, CameraConfig, make_camera
+from mldenv.camera import CameraConfig, check_camera_backend, make_camera
 from mldenv.labels import CLASSES, ITEM, NUM_CLASSES
 from mldenv.pointcloud import CloudConfig, PointCloudSensor, SensorNoise, downsample
 
@@ -184,10 +184,7 @@ class DatasetConfig:
             raise ValueError(f"close_fraction must be in [0, 1], got {self.close_fraction}")
         if self.arm_poses not in ARM_POSES:
             raise ValueError(f"arm_poses must be one of {ARM_POSES}, got {self.arm_poses!r}")
-        if self.camera_backend not in CAMERA_BACKENDS:
-            raise ValueError(
-                f"camera_backend must be one of {CAMERA_BACKENDS}, got {self.camera_backend!r}"
-            )
+        check_camera_backend(self.camera_backend)
 
     def shards(self) -> list[tuple[str, int]]:
         """(kind, samples) of every shard in order: the scenes' shards, then the
@@ -276,8 +273,12 @@ class SceneGenerator:
         self.world.close()
 
     def _restore(self) -> None:
+        """The cell's bodies at their nominal poses; no loose item, nobody in the cell."""
         for body, (pos, orn) in self._home.items():
             self.client.resetBasePositionAndOrientation(body, pos, orn)
+        self._park_loose()
+
+    def _park_loose(self) -> None:
         for item in self.items:
             self.client.resetBasePositionAndOrientation(item, _PARKED, _UPRIGHT)
         for person in self.world.people:
@@ -388,10 +389,10 @@ class SceneGenerator:
         return np.vstack([p for p, _ in parts]), np.concatenate([lab for _, lab in parts])
 
     def _park_all(self) -> None:
-        for body in [*self._home, *self.items]:
+        """Every body out of the camera's view."""
+        for body in self._home:
             self.client.resetBasePositionAndOrientation(body, _PARKED, _UPRIGHT)
-        for person in self.world.people:
-            person.place((0.0, 0.0), 0.0, present=False)
+        self._park_loose()
 
 
 def _sample(

@@ -31,7 +31,12 @@ from mldenv.labels import HUMAN
 from mldenv.pointcloud import PointCloudSensor
 from mldenv.robot import UR10
 
-__all__ = ["CameraObstacles", "ObstacleSource", "PrivilegedObstacles"]
+__all__ = [
+    "CameraObstacles",
+    "ObstacleSource",
+    "PrivilegedObstacles",
+    "check_dbscan_parameters",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -117,6 +122,15 @@ class PrivilegedObstacles(ObstacleSource):
         return np.vstack(clouds), np.repeat(np.arange(len(present), dtype=np.int64), n)
 
 
+def check_dbscan_parameters(eps: float, min_samples: int) -> None:
+    """Raises ``ValueError`` unless ``eps`` is finite and positive and ``min_samples``
+    at least 1 (named as the environments' keyword arguments)."""
+    if not (math.isfinite(eps) and eps > 0):
+        raise ValueError(f"dbscan_eps must be finite and > 0, got {eps}")
+    if min_samples < 1:
+        raise ValueError(f"dbscan_min_samples must be >= 1, got {min_samples}")
+
+
 class CameraObstacles(ObstacleSource):
     """The people as the camera sees them: human-labelled points clustered by DBSCAN.
 
@@ -136,10 +150,7 @@ class CameraObstacles(ObstacleSource):
         segmenter: Callable[[FloatArray], IntArray] | None = None,
         samples_per_link: int = 100,
     ) -> None:
-        if not (math.isfinite(eps) and eps > 0):
-            raise ValueError(f"dbscan_eps must be finite and > 0, got {eps}")
-        if min_samples < 1:
-            raise ValueError(f"dbscan_min_samples must be >= 1, got {min_samples}")
+        check_dbscan_parameters(eps, min_samples)
         self.sensor = sensor
         self.eps = eps
         self.min_samples = min_samples

@@ -17,11 +17,16 @@ import numpy.typing as npt
 from gymnasium import spaces
 
 from mldenv import geometry
-from mldenv.camera import CAMERA_BACKENDS, Camera, CameraConfig, make_camera
+from mldenv.camera import Camera, CameraConfig, check_camera_backend, make_camera
 from mldenv.cell import Cell, CellLayout
 from mldenv.human import DEFAULT_LANES, ORIGINAL_WALK, Lane, Person, Walk
 from mldenv.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
-from mldenv.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
+from mldenv.obstacles import (
+    CameraObstacles,
+    ObstacleSource,
+    PrivilegedObstacles,
+    check_dbscan_parameters,
+)
 from mldenv.pointcloud import BodyClasses, CloudConfig, PointCloudSensor, SensorNoise
 from mldenv.robot import UR10
 from mldenv.sim import Simulation
@@ -96,20 +101,14 @@ class WorkspaceConfig:
             )
         if not isinstance(self.camera, CameraConfig):
             raise ValueError(f"camera must be a CameraConfig, got {type(self.camera).__name__}")
-        if self.camera_backend not in CAMERA_BACKENDS:
-            raise ValueError(
-                f"camera_backend must be one of {CAMERA_BACKENDS}, got {self.camera_backend!r}"
-            )
+        check_camera_backend(self.camera_backend)
         if not isinstance(self.sensor_noise, SensorNoise):
             raise ValueError(
                 f"sensor_noise must be a SensorNoise, got {type(self.sensor_noise).__name__}"
             )
         # Fails here, not at the first frame.
         CloudConfig(num_points=self.cloud_points)
-        if not (np.isfinite(self.dbscan_eps) and self.dbscan_eps > 0):
-            raise ValueError(f"dbscan_eps must be finite and > 0, got {self.dbscan_eps}")
-        if self.dbscan_min_samples < 1:
-            raise ValueError(f"dbscan_min_samples must be >= 1, got {self.dbscan_min_samples}")
+        check_dbscan_parameters(self.dbscan_eps, self.dbscan_min_samples)
         if self.people < 1:
             raise ValueError(f"people must be >= 1 (use human=False for none), got {self.people}")
         if self.max_obstacles < 1:
