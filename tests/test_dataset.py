@@ -129,6 +129,22 @@ def test_scenes_show_the_cell_and_people_close_to_arms() -> None:
         gen.close()
 
 
+def test_pixel_jitter_moves_each_capture_to_another_lattice() -> None:
+    gen = SceneGenerator(pixel_jitter=True)
+    try:
+        offsets = set()
+        for seed in range(3):
+            gen.scene(np.random.default_rng(seed))
+            offsets.add(gen.sensor.camera.pixel_offset)
+            assert all(0 <= o < 1 for o in gen.sensor.camera.pixel_offset)
+        assert len(offsets) == 3
+        # Seeded: the same sample draws the same lattice.
+        first = gen.scene(np.random.default_rng(0))
+        np.testing.assert_array_equal(first[0], gen.scene(np.random.default_rng(0))[0])
+    finally:
+        gen.close()
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
@@ -137,6 +153,7 @@ def test_scenes_show_the_cell_and_people_close_to_arms() -> None:
         ({"num_points": 0}, "num_points"),
         ({"close_fraction": 1.5}, "close_fraction"),
         ({"arm_poses": "random"}, "arm_poses"),
+        ({"pixel_jitter": True, "camera_backend": "pybullet"}, "pixel_jitter"),
     ],
 )
 def test_bad_configurations_are_rejected(kwargs: dict[str, Any], match: str) -> None:

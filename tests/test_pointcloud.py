@@ -55,6 +55,20 @@ def test_person_points_lie_on_the_persons_capsules(
         assert np.percentile(d, 95) < 0.05
 
 
+def test_clouds_stay_on_the_surfaces_when_the_pixel_offset_changes(world: Workspace) -> None:
+    s = sensor(world, width=320, height=240)
+    seen = []
+    for offset in [(0.0, 1.0), (0.5, 0.5), (0.13, 0.77)]:
+        s.camera.pixel_offset = offset
+        cloud = s.capture()
+        person = cloud.points[cloud.labels == HUMAN]
+        assert len(person) > 500
+        assert np.abs(world.people[0].surface_distance(person)).max() < 1e-4
+        seen.append(cloud.points)
+    # Other rays, other points.
+    assert not np.array_equal(seen[0], seen[1]) and not np.array_equal(seen[1], seen[2])
+
+
 @pytest.mark.parametrize("backend", ["rust", "pybullet"])
 def test_table_top_is_flat_at_its_height_and_inside_its_extent(
     world: Workspace, backend: str

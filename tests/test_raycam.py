@@ -270,12 +270,12 @@ def test_visual_geometry_agrees_with_tinyrenderer(
 ) -> None:
     cfg = CameraConfig(width=size[0], height=size[1])
     tiny = DepthCamera(world.sim, cfg)
-    ray = RayCamera(world.sim, cfg, geometry="visual", pixel_offset=TINYRENDERER_PIXEL_OFFSET)
+    ray = RayCamera(world.sim, cfg, geometry="visual")
     np.testing.assert_allclose(ray.camera_to_world, tiny.camera_to_world, atol=1e-12)
     for _ in random_states(world, size[0], frames):
         labels, depth_error = agreement(tiny.capture(), ray.capture())
         # Measured: 99.80-99.88% of the labels, median depth error below 1e-6 m.
-        assert labels >= 0.995
+        assert labels >= 0.997
         assert depth_error <= 1e-3
 
 
@@ -283,15 +283,16 @@ def test_visual_geometry_agrees_with_tinyrenderer(
 def test_collision_geometry_is_close_to_tinyrenderer(
     world: Workspace, size: tuple[int, int], frames: int
 ) -> None:
-    # TinyRenderer draws the arms' visual cylinders, the physics collides capsules: the
-    # images differ at the links' ends.
+    # The default camera: TinyRenderer draws the arms' visual cylinders, the physics
+    # collides capsules, so the images differ at the links' ends.
     cfg = CameraConfig(width=size[0], height=size[1])
     tiny = DepthCamera(world.sim, cfg)
-    ray = RayCamera(world.sim, cfg, pixel_offset=TINYRENDERER_PIXEL_OFFSET)
+    ray = RayCamera(world.sim, cfg)
+    assert ray.geometry == "collision" and ray.pixel_offset == TINYRENDERER_PIXEL_OFFSET
     for _ in random_states(world, size[0] + 1, frames):
         labels, depth_error = agreement(tiny.capture(), ray.capture())
         # Measured: 99.6-99.8%.
-        assert labels >= 0.99
+        assert labels >= 0.995
         assert depth_error <= 1e-3
 
 
@@ -300,8 +301,9 @@ def test_collision_geometry_agrees_with_physics_ray_casts(world: Workspace) -> N
     ray = RayCamera(world.sim, cfg)
     c = world.sim.client
     fx, fy, cx, cy = cfg.intrinsics
+    ox, oy = ray.pixel_offset
     rows, cols = np.mgrid[0 : cfg.height, 0 : cfg.width]
-    d = np.stack([(cols + 0.5 - cx) / fx, (rows + 0.5 - cy) / fy, np.ones(rows.shape)], -1)
+    d = np.stack([(cols + ox - cx) / fx, (rows + oy - cy) / fy, np.ones(rows.shape)], -1)
     rot, eye = ray.camera_to_world[:3, :3], ray.camera_to_world[:3, 3]
     ends = (eye + cfg.far * d.reshape(-1, 3) @ rot.T).tolist()
     for _ in random_states(world, 7, 3):
@@ -365,7 +367,7 @@ def test_moved_fixed_bodies_are_seen_where_they_are(world: Workspace) -> None:
     table = world.cell.table
     cfg = CameraConfig()
     tiny = DepthCamera(world.sim, cfg)
-    ray = RayCamera(world.sim, cfg, "visual", TINYRENDERER_PIXEL_OFFSET)
+    ray = RayCamera(world.sim, cfg, "visual")
     before = body_of(ray.capture()[1]) == table
     pos, orn = c.getBasePositionAndOrientation(table)
     try:

@@ -219,6 +219,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
                 "close_fraction",
                 "arm_poses",
                 "camera_backend",
+                "pixel_jitter",
             ],
         )
     )
@@ -348,6 +349,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--image-size", dest="image_size", type=int, nargs=2, metavar=("W", "H"))
     p.add_argument("--depth-sigma", dest="depth_sigma", type=float, help="depth noise at 1 m (0)")
+    p.add_argument(
+        "--pixel-jitter",
+        dest="pixel_jitter",
+        action="store_true",
+        default=None,
+        help="sample each capture's pixels at a random point of the pixel (rust backend)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_dataset)
 

@@ -161,6 +161,11 @@ class DatasetConfig:
     camera_backend: str = "rust"
     """``"rust"`` or ``"pybullet"`` (:mod:`mldenv.camera`)."""
     noise: SensorNoise = field(default_factory=SensorNoise)
+    pixel_jitter: bool = False
+    """Every capture samples its pixels at a seeded random point of each pixel instead of
+    the camera's fixed one (the Rust camera only): a segmenter trained on the clouds then
+    depends on no one lattice of rays. One at the fixed corner lost 1.5 points of accuracy
+    on clouds sampled half a pixel away."""
 
     def __post_init__(self) -> None:
         # As read back from a manifest or a config file: nested tables become the classes.
@@ -185,6 +190,11 @@ class DatasetConfig:
         if self.arm_poses not in ARM_POSES:
             raise ValueError(f"arm_poses must be one of {ARM_POSES}, got {self.arm_poses!r}")
         check_camera_backend(self.camera_backend)
+        if self.pixel_jitter and self.camera_backend != "rust":
+            raise ValueError(
+                "pixel_jitter needs camera_backend 'rust': TinyRenderer samples one fixed "
+                "point of each pixel"
+            )
 
     def shards(self) -> list[tuple[str, int]]:
         """(kind, samples) of every shard in order: the scenes' shards, then the
@@ -226,6 +236,7 @@ class SceneGenerator:
         camera: the depth camera (the environments' default unless given).
         noise: sensor noise of the captures.
         camera_backend: ``"rust"`` or ``"pybullet"`` (:mod:`mldenv.camera`).
+        pixel_jitter: as in :class:`DatasetConfig`.
     """
 
     def __init__(
@@ -233,8 +244,13 @@ class SceneGenerator:
         camera: CameraConfig | None = None,
         noise: SensorNoise | None = None,
         camera_backend: str = "rust",
+        pixel_jitter: bool = False,
     ) -> None:
         from mldenv.workspace import Workspace, WorkspaceConfig
+
+        if pixel_jitter and camera_backend != "rust":
+            raise ValueError("pixel_jitter needs camera_backend 'rust'")
+        self.pixel_jitter = pixel_jitter
 
         self.world = Workspace(
             WorkspaceConfig(human=False, people=2, camera=camera or CameraConfig())
@@ -336,6 +352,8 @@ class SceneGenerator:
         self, rng: np.random.Generator
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
         self.sensor.seed(int(rng.integers(2**63)))
+        if self.pixel_jitter:
+            self.sensor.camera.pixel_offset = (float(rng.uniform()), float(rng.uniform()))
         cloud = self.sensor.capture()
         keep = cloud.labels >= 0
         return cloud.points[keep], cloud.labels[keep]
@@ -426,7 +444,7 @@ def generate(
         # does not name yet is rewritten, with the same contents.
         done = [e for e in manifest["shards"] if (directory / e["file"]).is_file()]
     plan = config.shards()
-    gen = SceneGenerator(config.camera, config.noise, config.camera_backend)
+    gen = SceneGenerator(config.camera, config.noise, config.camera_backend, config.pixel_jitter)
     try:
         with tqdm(
             total=sum(n for _, n in plan),

@@ -162,11 +162,6 @@ class PointCloudSensor:
         self.classes = classes
         self.config = config or CloudConfig()
         self.rng = np.random.default_rng(seed)
-        fx, fy, cx, cy = camera.config.intrinsics
-        # De-projection reads pixel (row, col) at (col + 0.5, row + 0.5); moving the
-        # principal point by the difference de-projects where the backend sampled.
-        ox, oy = camera.pixel_offset
-        self._intrinsics = np.array([fx, fy, cx + 0.5 - ox, cy + 0.5 - oy])
         self._far = camera.config.far * (1.0 - 1e-5)
 
     def seed(self, seed: int | None) -> None:
@@ -199,11 +194,16 @@ class PointCloudSensor:
                 f"depth and seg must have shape {(cfg.height, cfg.width)}, "
                 f"got {d.shape} and {s.shape}"
             )
+        # De-projection reads pixel (row, col) at (col + 0.5, row + 0.5); moving the
+        # principal point by the difference de-projects where the camera sampled (read per
+        # frame: a camera's offset may change between captures).
+        fx, fy, cx, cy = cfg.intrinsics
+        ox, oy = self.camera.pixel_offset
         # Pixels at the far plane saw nothing; the mask is not consulted, as a real sensor
         # has none.
         pix, cam, world = geometry.deproject(
             self._noisy(d) if self.config.noise.active else d,
-            self._intrinsics,
+            (fx, fy, cx + 0.5 - ox, cy + 0.5 - oy),
             self.camera.camera_to_world,
             self._far,
             self.config.lower,

@@ -22,10 +22,13 @@ Two geometries can be drawn:
   remains are TinyRenderer's approximations: it draws every curved shape as a coarse
   convex polyhedron (capsule caps as cones, the person's head and torso visibly smaller).
 
-Pixels are sampled at their centres by default, as de-projection
-(:func:`mldenv.geometry.deproject`) assumes. TinyRenderer samples at the bottom-left
-corner of each pixel, image point ``(col, row + 1)`` (:data:`TINYRENDERER_PIXEL_OFFSET`):
-pass that as ``pixel_offset`` to match its images to the pixel.
+Each pixel is sampled where TinyRenderer samples it, at its bottom-left corner, image
+point ``(col, row + 1)`` (:data:`TINYRENDERER_PIXEL_OFFSET`), so that both backends see the
+cell on the same lattice of rays: their labels then agree on 99.5 to 99.8% of the pixels
+(at pixel centres, :data:`PIXEL_CENTRES`, 98.5% at 160 x 120), and a segmenter trained on
+one backend's clouds reads the other's. De-projection follows the camera's
+``pixel_offset`` (:class:`~mldenv.pointcloud.PointCloudSensor`), so clouds stay exact for
+any offset, including one changed between captures.
 """
 
 from __future__ import annotations
@@ -82,8 +85,9 @@ class RayCamera:
         config: image size, field of view, clip planes and pose.
         geometry: ``"collision"`` or ``"visual"`` (see the module docstring).
         pixel_offset: where each pixel's ray passes: pixel (row, col) looks through image
-            point ``(col + ox, row + oy)``; :data:`PIXEL_CENTRES` by default,
-            :data:`TINYRENDERER_PIXEL_OFFSET` to match TinyRenderer.
+            point ``(col + ox, row + oy)``; TinyRenderer's corner
+            (:data:`TINYRENDERER_PIXEL_OFFSET`) by default, :data:`PIXEL_CENTRES` for
+            centres. An attribute: it may be changed between captures.
 
     Raises:
         ValueError: an unknown ``geometry``, or a shape other than a plane, box, sphere,
@@ -95,7 +99,7 @@ class RayCamera:
         sim: Simulation,
         config: CameraConfig | None = None,
         geometry: str = "collision",
-        pixel_offset: tuple[float, float] = PIXEL_CENTRES,
+        pixel_offset: tuple[float, float] = TINYRENDERER_PIXEL_OFFSET,
     ) -> None:
         if geometry not in GEOMETRIES:
             raise ValueError(f"geometry must be one of {GEOMETRIES}, got {geometry!r}")
