@@ -698,6 +698,34 @@ mod tests {
     }
 
     #[test]
+    fn blobs_far_apart_in_a_sparse_grid() {
+        // Blobs 100 m apart at eps 0.05: 600 points in a grid of about 10^9 cells, whose
+        // neighbour windows are mostly empty key ranges.
+        let mut p = Vec::new();
+        for b in 0..6u32 {
+            let centre = [
+                100.0 * f64::from(b % 2),
+                100.0 * f64::from(b / 2),
+                0.3 * f64::from(b),
+            ];
+            for i in 0..100u32 {
+                let t = f64::from(i);
+                p.extend([
+                    centre[0] + 0.013 * (t * 0.37).sin() * f64::from(b + 1),
+                    centre[1] + 0.011 * (t * 0.91).cos() * f64::from(b + 1),
+                    centre[2] + 0.0007 * t,
+                ]);
+            }
+        }
+        for ms in [1, 3, 5, 9] {
+            assert_eq!(
+                dbscan(&p, 0.05, ms).unwrap(),
+                dbscan_brute_force(&p, 0.05, ms).unwrap()
+            );
+        }
+    }
+
+    #[test]
     fn bad_parameters_are_rejected() {
         let p = [0.0; 3];
         assert!(dbscan(&p, -1.0, 5)

@@ -551,6 +551,23 @@ mod tests {
         for &p in &paths {
             assert_eq!(run(p, &cloud), want, "{p:?}");
         }
+        // Far from the origin, with near-ties 1e-12 m apart: every path must rank them with
+        // the same arithmetic.
+        let far: Vec<f64> = cloud
+            .chunks_exact(3)
+            .enumerate()
+            .flat_map(|(i, p)| p.iter().map(move |v| v + 1000.0 + 1e-12 * (i % 5) as f64))
+            .collect();
+        let far_run = |simd: Simd| {
+            let q: Vec<[f64; 3]> = queries.iter().map(|q| q.map(|v| v + 1000.0)).collect();
+            let mut best = Best::new(q.len());
+            scan_with(simd, &far, 0, &q, &mut best);
+            (best.d2, best.idx)
+        };
+        let want_far = far_run(Simd::Scalar);
+        for &p in &paths {
+            assert_eq!(far_run(p), want_far, "{p:?} far from the origin");
+        }
         cloud[3 * 700 + 1] = f64::NAN;
         for &p in &paths {
             assert!(!run(p, &cloud).2, "{p:?} missed a NaN");
