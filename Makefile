@@ -60,11 +60,11 @@ main: $(BUILD_STAMP) ## The main job: the paper's experiment (mldenv reproduce),
 	$(VENV)/bin/mldenv reproduce --output results
 
 PERC := results/perception
-perception: $(BUILD_STAMP) ## PointNet as shipped: datasets, 50 epochs, held-out evaluation (results/perception)
+perception: $(BUILD_STAMP) ## PointNet as shipped: datasets, 30 epochs, held-out evaluation (results/perception)
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/train --scenes 480 --composites 320 --seed 0 --pixel-jitter
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val --scenes 100 --composites 0 --seed 1000
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/close --scenes 100 --composites 0 --seed 2000 --close-fraction 1.0
-	$(VENV)/bin/mldenv perception train --dataset $(PERC)/data/train --val-dataset $(PERC)/data/val --run-dir $(PERC)/run --threads 2
+	$(VENV)/bin/mldenv perception train --dataset $(PERC)/data/train --val-dataset $(PERC)/data/val --run-dir $(PERC)/run --threads 2 --epochs 30
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val --output $(PERC)/eval-val
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/close --output $(PERC)/eval-close
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val-pybullet --scenes 100 --composites 0 --seed 1000 --camera-backend pybullet

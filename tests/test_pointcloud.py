@@ -12,7 +12,13 @@ import pytest
 from mldenv import geometry
 from mldenv.camera import CameraConfig, make_camera
 from mldenv.labels import BOX, CLASSES, FLOOR_CROP, HUMAN, ITEM, ROBOT, TABLE
-from mldenv.pointcloud import BodyClasses, CloudConfig, PointCloudSensor, SensorNoise
+from mldenv.pointcloud import (
+    BodyClasses,
+    CloudConfig,
+    PointCloudSensor,
+    SensorNoise,
+    depth_edges,
+)
 from mldenv.workspace import Workspace, WorkspaceConfig
 
 
@@ -178,6 +184,38 @@ def test_sensor_noise_is_seeded_and_as_configured(world: Workspace) -> None:
     )
 
 
+def test_edge_dropout_removes_silhouette_pixels_only(world: Workspace) -> None:
+    s = sensor(world, width=320, height=240)
+    depth, seg = s.camera.capture()
+    ideal = s.cloud(depth, seg)
+    # Oracle: a pixel is an edge pixel when a 4-neighbour's depth differs by > 5 cm.
+    d = depth.astype(np.float64)
+    pad = np.pad(d, 1, mode="edge")
+    jumps = [
+        np.abs(pad[1 + dr : 1 + dr + d.shape[0], 1 + dc : 1 + dc + d.shape[1]] - d)
+        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))
+    ]
+    edge = (np.max(jumps, axis=0) > 0.05).reshape(-1)
+    np.testing.assert_array_equal(depth_edges(d, 0.05), edge.reshape(d.shape))
+    assert 0.01 < edge.mean() < 0.3
+    full = PointCloudSensor(
+        s.camera, s.classes, CloudConfig(noise=SensorNoise(edge_dropout=1.0)), seed=1
+    ).cloud(depth, seg)
+    assert set(full.pixels.tolist()) == set(ideal.pixels[~edge[ideal.pixels]].tolist())
+    # The person's silhouette against the floor is an edge: some of their points go.
+    assert (ideal.labels == HUMAN).sum() > (full.labels == HUMAN).sum() > 0
+    half = [
+        PointCloudSensor(
+            s.camera, s.classes, CloudConfig(noise=SensorNoise(edge_dropout=0.5)), seed=seed
+        ).cloud(depth, seg)
+        for seed in (2, 2, 3)
+    ]
+    np.testing.assert_array_equal(half[0].pixels, half[1].pixels)
+    assert not np.array_equal(half[0].pixels, half[2].pixels)
+    kept = np.isin(ideal.pixels[edge[ideal.pixels]], half[0].pixels).mean()
+    assert kept == pytest.approx(0.5, abs=0.05)
+
+
 @pytest.mark.parametrize(
     ("make", "match"),
     [
@@ -185,6 +223,8 @@ def test_sensor_noise_is_seeded_and_as_configured(world: Workspace) -> None:
         (lambda: SensorNoise(depth_sigma=float("nan")), "depth_sigma"),
         (lambda: SensorNoise(dropout=1.0), "dropout"),
         (lambda: SensorNoise(quantisation=-0.1), "quantisation"),
+        (lambda: SensorNoise(edge_dropout=1.5), "edge_dropout"),
+        (lambda: SensorNoise(edge_threshold=0.0), "edge_threshold"),
         (lambda: CloudConfig(num_points=0), "num_points"),
         (lambda: CloudConfig(lower=(0.0, 0.0, 1.0), upper=(1.0, 1.0, 0.5)), "lower < upper"),
         (lambda: WorkspaceConfig(obstacle_source="kinect"), "obstacle_source"),

@@ -2,7 +2,7 @@
 
 A frame is rendered by a camera backend (:mod:`mldenv.camera`), optionally made noisy
 like a real depth sensor, de-projected through the camera's own intrinsics (at the image
-points the backend sampled: TinyRenderer's pixel corners, the ray caster's centres) into
+points the camera sampled, its ``pixel_offset``: both backends' pixel corners by default) into
 the camera frame and the world, cropped (nothing hit, the floor, outside the workspace box)
 and optionally downsampled to a fixed number of points. The segmentation mask gives every
 kept point its ground-truth class (:mod:`mldenv.labels`).
@@ -26,6 +26,7 @@ __all__ = [
     "PointCloud",
     "PointCloudSensor",
     "SensorNoise",
+    "depth_edges",
     "downsample",
 ]
 
@@ -47,6 +48,12 @@ class SensorNoise:
     """Fraction of pixels that return nothing, drawn independently per pixel and frame."""
     quantisation: float = 0.0
     """Depth step, metres (0: continuous)."""
+    edge_dropout: float = 0.0
+    """Fraction of the pixels at a depth edge that return nothing: structured-light and
+    time-of-flight sensors lose returns along silhouettes (mixed pixels, shadows), where
+    the person meets what stands behind them."""
+    edge_threshold: float = 0.05
+    """Depth jump to a 4-neighbour, metres, that makes a pixel an edge pixel."""
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.depth_sigma) and self.depth_sigma >= 0):
@@ -55,10 +62,32 @@ class SensorNoise:
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
         if not (np.isfinite(self.quantisation) and self.quantisation >= 0):
             raise ValueError(f"quantisation must be finite and >= 0, got {self.quantisation}")
+        if not 0 <= self.edge_dropout <= 1:
+            raise ValueError(f"edge_dropout must be in [0, 1], got {self.edge_dropout}")
+        if not (np.isfinite(self.edge_threshold) and self.edge_threshold > 0):
+            raise ValueError(f"edge_threshold must be finite and > 0, got {self.edge_threshold}")
 
     @property
     def active(self) -> bool:
-        return self.depth_sigma > 0 or self.dropout > 0 or self.quantisation > 0
+        return (
+            self.depth_sigma > 0
+            or self.dropout > 0
+            or self.quantisation > 0
+            or self.edge_dropout > 0
+        )
+
+
+def depth_edges(depth: FloatArray, threshold: float) -> npt.NDArray[np.bool_]:
+    """(H, W) pixels whose depth differs from a 4-neighbour's by more than
+    ``threshold`` metres: both sides of every silhouette."""
+    edge = np.zeros(depth.shape, dtype=bool)
+    rows = np.abs(np.diff(depth, axis=0)) > threshold
+    cols = np.abs(np.diff(depth, axis=1)) > threshold
+    edge[:-1] |= rows
+    edge[1:] |= rows
+    edge[:, :-1] |= cols
+    edge[:, 1:] |= cols
+    return edge
 
 
 @dataclass(frozen=True)
@@ -176,6 +205,11 @@ class PointCloudSensor:
             z = np.round(z / noise.quantisation) * noise.quantisation
         if noise.dropout > 0:
             z = np.where(self.rng.random(z.shape) < noise.dropout, np.inf, z)
+        if noise.edge_dropout > 0:
+            # Edges of the scene itself, not of the noise added above.
+            lost = depth_edges(depth, noise.edge_threshold)
+            lost &= self.rng.random(z.shape) < noise.edge_dropout
+            z = np.where(lost, np.inf, z)
         return z
 
     def capture(self) -> PointCloud:
