@@ -361,6 +361,9 @@ def test_resume_gives_the_uninterrupted_run(dataset: Path, tmp_path: Path) -> No
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert _rows_without_time(run / "log.csv") == _rows_without_time(tmp_path / "whole/log.csv")
     assert [r["epoch"] for r in read_log(run / "log.csv")] == [1, 2, 3]
+    # The rows kept on resume are written back as they were, epoch numbers as integers.
+    lines = (run / "log.csv").read_text().splitlines()[1:]
+    assert [line.split(",")[0] for line in lines] == ["1", "2", "3"]
 
 
 def test_runs_refuse_what_they_cannot_do(dataset: Path, tmp_path: Path) -> None:

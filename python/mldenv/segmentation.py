@@ -294,9 +294,13 @@ def _load(path: Path) -> dict[str, Any]:
 
 
 def read_log(path: str | os.PathLike[str]) -> list[dict[str, float]]:
-    """``log.csv``'s rows, numbers parsed (NaN where a run had no validation set)."""
+    """``log.csv``'s rows, numbers parsed (NaN where a run had no validation set); the
+    epoch stays an integer, so a log rewritten on resume reads as it was written."""
     with open(path, newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [
+            {k: int(v) if k == "epoch" else float(v) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
 
 
 def _write_log(path: Path, rows: Sequence[dict[str, float]]) -> None:
