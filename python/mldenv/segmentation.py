@@ -298,7 +298,7 @@ def read_log(path: str | os.PathLike[str]) -> list[dict[str, float]]:
     epoch stays an integer, so a log rewritten on resume reads as it was written."""
     with open(path, newline="") as f:
         return [
-            {k: int(v) if k == "epoch" else float(v) for k, v in row.items()}
+            {k: int(float(v)) if k == "epoch" else float(v) for k, v in row.items()}
             for row in csv.DictReader(f)
         ]
 
