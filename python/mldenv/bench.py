@@ -42,6 +42,8 @@ class Row:
 #: Pause before each contender: OpenMP and parlay worker threads of the previous one spin
 #: for a while after returning and would steal the cores from the next.
 SETTLE_S = 0.3
+#: Alternating blocks of env steps when env speeds are compared (one episode each by default).
+ENV_ROUNDS = 5
 
 
 def _median_time(fn: Callable[[], Any], repeat: int, budget_s: float) -> float:
@@ -387,27 +389,40 @@ def run_camera(frames: int, steps: int) -> str:
     finally:
         w.close()
     lines += ["", "| env step (160 x 120) | steps/s | time vs privileged |", "|---|---:|---:|"]
-    rates = {}
-    cases: tuple[tuple[str, dict[str, Any]], ...] = (
-        ("privileged", {}),
-        ("camera_labels, rust", {"obstacle_source": "camera_labels", "camera_backend": "rust"}),
-        (
-            "camera_labels, pybullet",
-            {"obstacle_source": "camera_labels", "camera_backend": "pybullet"},
-        ),
-    )
-    for name, kwargs in cases:
-        # rayon's workers spin a while after the large renders above.
-        time.sleep(SETTLE_S)
-        env: Any = gym.make("mldenv/SharedWorkspace-v0", **kwargs)
-        try:
-            _run_env(env, 20, parallel=False)
-            wall, _ = _run_env(env, steps, parallel=False)
-        finally:
+    cases: dict[str, dict[str, Any]] = {
+        "privileged": {},
+        "camera_labels, rust": {"obstacle_source": "camera_labels", "camera_backend": "rust"},
+        "camera_labels, pybullet": {
+            "obstacle_source": "camera_labels",
+            "camera_backend": "pybullet",
+        },
+    }
+    envs: dict[str, Any] = {}
+    try:
+        for name, kwargs in cases.items():
+            envs[name] = gym.make("mldenv/SharedWorkspace-v0", **kwargs)
+            _run_env(envs[name], 20, parallel=False)
+        rates = _interleaved_rates(envs, steps, ENV_ROUNDS)
+    finally:
+        for env in envs.values():
             env.close()
-        rates[name] = steps / wall
-        lines.append(f"| {name} | {rates[name]:.0f} | {rates['privileged'] / rates[name]:.2f}x |")
+    for name, rate in rates.items():
+        lines.append(f"| {name} | {rate:.0f} | {rates['privileged'] / rate:.2f}x |")
     return "\n".join(lines)
+
+
+def _interleaved_rates(envs: dict[str, Any], steps: int, rounds: int) -> dict[str, float]:
+    """Steps per second of each env over ``steps`` random steps, run in ``rounds``
+    alternating blocks (each replays the same seeded episode start): these machines drift
+    by up to 2x within minutes, and alternating puts the drift on every env alike."""
+    per = max(1, steps // rounds)
+    wall = dict.fromkeys(envs, 0.0)
+    for _ in range(rounds):
+        for name, env in envs.items():
+            # rayon's workers spin a while after a render.
+            time.sleep(SETTLE_S)
+            wall[name] += _run_env(env, per, parallel=False)[0]
+    return {name: per * rounds / w for name, w in wall.items()}
 
 
 def _train_once(policy: str, steps: int, workdir: Path) -> tuple[float, float, float]:

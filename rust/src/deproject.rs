@@ -100,21 +100,24 @@ fn rows(
     crop: &Crop,
 ) -> Cloud {
     let mut out = Cloud::default();
-    for (i, &z) in depth.iter().enumerate() {
-        if !(z.is_finite() && z > 0.0 && z < crop.max_depth) {
-            continue;
-        }
-        let (row, col) = (first_row + i / width, i % width);
-        let cam = Point3::new(
-            (col as f64 + 0.5 - k.cx) * z / k.fx,
-            (row as f64 + 0.5 - k.cy) * z / k.fy,
-            z,
-        );
-        let world = pose * cam;
-        if crop.contains(&world) {
-            out.pixels.push((row * width + col) as i64);
-            out.camera.extend_from_slice(&[cam.x, cam.y, cam.z]);
-            out.world.extend_from_slice(&[world.x, world.y, world.z]);
+    // Row by row, with each column's and row's slope (x / z, y / z) divided out once: a
+    // pixel's row and column from its flat index, and two divisions per pixel, were most
+    // of the time of a 160 x 120 frame.
+    let slope_x: Vec<f64> = (0..width).map(|c| (c as f64 + 0.5 - k.cx) / k.fx).collect();
+    for (r, line) in depth.chunks_exact(width).enumerate() {
+        let row = first_row + r;
+        let slope_y = (row as f64 + 0.5 - k.cy) / k.fy;
+        for ((col, &z), &sx) in line.iter().enumerate().zip(&slope_x) {
+            if !(z.is_finite() && z > 0.0 && z < crop.max_depth) {
+                continue;
+            }
+            let cam = Point3::new(sx * z, slope_y * z, z);
+            let world = pose * cam;
+            if crop.contains(&world) {
+                out.pixels.push((row * width + col) as i64);
+                out.camera.extend_from_slice(&[cam.x, cam.y, cam.z]);
+                out.world.extend_from_slice(&[world.x, world.y, world.z]);
+            }
         }
     }
     out
