@@ -13,7 +13,7 @@ import platform
 import statistics
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -60,6 +60,21 @@ def _median_time(fn: Callable[[], Any], repeat: int, budget_s: float) -> float:
         if time.perf_counter() - start > budget_s:
             break
     return statistics.median(times)
+
+
+def _alternating_medians(fns: Sequence[Callable[[], Any]], repeat: int) -> list[float]:
+    """Median wall time of each of ``fns`` over ``repeat`` rounds that call each once in
+    turn (after one warm-up round), so that the machine's drift falls on all alike."""
+    time.sleep(SETTLE_S)
+    for fn in fns:
+        fn()
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeat):
+        for fn, spent in zip(fns, times, strict=True):
+            t0 = time.perf_counter()
+            fn()
+            spent.append(time.perf_counter() - t0)
+    return [statistics.median(t) for t in times]
 
 
 def _optional(name: str) -> Any | None:
@@ -360,7 +375,7 @@ def run_camera(frames: int, steps: int) -> str:
 
     import mldenv  # noqa: F401  (registers the env)
     from mldenv.camera import CameraConfig, DepthCamera
-    from mldenv.raycam import RayCamera
+    from mldenv.raycam import GEOMETRIES, RayCamera
     from mldenv.workspace import Workspace, WorkspaceConfig
 
     w = Workspace(WorkspaceConfig())
@@ -377,11 +392,8 @@ def run_camera(frames: int, steps: int) -> str:
     try:
         for width, height in ((160, 120), (320, 240), (640, 480)):
             cfg = CameraConfig(width=width, height=height)
-            tiny = _median_time(DepthCamera(w.sim, cfg).capture, frames, 30.0)
-            ray = [
-                _median_time(RayCamera(w.sim, cfg, g).capture, frames, 30.0)
-                for g in ("collision", "visual")
-            ]
+            cams = [DepthCamera(w.sim, cfg), *(RayCamera(w.sim, cfg, g) for g in GEOMETRIES)]
+            tiny, *ray = _alternating_medians([c.capture for c in cams], frames)
             lines.append(
                 f"| {width} x {height} | {_fmt_time(tiny)} | {_fmt_time(ray[0])} | "
                 f"{tiny / ray[0]:.1f}x | {_fmt_time(ray[1])} | {tiny / ray[1]:.1f}x |"
