@@ -374,7 +374,7 @@ def run_camera(frames: int, steps: int) -> str:
     import gymnasium as gym
 
     import mldenv  # noqa: F401  (registers the env)
-    from mldenv.camera import CameraConfig, DepthCamera
+    from mldenv.camera import Camera, CameraConfig, DepthCamera
     from mldenv.raycam import GEOMETRIES, RayCamera
     from mldenv.workspace import Workspace, WorkspaceConfig
 
@@ -392,7 +392,8 @@ def run_camera(frames: int, steps: int) -> str:
     try:
         for width, height in ((160, 120), (320, 240), (640, 480)):
             cfg = CameraConfig(width=width, height=height)
-            cams = [DepthCamera(w.sim, cfg), *(RayCamera(w.sim, cfg, g) for g in GEOMETRIES)]
+            cams: list[Camera] = [DepthCamera(w.sim, cfg)]
+            cams += [RayCamera(w.sim, cfg, g) for g in GEOMETRIES]
             tiny, *ray = _alternating_medians([c.capture for c in cams], frames)
             lines.append(
                 f"| {width} x {height} | {_fmt_time(tiny)} | {_fmt_time(ray[0])} | "
