@@ -1,6 +1,6 @@
 """A depth and segmentation camera that ray casts the simulation's primitive shapes in
 Rust (:func:`mldenv.geometry.render_depth`) instead of rasterising them with PyBullet's
-TinyRenderer: the images of :class:`~mldenv.camera.DepthCamera`, 20 to 30 times faster
+TinyRenderer: the images of :class:`~mldenv.camera.DepthCamera`, 7 to 30 times faster
 (``python -m mldenv.bench camera``).
 
 Every body's shapes are read once, at construction: planes, boxes, spheres, capsules and
