@@ -190,11 +190,7 @@ class DatasetConfig:
         if self.arm_poses not in ARM_POSES:
             raise ValueError(f"arm_poses must be one of {ARM_POSES}, got {self.arm_poses!r}")
         check_camera_backend(self.camera_backend)
-        if self.pixel_jitter and self.camera_backend != "rust":
-            raise ValueError(
-                "pixel_jitter needs camera_backend 'rust': TinyRenderer samples one fixed "
-                "point of each pixel"
-            )
+        _check_pixel_jitter(self.pixel_jitter, self.camera_backend)
 
     def shards(self) -> list[tuple[str, int]]:
         """(kind, samples) of every shard in order: the scenes' shards, then the
@@ -210,6 +206,16 @@ class DatasetConfig:
 
 
 ARM_POSES = ("uniform", "task", "mixed")
+
+
+def _check_pixel_jitter(pixel_jitter: bool, camera_backend: str) -> None:
+    if pixel_jitter and camera_backend != "rust":
+        raise ValueError(
+            "pixel_jitter needs camera_backend 'rust': TinyRenderer samples one fixed "
+            "point of each pixel"
+        )
+
+
 #: Loose items on the table per scene, drawn from 0 to this.
 MAX_LOOSE_ITEMS = 6
 #: Where bodies wait while a composite captures another object alone.
@@ -248,8 +254,7 @@ class SceneGenerator:
     ) -> None:
         from mldenv.workspace import Workspace, WorkspaceConfig
 
-        if pixel_jitter and camera_backend != "rust":
-            raise ValueError("pixel_jitter needs camera_backend 'rust'")
+        _check_pixel_jitter(pixel_jitter, camera_backend)
         self.pixel_jitter = pixel_jitter
 
         self.world = Workspace(
