@@ -150,6 +150,15 @@ impl Shape {
                 radius,
                 half_height,
             } => {
+                // The capsule lies inside the infinite cylinder of its radius: a ray that
+                // misses the cylinder misses it (most rays of its screen box do), and one
+                // that enters and leaves the cylinder between the caps' planes meets only
+                // the cylindrical part.
+                let (a0, a1) = tube(o, d, radius)?;
+                let between = |t: f64| (o[2] + t * d[2]).abs() <= half_height;
+                if between(a0) && between(a1) {
+                    return Some((a0, a1));
+                }
                 // Convex, so the union of its three convex parts meets a ray in one interval:
                 // from the first entry to the last exit.
                 let mut out: Option<(f64, f64)> = None;
@@ -158,8 +167,7 @@ impl Shape {
                         out = Some(out.map_or((a, b), |(t0, t1)| (t0.min(a), t1.max(b))));
                     }
                 };
-                join(tube(o, d, radius).and_then(|(a0, a1)| {
-                    let (b0, b1) = slab(o[2], d[2], half_height)?;
+                join(slab(o[2], d[2], half_height).and_then(|(b0, b1)| {
                     let (t0, t1) = (a0.max(b0), a1.min(b1));
                     (t0 <= t1).then_some((t0, t1))
                 }));
@@ -929,6 +937,54 @@ mod tests {
             }
         }
         f
+    }
+
+    #[test]
+    fn capsule_intervals_match_the_distance_to_the_axis_segment() {
+        // Oracle: a point is inside the capsule when its distance to the segment
+        // z in [-h, h] on the axis is at most the radius; the interval's ends must be where
+        // that distance crosses the radius (and nothing in between lies outside).
+        let (radius, half_height) = (0.3, 0.5);
+        let shape = Shape::Capsule {
+            radius,
+            half_height,
+        };
+        let inside = |p: [f64; 3]| {
+            let z = p[2].clamp(-half_height, half_height);
+            (p[0] * p[0] + p[1] * p[1] + (p[2] - z) * (p[2] - z)).sqrt() - radius
+        };
+        let mut r = Lcg(7);
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..4000 {
+            let o = [r.range(-2.0, 2.0), r.range(-2.0, 2.0), r.range(-2.0, 2.0)];
+            // Aimed near the capsule, so that both sides, both caps and misses all occur.
+            let aim = [r.range(-0.4, 0.4), r.range(-0.4, 0.4), r.range(-0.9, 0.9)];
+            let d = [aim[0] - o[0], aim[1] - o[1], aim[2] - o[2]];
+            let at = |t: f64| [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
+            match shape.interval(&o, &d) {
+                Some((t0, t1)) => {
+                    hits += 1;
+                    assert!(t0 <= t1);
+                    assert!(inside(at(t0)).abs() < 1e-9, "entry off the surface");
+                    assert!(inside(at(t1)).abs() < 1e-9, "exit off the surface");
+                    for k in 1..16 {
+                        let t = t0 + (t1 - t0) * k as f64 / 16.0;
+                        assert!(inside(at(t)) <= 1e-9, "a gap inside the interval");
+                    }
+                    for t in [t0 - 1e-6, t1 + 1e-6] {
+                        assert!(inside(at(t)) > 0.0, "the solid goes on beyond an end");
+                    }
+                }
+                None => {
+                    misses += 1;
+                    let closest = (0..=4000)
+                        .map(|k| inside(at(-1.0 + 3.0 * k as f64 / 4000.0)))
+                        .fold(f64::INFINITY, f64::min);
+                    assert!(closest > -1e-3, "a missed ray passes inside");
+                }
+            }
+        }
+        assert!(hits > 1000 && misses > 500, "{hits} hits, {misses} misses");
     }
 
     #[test]
