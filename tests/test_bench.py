@@ -45,3 +45,35 @@ def test_camera_and_perception_suites_run(monkeypatch: pytest.MonkeyPatch) -> No
     table = bench.run_perception(3, ["privileged", "camera_labels"], 256)
     rows = [r for r in table.splitlines() if r.startswith("| camera_labels")]
     assert len(rows) == 1 and rows[0].count("%") == 7
+
+
+def test_env_suite_alternates_and_counts_physics(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(bench, "SETTLE_S", 0.0)
+    monkeypatch.setattr(bench, "_optional", lambda name: None)
+    table = bench.run_env(steps=5)
+    rows = [r.split("|")[1:-1] for r in table.splitlines()[2:]]
+    assert [r[0].strip() for r in rows] == [
+        "mldenv/SharedWorkspace-v0 (privileged, person, idle mate)",
+        "mldenv.parallel_env (both arms)",
+    ]
+    for r in rows:
+        assert float(r[1]) > 0 and r[3].strip() == "n/a"
+        assert 0 < int(r[4].strip().rstrip("%")) < 100
+
+
+def test_env_runner_adds_up_blocks_and_forgets_the_warm_up() -> None:
+    import gymnasium as gym
+
+    env = gym.make("mldenv/SharedWorkspace-v0")
+    try:
+        runner = bench._EnvRunner(env, env.unwrapped.world.sim)
+        runner.run(3)
+        runner.restart()
+        assert (runner.steps, runner.wall, runner.physics[0]) == (0, 0.0, 0.0)
+        runner.run(2)
+        runner.run(2)
+        assert runner.steps == 4
+        # One timer around PyBullet's stepping however many blocks ran.
+        assert 0 < runner.physics[0] < runner.wall
+    finally:
+        env.close()

@@ -228,70 +228,110 @@ def _timed_physics(sim: Any) -> list[float]:
     return spent
 
 
-def _run_env(env: Any, steps: int, parallel: bool) -> tuple[float, float]:
-    """Wall seconds for ``steps`` random steps (resetting when episodes end) and the share
-    of them spent in PyBullet's stepping."""
-    rng = np.random.default_rng(0)
-    spent = _timed_physics(env.world.sim if parallel else env.unwrapped.world.sim)
-    env.reset(seed=0)
-    spent[0] = 0.0
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        if parallel:
-            if not env.agents:
-                env.reset()
-            env.step({a: rng.uniform(-1, 1, 6).astype(np.float32) for a in env.agents})
-        else:
-            _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
-            if terminated or truncated:
-                env.reset()
-    wall = time.perf_counter() - t0
-    return wall, spent[0] / wall
+class _EnvRunner:
+    """Random steps on one env (seeded; resetting when its episodes end), with the wall
+    seconds of the steps and the seconds spent in PyBullet's stepping adding up over every
+    :meth:`run`, so blocks of several envs can alternate."""
+
+    def __init__(self, env: Any, sim: Any, parallel: bool = False) -> None:
+        self.env, self.parallel = env, parallel
+        self.rng = np.random.default_rng(0)
+        # Installed once: a wrapper per block would nest and slow every later block.
+        self.physics = _timed_physics(sim)
+        self.wall = 0.0
+        self.steps = 0
+        env.reset(seed=0)
+        self.physics[0] = 0.0
+
+    def _action(self, space: Any) -> Any:
+        return self.rng.uniform(space.low, space.high).astype(space.dtype)
+
+    def run(self, steps: int) -> None:
+        env = self.env
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            if self.parallel:
+                if not env.agents:
+                    env.reset()
+                env.step({a: self._action(env.action_space(a)) for a in env.agents})
+            else:
+                _, _, terminated, truncated, _ = env.step(self._action(env.action_space))
+                if terminated or truncated:
+                    env.reset()
+        self.wall += time.perf_counter() - t0
+        self.steps += steps
+
+    def restart(self) -> None:
+        """Forgets the times so far (after a warm-up)."""
+        self.wall, self.steps, self.physics[0] = 0.0, 0, 0.0
+
+    @property
+    def rate(self) -> float:
+        """Env steps per wall second."""
+        return self.steps / self.wall
+
+    @property
+    def physics_share(self) -> float:
+        """Share of the wall time spent in PyBullet's stepping."""
+        return self.physics[0] / self.wall
+
+
+def _alternate(runners: dict[str, _EnvRunner], steps: int, rounds: int) -> None:
+    """``steps`` steps of every runner in ``rounds`` alternating blocks: these machines
+    drift by up to 2x within minutes, and alternating puts the drift on every env alike."""
+    per = max(1, steps // rounds)
+    for _ in range(rounds):
+        for runner in runners.values():
+            # rayon's workers spin a while after a render.
+            time.sleep(SETTLE_S)
+            runner.run(per)
 
 
 def run_env(steps: int) -> str:
     """Env steps per second, simulated seconds per wall second and the physics share, for
-    both mldenv envs and panda-gym's PandaReachJoints-v3 in the same process."""
+    both mldenv envs and panda-gym's PandaReachJoints-v3, in alternating blocks in the same
+    process."""
     import gymnasium as gym
 
     import mldenv
 
-    rows = []
-    single: Any = gym.make("mldenv/SharedWorkspace-v0")
-    wall, share = _run_env(single, steps, parallel=False)
-    period = single.unwrapped.world.config.control_period
-    single.close()
-    rows.append(
-        ("mldenv/SharedWorkspace-v0 (privileged, person, idle mate)", steps / wall, period, share)
-    )
-    par = mldenv.parallel_env()
-    wall, share = _run_env(par, steps, parallel=True)
-    par.close()
-    rows.append(("mldenv.parallel_env (both arms)", steps / wall, period, share))
-    panda = _optional("panda_gym")
-    if panda is not None:
-        env: Any = gym.make("PandaReachJoints-v3")
-        spent = _timed_physics(env.unwrapped.sim)
-        env.reset(seed=0)
-        spent[0] = 0.0
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-            if terminated or truncated:
-                env.reset()
-        wall = time.perf_counter() - t0
-        rows.append(
-            ("panda-gym PandaReachJoints-v3", steps / wall, env.unwrapped.sim.dt, spent[0] / wall)
-        )
-        env.close()
-    ref = rows[-1][1] * rows[-1][2] if panda is not None else None
+    names = {
+        "single": "mldenv/SharedWorkspace-v0 (privileged, person, idle mate)",
+        "parallel": "mldenv.parallel_env (both arms)",
+        "panda": "panda-gym PandaReachJoints-v3",
+    }
+    envs: dict[str, Any] = {}
+    runners: dict[str, _EnvRunner] = {}
+    periods: dict[str, float] = {}
+    try:
+        envs["single"] = gym.make("mldenv/SharedWorkspace-v0")
+        runners["single"] = _EnvRunner(envs["single"], envs["single"].unwrapped.world.sim)
+        periods["single"] = envs["single"].unwrapped.world.config.control_period
+        envs["parallel"] = mldenv.parallel_env()
+        runners["parallel"] = _EnvRunner(envs["parallel"], envs["parallel"].world.sim, True)
+        periods["parallel"] = envs["parallel"].world.config.control_period
+        if _optional("panda_gym") is not None:
+            envs["panda"] = gym.make("PandaReachJoints-v3")
+            runners["panda"] = _EnvRunner(envs["panda"], envs["panda"].unwrapped.sim)
+            periods["panda"] = envs["panda"].unwrapped.sim.dt
+        _alternate(runners, 20 * len(runners), len(runners))
+        for runner in runners.values():
+            runner.restart()
+        _alternate(runners, steps, ENV_ROUNDS)
+    finally:
+        for env in envs.values():
+            env.close()
+    ref = runners["panda"].rate * periods["panda"] if "panda" in runners else None
     lines = [
         "| env | steps/s | simulated s per wall s | vs panda-gym | share in stepSimulation |",
         "|---|---:|---:|---:|---:|",
     ]
-    for name, rate, dt, share in rows:
-        ratio = f"{rate * dt / ref:.2f}x" if ref else "n/a"
-        lines.append(f"| {name} | {rate:.0f} | {rate * dt:.1f} | {ratio} | {share:.0%} |")
+    for key, r in runners.items():
+        simulated = r.rate * periods[key]
+        ratio = f"{simulated / ref:.2f}x" if ref else "n/a"
+        lines.append(
+            f"| {names[key]} | {r.rate:.0f} | {simulated:.1f} | {ratio} | {r.physics_share:.0%} |"
+        )
     return "\n".join(lines)
 
 
@@ -331,7 +371,7 @@ def run_perception(
         )
         world = env.unwrapped.world
         spent = {name: [0.0] for name in stages}
-        physics = _timed_physics(world.sim)
+        runner = _EnvRunner(env, world.sim)
         if world.sensor is not None:
             _timed(world.sensor.camera, "capture", spent["render"])
             _timed(world.sensor, "cloud", spent["de-projection"])
@@ -340,15 +380,17 @@ def run_perception(
         _timed(geometry, "dbscan", spent["DBSCAN"])
         _timed(geometry, "obstacle_features", spent["features"])
         try:
-            wall, _ = _run_env(env, 20, parallel=False)
+            runner.run(20)
+            runner.restart()
             for v in spent.values():
                 v[0] = 0.0
-            wall, _ = _run_env(env, steps, parallel=False)
+            runner.run(steps)
         finally:
             for n, fn in saved.items():
                 setattr(geometry, n, fn)
             env.close()
-        spent["physics"] = physics
+        wall = runner.wall
+        spent["physics"] = runner.physics
         # The cloud's time includes nothing of the render; PointNet and DBSCAN run inside
         # the obstacle source, after the cloud.
         shares = [spent[n][0] / wall for n in stages]
@@ -411,31 +453,21 @@ def run_camera(frames: int, steps: int) -> str:
         },
     }
     envs: dict[str, Any] = {}
+    runners: dict[str, _EnvRunner] = {}
     try:
         for name, kwargs in cases.items():
             envs[name] = gym.make("mldenv/SharedWorkspace-v0", **kwargs)
-            _run_env(envs[name], 20, parallel=False)
-        rates = _interleaved_rates(envs, steps, ENV_ROUNDS)
+            runners[name] = _EnvRunner(envs[name], envs[name].unwrapped.world.sim)
+            runners[name].run(20)
+            runners[name].restart()
+        _alternate(runners, steps, ENV_ROUNDS)
     finally:
         for env in envs.values():
             env.close()
+    rates = {name: r.rate for name, r in runners.items()}
     for name, rate in rates.items():
         lines.append(f"| {name} | {rate:.0f} | {rates['privileged'] / rate:.2f}x |")
     return "\n".join(lines)
-
-
-def _interleaved_rates(envs: dict[str, Any], steps: int, rounds: int) -> dict[str, float]:
-    """Steps per second of each env over ``steps`` random steps, run in ``rounds``
-    alternating blocks (each replays the same seeded episode start): these machines drift
-    by up to 2x within minutes, and alternating puts the drift on every env alike."""
-    per = max(1, steps // rounds)
-    wall = dict.fromkeys(envs, 0.0)
-    for _ in range(rounds):
-        for name, env in envs.items():
-            # rayon's workers spin a while after a render.
-            time.sleep(SETTLE_S)
-            wall[name] += _run_env(env, per, parallel=False)[0]
-    return {name: per * rounds / w for name, w in wall.items()}
 
 
 def _train_once(policy: str, steps: int, workdir: Path) -> tuple[float, float, float]:

@@ -111,35 +111,27 @@ class Person:
     def __init__(self, sim: Simulation) -> None:
         self.sim = sim
         c = sim.client
-        shapes, visuals, positions, orientations = [], [], [], []
+        radii, lengths, centres = [], [], []
         for _, a, b, r in BODY:
             a_, b_ = np.asarray(a), np.asarray(b)
-            length = float(np.linalg.norm(b_ - a_))
-            shapes.append(c.createCollisionShape(c.GEOM_CAPSULE, radius=r, height=length))
-            visuals.append(
-                c.createVisualShape(
-                    c.GEOM_CAPSULE, radius=r, length=length, rgbaColor=[0.85, 0.55, 0.4, 1]
-                )
-            )
-            positions.append(((a_ + b_) / 2).tolist())
-            orientations.append([0.0, 0.0, 0.0, 1.0])
-        n = len(BODY)
-        # One multibody: a massless base at the floor point and the parts fixed to it, so
-        # moving the base moves the whole body in one call.
+            radii.append(r)
+            lengths.append(float(np.linalg.norm(b_ - a_)))
+            centres.append(((a_ + b_) / 2).tolist())
+        capsules = [c.GEOM_CAPSULE] * len(BODY)
+        # One massless base holding every part as a compound shape, no links: placing it
+        # is one rigid transform (about 1.6 us a physics step where a base with a link per
+        # part took about 9 us), and the physics sees one static collider.
         self.body = c.createMultiBody(
             baseMass=0,
+            baseCollisionShapeIndex=c.createCollisionShapeArray(
+                shapeTypes=capsules, radii=radii, lengths=lengths, collisionFramePositions=centres
+            ),
+            baseVisualShapeIndex=c.createVisualShapeArray(
+                shapeTypes=capsules, radii=radii, lengths=lengths, visualFramePositions=centres
+            ),
             basePosition=[0.0, 0.0, -10.0],
-            linkMasses=[0.0] * n,
-            linkCollisionShapeIndices=shapes,
-            linkVisualShapeIndices=visuals,
-            linkPositions=positions,
-            linkOrientations=orientations,
-            linkInertialFramePositions=[[0.0, 0.0, 0.0]] * n,
-            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
-            linkParentIndices=[0] * n,
-            linkJointTypes=[c.JOINT_FIXED] * n,
-            linkJointAxis=[[0.0, 0.0, 1.0]] * n,
         )
+        c.changeVisualShape(self.body, -1, rgbaColor=[0.85, 0.55, 0.4, 1])
         self.present = False
         # Bound once: BulletClient resolves every attribute through a Python wrapper.
         self._reset_pose = c.resetBasePositionAndOrientation
