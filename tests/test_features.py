@@ -50,9 +50,12 @@ def brute_features(
     d_mins = [
         sum(float(w) * float(x) for w, x in zip(weights, d, strict=True)) for _, d in obstacles
     ]
-    joint_min = np.full(4, np.inf)
-    for _, d in obstacles:
-        joint_min = np.minimum(joint_min, d)
+    person_min = np.full(4, np.inf)
+    for _, d in obstacles[:n_clusters]:
+        person_min = np.minimum(person_min, d)
+    mate_min = np.full(4, np.inf)
+    for _, d in obstacles[n_clusters:]:
+        mate_min = np.minimum(mate_min, d)
     # Keep the k_max smallest D_min (ties by obstacle id), then order them descending.
     kept = sorted(range(len(obstacles)), key=lambda i: (d_mins[i], i))[:k_max][::-1]
     world_to_base = np.linalg.inv(np.asarray(base_transform, dtype=np.float64))
@@ -62,7 +65,9 @@ def brute_features(
         "d_min": np.full(k_max, pad_value),
         "mask": np.zeros(k_max, dtype=bool),
         "sources": np.full(k_max, -1, dtype=np.int64),
-        "joint_min_distances": joint_min,
+        "joint_min_distances": np.minimum(person_min, mate_min),
+        "person_min_distances": person_min,
+        "mate_min_distances": mate_min,
         "n_obstacles": np.array(len(obstacles), dtype=np.int64),
     }
     for slot, oid in enumerate(kept):
@@ -90,9 +95,8 @@ def assert_features_equal(got: ObstacleFeatures, want: dict[str, np.ndarray]) ->
     # vectorised kernel may round differently); padding and inf exactly.
     np.testing.assert_allclose(got.distances, want["distances"], rtol=1e-13, atol=0)
     np.testing.assert_allclose(got.d_min, want["d_min"], rtol=1e-13, atol=0)
-    np.testing.assert_allclose(
-        got.joint_min_distances, want["joint_min_distances"], rtol=1e-13, atol=0
-    )
+    for name in ("joint_min_distances", "person_min_distances", "mate_min_distances"):
+        np.testing.assert_allclose(getattr(got, name), want[name], rtol=1e-13, atol=0)
     np.testing.assert_allclose(got.points, want["points"], rtol=0, atol=TOL)
 
 

@@ -383,6 +383,10 @@ class ObstacleFeatures(NamedTuple):
     joint_min_distances: FloatArray
     """(4,): per joint, the distance to the nearest obstacle point of *all* obstacles
     (``inf`` if none), the reward's ``d_i``."""
+    person_min_distances: FloatArray
+    """(4,): the same over the person's clusters only."""
+    mate_min_distances: FloatArray
+    """(4,): the same over the mate's links only."""
     n_obstacles: IntArray
     """(): obstacles before truncation to K_max."""
 

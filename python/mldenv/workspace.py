@@ -372,15 +372,11 @@ class Workspace:
         feats = geometry.obstacle_features(
             joints, base, cloud, labels, links, cfg.k_max, cfg.weights, pad
         )
-        person = geometry.obstacle_features(joints, base, cloud, labels, np.zeros((0, 1, 3)), 1)
-        mate_only = geometry.obstacle_features(
-            joints, base, np.zeros((0, 3)), np.zeros(0, np.int64), links, 1
-        )
         return ArmState(
             feats,
             joints,
-            person.joint_min_distances,
-            mate_only.joint_min_distances,
+            feats.person_min_distances,
+            feats.mate_min_distances,
             collisions or {"arm_person": 0, "arm_arm": 0, "arm_table": 0},
         )
 

@@ -788,6 +788,8 @@ fn features_dict<'py>(
     let mut mask = Vec::new();
     let mut sources = Vec::new();
     let mut joint_min = Vec::new();
+    let mut person_min = Vec::new();
+    let mut mate_min = Vec::new();
     let mut counts = Vec::new();
     for f in feats {
         points.extend(f.points);
@@ -796,6 +798,8 @@ fn features_dict<'py>(
         mask.extend(f.mask);
         sources.extend(f.sources);
         joint_min.extend(f.joint_min_distances);
+        person_min.extend(f.person_min_distances);
+        mate_min.extend(f.mate_min_distances);
         counts.push(f.n_obstacles as i64);
     }
     let dims = |tail: &[usize]| -> Vec<usize> { lead.iter().chain(tail).copied().collect() };
@@ -806,6 +810,11 @@ fn features_dict<'py>(
     d.set_item("mask", to_numpy(py, dims(&[k_max]), mask)?)?;
     d.set_item("sources", to_numpy(py, dims(&[k_max]), sources)?)?;
     d.set_item("joint_min_distances", to_numpy(py, dims(&[4]), joint_min)?)?;
+    d.set_item(
+        "person_min_distances",
+        to_numpy(py, dims(&[4]), person_min)?,
+    )?;
+    d.set_item("mate_min_distances", to_numpy(py, dims(&[4]), mate_min)?)?;
     d.set_item("n_obstacles", to_numpy(py, dims(&[]), counts)?)?;
     Ok(d)
 }

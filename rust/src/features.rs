@@ -90,6 +90,10 @@ pub struct ObstacleFeatures {
     /// Per joint, the distance to the nearest obstacle point over all obstacles (`+inf` when
     /// there is none): the `d_i` of the reward.
     pub joint_min_distances: [f64; 4],
+    /// The same over the person's clusters only.
+    pub person_min_distances: [f64; 4],
+    /// The same over the mate's links only.
+    pub mate_min_distances: [f64; 4],
     /// Obstacles seen before truncation to `k_max`.
     pub n_obstacles: usize,
 }
@@ -125,6 +129,7 @@ fn compute(inp: &FeatureInput, k: usize, p: &FeatureParams) -> ObstacleFeatures 
             .into_iter()
             .map(|near| (near, inp.cloud))
             .collect();
+    let n_clusters = obstacles.len();
     for link in inp.mate_links.chunks_exact(3 * inp.samples_per_link) {
         let near = per_cluster_unchecked(link, &vec![0; inp.samples_per_link], 1, &queries)
             .pop()
@@ -132,7 +137,8 @@ fn compute(inp: &FeatureInput, k: usize, p: &FeatureParams) -> ObstacleFeatures 
         obstacles.push((near, link));
     }
 
-    let mut joint_min = [f64::INFINITY; 4];
+    let mut person_min = [f64::INFINITY; 4];
+    let mut mate_min = [f64::INFINITY; 4];
     let mut scored: Vec<(f64, usize)> = Vec::with_capacity(obstacles.len());
     for (id, (near, _)) in obstacles.iter().enumerate() {
         let d: [f64; 4] = [
@@ -141,11 +147,17 @@ fn compute(inp: &FeatureInput, k: usize, p: &FeatureParams) -> ObstacleFeatures 
             near.distances[2],
             near.distances[3],
         ];
-        for (m, v) in joint_min.iter_mut().zip(d) {
+        let own = if id < n_clusters {
+            &mut person_min
+        } else {
+            &mut mate_min
+        };
+        for (m, v) in own.iter_mut().zip(d) {
             *m = m.min(v);
         }
         scored.push((weighted_distance(&p.weights, &d), id));
     }
+    let joint_min: [f64; 4] = std::array::from_fn(|j| person_min[j].min(mate_min[j]));
     // Closest first to truncate, ties by source id so the order is reproducible.
     scored.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     scored.truncate(p.k_max);
@@ -158,6 +170,8 @@ fn compute(inp: &FeatureInput, k: usize, p: &FeatureParams) -> ObstacleFeatures 
         mask: vec![false; p.k_max],
         sources: vec![-1; p.k_max],
         joint_min_distances: joint_min,
+        person_min_distances: person_min,
+        mate_min_distances: mate_min,
         n_obstacles: obstacles.len(),
     };
     for (slot, &(d_min, id)) in scored.iter().enumerate() {
@@ -252,6 +266,14 @@ mod tests {
         let want = (9.0f64 + (0.5f64 - 49.0 / 99.0).powi(2)).sqrt();
         assert!((f.distances[0] - want).abs() < 1e-12);
         assert!((f.joint_min_distances[2] - 0.3).abs() < 1e-12);
+        // Per source: the person's minima are its cluster's distances (slot 1), the mate's
+        // its link's (slot 0), and the overall minimum the smaller of the two.
+        assert_eq!(&f.person_min_distances[..], &f.distances[4..8]);
+        assert_eq!(&f.mate_min_distances[..], &f.distances[0..4]);
+        for j in 0..4 {
+            let both = f.person_min_distances[j].min(f.mate_min_distances[j]);
+            assert_eq!(f.joint_min_distances[j], both);
+        }
         let dmin: f64 = f.distances[4..8].iter().sum::<f64>() * 0.25;
         assert!((f.d_min[1] - dmin).abs() < 1e-12);
         assert_eq!(f.d_min[2], 0.0);
