@@ -34,6 +34,7 @@ GOOD: dict[str, dict[str, Any]] = {
         "max_depth": 5.0,
         "lower": [-9.0] * 3,
         "upper": [9.0] * 3,
+        "pixel_offset": (0.0, 1.0),
     },
     "render_depth": {
         "width": 4,
@@ -122,6 +123,7 @@ SHAPE_CASES: list[tuple[str, str, Any]] = [
     ("dbscan", "points", 5.0),
     ("deproject", "depth", np.ones(12)),
     ("deproject", "intrinsics", (4.0, 4.0, 2.0)),
+    ("deproject", "pixel_offset", (0.5,)),
     ("render_depth", "poses", np.zeros((1, 3, 4))),
     ("render_depth", "params", np.zeros((1, 2))),
     ("poses_to_matrices", "quaternions", [[0.0, 0.0, 1.0]]),
@@ -236,6 +238,7 @@ def with_bad(value: Any, bad: float, index: tuple[int, ...] | int = 0) -> np.nda
 # (function, argument, value with a NaN or inf in it).
 NON_FINITE_ARRAY_ARGS: list[tuple[str, str]] = [
     ("dbscan", "points"),
+    ("deproject", "pixel_offset"),
     ("sample_link", "start"),
     ("sample_link", "end"),
     ("sample_links", "starts"),

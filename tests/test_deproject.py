@@ -9,15 +9,15 @@ from scipy.spatial.transform import Rotation
 from mldenv import geometry
 
 
-def oracle(depth, k, pose, max_depth, lower, upper):  # type: ignore[no-untyped-def]
+def oracle(depth, k, pose, max_depth, lower, upper, offset=(0.5, 0.5)):  # type: ignore[no-untyped-def]
     h, w = depth.shape
     fx, fy, cx, cy = k
     rows, cols = np.mgrid[0:h, 0:w]
     z = depth.reshape(-1)
     cam = np.column_stack(
         [
-            (cols.reshape(-1) + 0.5 - cx) * z / fx,
-            (rows.reshape(-1) + 0.5 - cy) * z / fy,
+            (cols.reshape(-1) + offset[0] - cx) * z / fx,
+            (rows.reshape(-1) + offset[1] - cy) * z / fy,
             z,
         ]
     )
@@ -52,6 +52,20 @@ def test_matches_the_pinhole_oracle(w: int, h: int) -> None:
     np.testing.assert_allclose(cam, want[1], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(world, want[2], rtol=1e-12, atol=1e-12)
     assert 0 < len(pix) < depth.size
+
+
+@pytest.mark.parametrize("offset", [(0.0, 1.0), (0.0, 0.0), (0.25, 0.8)])
+def test_pixel_offset_moves_the_sampled_point(offset: tuple[float, float]) -> None:
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.2, 6.0, (120, 160))
+    k = (144.0, 144.0, 80.0, 60.0)
+    pose = random_pose(rng)
+    lower, upper = np.full(3, -50.0), np.full(3, 50.0)
+    pix, cam, world = geometry.deproject(depth, k, pose, 10.0, lower, upper, offset)
+    want = oracle(depth, k, pose, 10.0, lower, upper, offset)
+    np.testing.assert_array_equal(pix, want[0])
+    np.testing.assert_allclose(cam, want[1], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(world, want[2], rtol=1e-12, atol=1e-12)
 
 
 def test_float32_depth_and_empty_results() -> None:

@@ -42,6 +42,7 @@ def deproject(
     max_depth: float,
     lower: npt.ArrayLike,
     upper: npt.ArrayLike,
+    pixel_offset: npt.ArrayLike | None = None,
 ) -> tuple[_I, _F, _F]: ...
 def render_depth(
     width: int,

@@ -119,22 +119,28 @@ def deproject(
     max_depth: float,
     lower: ArrayLike,
     upper: ArrayLike,
+    pixel_offset: ArrayLike = (0.5, 0.5),
 ) -> tuple[IntArray, FloatArray, FloatArray]:
     """A depth image as a cropped point cloud, in one pass.
 
     Args:
         depth: (H, W) metres along the optical axis; values that are not finite, not
             positive or not below ``max_depth`` are pixels without a return.
-        intrinsics: (fx, fy, cx, cy) in pixels; pixel (row, col) is sampled at its centre
-            ``(col + 0.5, row + 0.5)``.
+        intrinsics: (fx, fy, cx, cy) in pixels.
         camera_to_world: (4, 4) pose of the camera frame (x right, y down, z forward).
         lower, upper: (3,) corners of the kept world box (inclusive).
+        pixel_offset: (2,) where in its pixel the camera sampled: pixel (row, col) is
+            de-projected at image coordinates ``(col + ox, row + oy)``; ``(0.5, 0.5)`` the
+            centre, ``(0, 1)`` the bottom-left corner (TinyRenderer's and the Rust
+            camera's default, :data:`mldenv.camera.TINYRENDERER_PIXEL_OFFSET`).
 
     Returns:
         Flat pixel indices ``row * W + col`` (N,), camera-frame points (N, 3) and world
         points (N, 3), in pixel order.
     """
-    return _core.deproject(depth, intrinsics, camera_to_world, max_depth, lower, upper)
+    return _core.deproject(
+        depth, intrinsics, camera_to_world, max_depth, lower, upper, pixel_offset
+    )
 
 
 class PrimitiveKind(enum.IntEnum):

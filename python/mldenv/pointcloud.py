@@ -228,20 +228,17 @@ class PointCloudSensor:
                 f"depth and seg must have shape {(cfg.height, cfg.width)}, "
                 f"got {d.shape} and {s.shape}"
             )
-        # De-projection reads pixel (row, col) at (col + 0.5, row + 0.5); moving the
-        # principal point by the difference de-projects where the camera sampled (read per
-        # frame: a camera's offset may change between captures).
-        fx, fy, cx, cy = cfg.intrinsics
-        ox, oy = self.camera.pixel_offset
         # Pixels at the far plane saw nothing; the mask is not consulted, as a real sensor
-        # has none.
+        # has none. The camera's pixel offset is read per frame: it may change between
+        # captures.
         pix, cam, world = geometry.deproject(
             self._noisy(d) if self.config.noise.active else d,
-            (fx, fy, cx + 0.5 - ox, cy + 0.5 - oy),
+            cfg.intrinsics,
             self.camera.camera_to_world,
             self._far,
             self.config.lower,
             self.config.upper,
+            self.camera.pixel_offset,
         )
         n = self.config.num_points
         if n is not None and len(pix) > 0:

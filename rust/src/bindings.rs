@@ -222,10 +222,22 @@ type CloudArrays<'py> = (
     Bound<'py, PyArray2<f64>>,
 );
 
+/// Where in its pixel a camera's ray passes, `(0.5, 0.5)` (the centre) when not given.
+fn pixel_offset_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<[f64; 2]> {
+    match obj {
+        None => Ok([0.5, 0.5]),
+        Some(obj) => {
+            let o = floats_shaped(obj, "pixel_offset", &[Some(2)], &["2"])?;
+            Ok([o.values()[0], o.values()[1]])
+        }
+    }
+}
+
 /// A depth image (H, W) as a cropped cloud: flat pixel indices (N,), camera-frame (N, 3)
 /// and world (N, 3) points (see `deproject.rs` for the conventions).
 #[pyfunction]
-#[pyo3(signature = (depth, intrinsics, camera_to_world, max_depth, lower, upper))]
+#[pyo3(signature = (depth, intrinsics, camera_to_world, max_depth, lower, upper, pixel_offset = None))]
+#[allow(clippy::too_many_arguments)]
 fn deproject<'py>(
     py: Python<'py>,
     depth: &Bound<'py, PyAny>,
@@ -234,6 +246,7 @@ fn deproject<'py>(
     max_depth: f64,
     lower: &Bound<'py, PyAny>,
     upper: &Bound<'py, PyAny>,
+    pixel_offset: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<CloudArrays<'py>> {
     let d = floats_shaped(depth, "depth", &[None, None], &["H", "W"])?;
     let (height, width) = (d.shape[0], d.shape[1]);
@@ -256,9 +269,10 @@ fn deproject<'py>(
         lower: corner(lower, "lower")?,
         upper: corner(upper, "upper")?,
     };
+    let offset = pixel_offset_arg(pixel_offset)?;
     let values = d.values();
     let cloud =
-        py.detach(|| deproject_kernel::deproject(values, width, height, &k, &pose, &crop))?;
+        py.detach(|| deproject_kernel::deproject(values, width, height, &k, offset, &pose, &crop))?;
     let n = cloud.pixels.len();
     Ok((
         to_numpy(py, n, cloud.pixels)?,
@@ -336,13 +350,7 @@ fn render_depth<'py>(
     )?;
     let (segs, sshape) = int_array(seg_ids, "seg_ids")?;
     check_shape("seg_ids", &sshape, &[Some(n)], &["P"])?;
-    let pixel_offset = match pixel_offset {
-        None => [0.5, 0.5],
-        Some(obj) => {
-            let o = floats_shaped(obj, "pixel_offset", &[Some(2)], &["2"])?;
-            [o.values()[0], o.values()[1]]
-        }
-    };
+    let pixel_offset = pixel_offset_arg(pixel_offset)?;
     let (pv, mv) = (params.values(), poses.values());
     // Unused entries too: a NaN anywhere is a caller's bug.
     crate::error::check_finite("params", pv)?;
