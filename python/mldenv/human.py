@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -81,13 +82,18 @@ class Walk:
         """Seconds from the first step in to the last step out."""
         return self.delay + 2 * self.length / self.speed + self.pause
 
+    @cached_property
+    def _legs(self) -> tuple[float, float, float, float, float, float]:
+        """Start, end, heading in and seconds per leg: computed once, read every physics
+        step."""
+        (x0, y0), (x1, y1) = self.lane.start, self.lane.end
+        return x0, y0, x1, y1, math.atan2(y1 - y0, x1 - x0), self.length / self.speed
+
     def position(self, t: float) -> tuple[tuple[float, float], float, bool]:
         """Floor position (x, y), heading (rad) and whether the person is in the scene at
         time ``t`` (seconds since the episode began). Plain floats: this runs every physics
         step."""
-        (x0, y0), (x1, y1) = self.lane.start, self.lane.end
-        heading = math.atan2(y1 - y0, x1 - x0)
-        walk = self.length / self.speed
+        x0, y0, x1, y1, heading, walk = self._legs
         s = t - self.delay
         if s < 0 or s > 2 * walk + self.pause:
             return (x0, y0), heading, False
@@ -133,6 +139,7 @@ class Person:
         )
         c.changeVisualShape(self.body, -1, rgbaColor=[0.85, 0.55, 0.4, 1])
         self.present = False
+        self._heading, self._turn = 0.0, (0.0, 0.0, 0.0, 1.0)
         # Bound once: BulletClient resolves every attribute through a Python wrapper.
         self._reset_pose = c.resetBasePositionAndOrientation
 
@@ -140,8 +147,11 @@ class Person:
         """Puts the person on the floor at ``xy`` facing ``heading``; an absent person is
         parked 10 m below the floor, out of every sensor's and arm's reach."""
         z = 0.0 if present else -10.0
-        q = (0.0, 0.0, math.sin(heading / 2), math.cos(heading / 2))
-        self._reset_pose(self.body, (xy[0], xy[1], z), q)
+        if heading != self._heading:
+            # A walk turns twice (in, out): the sines are worked out when it does.
+            self._heading = heading
+            self._turn = (0.0, 0.0, math.sin(heading / 2), math.cos(heading / 2))
+        self._reset_pose(self.body, (xy[0], xy[1], z), self._turn)
         self.present = present
 
     def follow(self, walk: Walk, t: float) -> None:
