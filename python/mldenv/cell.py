@@ -60,6 +60,8 @@ class CellLayout:
 
 #: Height of the goal boxes' walls (assets/cell/box_*.urdf).
 BOX_HEIGHT = 0.25
+#: Half the side of the floor slab, metres.
+FLOOR_HALF_WIDTH = 25.0
 
 
 class Cell:
@@ -69,7 +71,17 @@ class Cell:
         self.sim = sim
         self.layout = layout = layout or CellLayout()
         c = sim.client
-        self.floor = c.createMultiBody(0, c.createCollisionShape(c.GEOM_PLANE))
+        # A thin slab rather than PyBullet's plane: a plane's bounds are infinite, so every
+        # arm link pairs with it in the broadphase at every physics step (about 7% of the
+        # stepping); the slab pairs only with links near the floor. Half 25 m wide: beyond
+        # any camera's far plane from inside the cell.
+        self.floor = c.createMultiBody(
+            0,
+            c.createCollisionShape(
+                c.GEOM_BOX, halfExtents=[FLOOR_HALF_WIDTH, FLOOR_HALF_WIDTH, 0.05]
+            ),
+            basePosition=[0.0, 0.0, -0.05],
+        )
         self.table = sim.load_urdf("cell/table.urdf", useFixedBase=True)
         half = layout.base_separation / 2
         self.stands = [

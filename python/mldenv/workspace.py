@@ -161,15 +161,14 @@ class Workspace:
             for robot in self.cell.robots.values():
                 robot.restrict_limits(lower, upper)
         self.people = [Person(self.sim) for _ in range(config.people)]
-        # A person moves kinematically: touching the floor (a half-space, so a parked
-        # person "touches" it 10 m deep), the table, stands or boxes makes no force, and
-        # those contacts cost every physics step. Only the arms collide with people.
+        # A person moves kinematically: touching the floor, the table, stands or boxes
+        # makes no force, and those contacts cost every physics step. Only the arms
+        # collide with people.
         c = self.sim.client
         static = [self.cell.floor, self.cell.table, *self.cell.stands, *self.cell.boxes.values()]
         for person in self.people:
-            for link in range(-1, c.getNumJoints(person.body)):
-                for body in static:
-                    c.setCollisionFilterPair(person.body, body, link, -1, 0)
+            for body in static:
+                c.setCollisionFilterPair(person.body, body, -1, -1, 0)
         self.sensor: PointCloudSensor | None = None
         self._camera: Camera | None = None
         self.obstacles: ObstacleSource
