@@ -461,7 +461,39 @@ fn narrow(mut q: Prepared, p: &Primitive, camera: &Camera) -> Option<Prepared> {
             return None;
         }
     }
+    if let Shape::Box { half_extents } = q.shape {
+        as_face(&mut q, half_extents, camera);
+    }
     Some(q)
+}
+
+/// Turns a box that every ray up to the far plane can meet only through one of its two
+/// z faces (a floor slab far wider than the camera's range) into that face's plane: the
+/// same depths (the same arithmetic as the box's z slab) for one division per pixel
+/// instead of six.
+fn as_face(q: &mut Prepared, half: [f64; 3], camera: &Camera) {
+    let k = &camera.intrinsics;
+    let [ox, oy] = camera.pixel_offset;
+    // The longest ray per unit of depth, over the pixels' image coordinates.
+    let spread = |o: f64, n: usize, c: f64, f: f64| {
+        ((o - c).abs().max((n as f64 - 1.0 + o - c).abs()) / f).powi(2)
+    };
+    let length =
+        (spread(ox, camera.width, k.cx, k.fx) + spread(oy, camera.height, k.cy, k.fy) + 1.0).sqrt();
+    // Up to the far plane a ray stays within `reach` of the camera, so inside the box's
+    // sides; it meets the face no nearer than `gap` along it, so at a depth of at least
+    // `gap / length`: beyond the near plane, where the box's own test takes the entry.
+    let reach = camera.far * length;
+    let o = q.origin;
+    let gap = o[2].abs() - half[2];
+    if o[0].abs() + reach < half[0]
+        && o[1].abs() + reach < half[1]
+        && gap > 0.0
+        && gap >= camera.near * length
+    {
+        q.origin[2] = o[2] - half[2].copysign(o[2]);
+        q.shape = Shape::Plane;
+    }
 }
 
 /// The primitives each tile's pixels test, nearest first, as one flat list with offsets.
@@ -1020,6 +1052,59 @@ mod tests {
             seeing += usize::from(fast.seg.iter().any(|&s| s != NO_HIT));
         }
         assert!(seeing > 50, "only {seeing} of 60 scenes are seen");
+    }
+
+    #[test]
+    fn a_floor_slab_drawn_as_its_face_changes_nothing() {
+        // Slabs far wider than the camera's reach, in front of it at depths about the far
+        // plane, seen from either side, among random primitives: the render that draws
+        // each slab as its face's plane equals the one that tests every pixel against it.
+        let mut r = Lcg(11);
+        let mut faces = 0;
+        for case in 0..24 {
+            let mut prims = random_scene(&mut r, 1 + case % 8);
+            // Local z along the optical axis or against it, turned a little so the face
+            // is oblique.
+            let flip = if case % 2 == 0 { 0.0 } else { PI };
+            let pose = Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, r.range(2.0, 9.0)),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), flip)
+                    * UnitQuaternion::from_scaled_axis(Vector3::new(
+                        r.range(-0.3, 0.3),
+                        r.range(-0.3, 0.3),
+                        r.range(-3.0, 3.0),
+                    )),
+            );
+            let half_extents = [60.0, 60.0, r.range(0.01, 0.2)];
+            let at = case % (prims.len() + 1);
+            prims.insert(at, prim(Shape::Box { half_extents }, pose, 99));
+            let cam = Camera {
+                width: 41,
+                height: 29,
+                intrinsics: Intrinsics {
+                    fx: 30.0,
+                    fy: 30.0,
+                    cx: 20.0 + r.range(-3.0, 3.0),
+                    cy: 14.0 + r.range(-3.0, 3.0),
+                },
+                near: r.range(0.05, 1.0),
+                far: r.range(3.0, 8.0),
+                pixel_offset: [r.range(0.0, 1.0), r.range(0.0, 1.0)],
+                ..camera(Isometry3::identity())
+            };
+            let built = scene(&cam, &prims).unwrap();
+            faces += built
+                .prepared
+                .iter()
+                .filter(|q| q.index as usize == at && matches!(q.shape, Shape::Plane))
+                .count();
+            assert_eq!(
+                render(&cam, &prims).unwrap(),
+                brute_force(&cam, &prims),
+                "case {case}"
+            );
+        }
+        assert!(faces > 12, "only {faces} of 24 slabs drawn as a face");
     }
 
     #[test]
