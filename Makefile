@@ -10,7 +10,7 @@ RUST_SOURCES := $(shell find rust/src -name '*.rs') Cargo.toml
 PY_SOURCES := $(shell find python/mldenv -name '*.py' -o -name '*.pyi')
 
 .DEFAULT_GOAL := help
-.PHONY: help setup build-dev test test-rust test-python lint bench bench-rust bench-python bench-train bench-perception perception main clean
+.PHONY: help setup build-dev test test-rust test-python lint bench bench-rust bench-python bench-env bench-train bench-perception perception main clean
 
 help: ## Show this help
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-14s %s\n", $$1, $$2}'
@@ -46,7 +46,7 @@ lint: $(BUILD_STAMP) ## rustfmt, clippy (with and without the binding), ruff, my
 	$(VENV)/bin/mypy
 	$(PY) -m mypy.stubtest mldenv._core
 
-bench: bench-rust bench-python ## Every benchmark
+bench: bench-rust bench-python bench-env ## The kernels, the geometry peers and the env against panda-gym (camera, perception, train: their own targets)
 
 bench-rust: ## criterion benchmarks of the kernels at 2k / 20k / 100k points, and of the ray-cast camera
 	cargo bench --bench geometry --bench render
@@ -69,6 +69,9 @@ perception: $(BUILD_STAMP) ## PointNet as shipped: datasets, 30 epochs, held-out
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/close --output $(PERC)/eval-close
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val-pybullet --scenes 100 --composites 0 --seed 1000 --camera-backend pybullet
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val-pybullet --output $(PERC)/eval-val-pybullet
+
+bench-env: $(BUILD_STAMP) ## env steps/s, simulated s per wall s against panda-gym, share in stepSimulation
+	$(PY) -m mldenv.bench env --steps 500
 
 bench-perception: $(BUILD_STAMP) ## env steps per obstacle source with a per-stage breakdown; PointNet inference
 	$(PY) -m mldenv.bench perception
