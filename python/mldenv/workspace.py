@@ -144,8 +144,6 @@ class ArmState:
     features: geometry.ObstacleFeatures
     joints: FloatArray
     """(4, 3) world positions of the arm's distance frames (the tool last)."""
-    person_distances: FloatArray
-    mate_distances: FloatArray
     collisions: dict[str, int]
 
 
@@ -372,11 +370,7 @@ class Workspace:
             joints, base, cloud, labels, links, cfg.k_max, cfg.weights, pad
         )
         return ArmState(
-            feats,
-            joints,
-            feats.person_min_distances,
-            feats.mate_min_distances,
-            collisions or {"arm_person": 0, "arm_arm": 0, "arm_table": 0},
+            feats, joints, collisions or {"arm_person": 0, "arm_arm": 0, "arm_table": 0}
         )
 
     def observation(self, agent: str, s: ArmState) -> Obs:
@@ -402,8 +396,8 @@ class Workspace:
         )
         return reward, {
             "distance_to_goal": d_goal,
-            "person_distances": s.person_distances,
-            "mate_distances": s.mate_distances,
+            "person_distances": s.features.person_min_distances,
+            "mate_distances": s.features.mate_min_distances,
             "collisions": s.collisions,
             "reward_case": case.name.lower(),
             "is_success": d_goal <= cfg.tolerance,
