@@ -67,8 +67,7 @@ def test_env_runner_adds_up_blocks_and_forgets_the_warm_up() -> None:
     env = gym.make("mldenv/SharedWorkspace-v0")
     try:
         runner = bench._EnvRunner(env, env.unwrapped.world.sim)
-        runner.run(3)
-        runner.restart()
+        runner.warm_up(3)
         assert (runner.steps, runner.wall, runner.physics[0]) == (0, 0.0, 0.0)
         runner.run(2)
         runner.run(2)

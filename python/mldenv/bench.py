@@ -261,8 +261,9 @@ class _EnvRunner:
         self.wall += time.perf_counter() - t0
         self.steps += steps
 
-    def restart(self) -> None:
-        """Forgets the times so far (after a warm-up)."""
+    def warm_up(self, steps: int = 20) -> None:
+        """Runs ``steps`` steps and forgets their times."""
+        self.run(steps)
         self.wall, self.steps, self.physics[0] = 0.0, 0, 0.0
 
     @property
@@ -314,9 +315,8 @@ def run_env(steps: int) -> str:
             envs["panda"] = gym.make("PandaReachJoints-v3")
             runners["panda"] = _EnvRunner(envs["panda"], envs["panda"].unwrapped.sim)
             periods["panda"] = envs["panda"].unwrapped.sim.dt
-        _alternate(runners, 20 * len(runners), len(runners))
         for runner in runners.values():
-            runner.restart()
+            runner.warm_up()
         _alternate(runners, steps, ENV_ROUNDS)
     finally:
         for env in envs.values():
@@ -380,8 +380,7 @@ def run_perception(
         _timed(geometry, "dbscan", spent["DBSCAN"])
         _timed(geometry, "obstacle_features", spent["features"])
         try:
-            runner.run(20)
-            runner.restart()
+            runner.warm_up()
             for v in spent.values():
                 v[0] = 0.0
             runner.run(steps)
@@ -458,8 +457,7 @@ def run_camera(frames: int, steps: int) -> str:
         for name, kwargs in cases.items():
             envs[name] = gym.make("mldenv/SharedWorkspace-v0", **kwargs)
             runners[name] = _EnvRunner(envs[name], envs[name].unwrapped.world.sim)
-            runners[name].run(20)
-            runners[name].restart()
+            runners[name].warm_up()
         _alternate(runners, steps, ENV_ROUNDS)
     finally:
         for env in envs.values():
