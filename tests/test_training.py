@@ -177,6 +177,12 @@ def test_resume_cuts_the_log_back_to_the_checkpoint(tmp_path: Path) -> None:
         ({"timesteps": 0}, "timesteps must be"),
         ({"pi": ()}, "pi must hold"),
         ({"action_scale": 2.0}, "action_scale"),
+        ({"gamma": 0.0}, r"gamma must be a finite number in \(0.0, 1.0\], got 0.0"),
+        ({"gamma": 1.01}, "gamma must be"),
+        ({"gae_lambda": -0.1}, r"gae_lambda must be a finite number in \[0.0, 1.0\]"),
+        ({"learning_rate": float("nan")}, "learning_rate must be a finite number"),
+        ({"clip_range": float("inf")}, r"clip_range must be a finite number in \(0.0, inf\)"),
+        ({"ent_coef": -0.01}, r"ent_coef must be a finite number in \[0.0, inf\), got -0.01"),
     ],
 )
 def test_bad_config(options: dict[str, Any], match: str) -> None:

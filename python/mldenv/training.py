@@ -84,6 +84,14 @@ WORLD_KEYS = ("action_scale", "physics_hz", "joint_limits", "obstacle_source")
 CONTROLLERS = ("learn", "idle", "scripted", "random")
 POLICIES = ("lstm", "mlp", "recurrent")
 #: Observation keys VecNormalize scales; the mask stays 0/1 for the extractor.
+# (name, low, high, whether low itself is allowed) for PPO's float hyperparameters.
+_PPO_RANGES = (
+    ("learning_rate", 0.0, math.inf, False),
+    ("gamma", 0.0, 1.0, False),
+    ("gae_lambda", 0.0, 1.0, True),
+    ("clip_range", 0.0, math.inf, False),
+    ("ent_coef", 0.0, math.inf, True),
+)
 NORMALIZED_KEYS = ["joint_positions", "obstacle_points", "obstacle_distances"]
 EPISODE_FIELDS = [
     "agent",
@@ -146,7 +154,10 @@ class TrainConfig:
     steps in a held-out evaluation; at 0.95 with ``gae_lambda`` 0.9, 100% (seed 0)."""
     gae_lambda: float = 0.9
     clip_range: float = 0.2
-    ent_coef: float = 0.0
+    ent_coef: float = 0.01
+    """PPO's entropy bonus (SB3's default is 0.0). Without it robot-2 of seed 1 got trapped
+    at the far end of its pan range (the elbow folded at its limit, the actions saturated)
+    and reached 7% held-out success at 56k steps; with 0.01, 100%."""
     lstm_units: int = 64
     pi: tuple[int, ...] = (128, 128, 128)
     vf: tuple[int, ...] = (32, 32)
@@ -175,6 +186,12 @@ class TrainConfig:
         for name in ("timesteps", "n_steps", "batch_size", "n_epochs", "episode_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name, low, high, closed in _PPO_RANGES:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and low <= value <= high) or (not closed and value == low):
+                opening, closing = "[" if closed else "(", ")" if high == math.inf else "]"
+                interval = f"{opening}{low}, {high}{closing}"
+                raise ValueError(f"{name} must be a finite number in {interval}, got {value}")
         _check_sequence("pi", self.pi)
         _check_sequence("vf", self.vf)
         if self.checkpoint_every < 0:
