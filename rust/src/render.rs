@@ -131,8 +131,8 @@ impl Shape {
                 let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
                 for i in 0..3 {
                     let (a, b) = slab(o[i], d[i], half_extents[i])?;
-                    t0 = t0.max(a);
-                    t1 = t1.min(b);
+                    t0 = most(t0, a);
+                    t1 = least(t1, b);
                 }
                 (t0 <= t1).then_some((t0, t1))
             }
@@ -143,7 +143,7 @@ impl Shape {
             } => {
                 let (a0, a1) = tube(o, d, radius)?;
                 let (b0, b1) = slab(o[2], d[2], half_height)?;
-                let (t0, t1) = (a0.max(b0), a1.min(b1));
+                let (t0, t1) = (most(a0, b0), least(a1, b1));
                 (t0 <= t1).then_some((t0, t1))
             }
             Shape::Capsule {
@@ -164,11 +164,11 @@ impl Shape {
                 let mut out: Option<(f64, f64)> = None;
                 let mut join = |part: Option<(f64, f64)>| {
                     if let Some((a, b)) = part {
-                        out = Some(out.map_or((a, b), |(t0, t1)| (t0.min(a), t1.max(b))));
+                        out = Some(out.map_or((a, b), |(t0, t1)| (least(t0, a), most(t1, b))));
                     }
                 };
                 join(slab(o[2], d[2], half_height).and_then(|(b0, b1)| {
-                    let (t0, t1) = (a0.max(b0), a1.min(b1));
+                    let (t0, t1) = (most(a0, b0), least(a1, b1));
                     (t0 <= t1).then_some((t0, t1))
                 }));
                 join(ball(o, d, half_height, radius));
@@ -186,7 +186,27 @@ fn slab(o: f64, d: f64, h: f64) -> Option<(f64, f64)> {
         return (o.abs() <= h).then_some((f64::NEG_INFINITY, f64::INFINITY));
     }
     let (a, b) = ((-h - o) / d, (h - o) / d);
-    Some((a.min(b), a.max(b)))
+    Some(if a < b { (a, b) } else { (b, a) })
+}
+
+// The ray tests' `min` and `max` never see a NaN (every division has a nonzero divisor),
+// so a plain comparison does: `f64::min` spends several instructions per call on NaNs.
+#[inline(always)]
+fn least(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn most(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
 }
 
 /// The roots of `a t^2 + 2 b t + c = 0`, smaller first, or None without real roots.
@@ -202,7 +222,7 @@ fn roots(a: f64, b: f64, c: f64) -> Option<(f64, f64)> {
         return Some((0.0, 0.0));
     }
     let (r0, r1) = (q / a, c / q);
-    Some((r0.min(r1), r0.max(r1)))
+    Some(if r0 < r1 { (r0, r1) } else { (r1, r0) })
 }
 
 /// The ray against the ball of `radius` about `(0, 0, z)`.
@@ -566,10 +586,8 @@ fn bin(prepared: &[Prepared], camera: &Camera) -> Tiles {
     }
 }
 
-/// No primitive: the index of pixels that see nothing.
-const NONE: u32 = u32::MAX;
-
-/// The nearest depth so far and the index of its primitive, per pixel of one tile.
+/// The nearest depth so far and the index of its primitive, per pixel of one tile; where
+/// the depth is still infinite nothing was seen and the index means nothing.
 struct TileBuffer {
     depth: [f64; TILE * TILE],
     index: [u32; TILE * TILE],
@@ -602,11 +620,12 @@ impl Scene<'_> {
         let vs: [f64; TILE] = std::array::from_fn(|r| ((rows.0 + r) as f64 + oy) / k.fy);
         for tc in 0..self.tiles.across {
             let cols = (tc * TILE, (tc * TILE + TILE).min(w));
-            let us: [f64; TILE] = std::array::from_fn(|c| ((cols.0 + c) as f64 + ox) / k.fx);
+            let tile_us: [f64; TILE] = std::array::from_fn(|c| ((cols.0 + c) as f64 + ox) / k.fx);
             let mut buf = TileBuffer {
                 depth: [f64::INFINITY; TILE * TILE],
-                index: [NONE; TILE * TILE],
+                index: [0; TILE * TILE],
             };
+            let mut first = true;
             // Depth beyond which nothing can change the tile: its farthest pixel so far.
             let mut worst = f64::INFINITY;
             for &i in self.tiles.of(band * self.tiles.across + tc) {
@@ -618,9 +637,24 @@ impl Scene<'_> {
                 let r = (rows.0.max(q.rows.0) - rows.0, rows.1.min(q.rows.1) - rows.0);
                 for (lr, &v) in vs.iter().enumerate().take(r.1).skip(r.0) {
                     let ray_row = q.row(v);
-                    let (us, k) = (&us[c.0..c.1], lr * TILE + c.0);
+                    let (us, k) = (&tile_us[c.0..c.1], lr * TILE + c.0);
                     let (best, who) = (&mut buf.depth[k..], &mut buf.index[k..]);
-                    if let Shape::Plane = q.shape {
+                    if let (Shape::Plane, true) = (&q.shape, first) {
+                        // The tile's first primitive (a plane, at depth minus infinity, sorts
+                        // first) replaces nothing: every depth it sees is taken, and the index
+                        // can be written everywhere (it means nothing where depth stays
+                        // infinite). A whole tile row at once, its columns beyond the image
+                        // kept infinite, so that the loop has a fixed length and vectorises.
+                        let (a, oz) = (q.axes[0][2], q.origin[2]);
+                        let (lanes, row) = (cols.1 - cols.0, lr * TILE);
+                        let tile_row = &mut buf.depth[row..row + TILE];
+                        for (j, (&u, d)) in tile_us.iter().zip(tile_row).enumerate() {
+                            let t = -oz / (a * u + ray_row[2]);
+                            let seen = j < lanes && t >= clip.0 && t <= clip.1;
+                            *d = if seen { t } else { f64::INFINITY };
+                        }
+                        buf.index[row..row + TILE].fill(q.index);
+                    } else if let Shape::Plane = q.shape {
                         // Only the direction's z matters: one multiply-add and a division,
                         // branch-free so that the row vectorises.
                         let (a, oz) = (q.axes[0][2], q.origin[2]);
@@ -640,6 +674,7 @@ impl Scene<'_> {
                         }
                     }
                 }
+                first = false;
                 // Pixels outside the image stay infinite and keep `worst` so: only tiles
                 // within the image stop early.
                 worst = buf
@@ -647,14 +682,24 @@ impl Scene<'_> {
                     .iter()
                     .fold(f64::NEG_INFINITY, |m, &d| if d > m { d } else { m });
             }
+            let n = cols.1 - cols.0;
             for lr in 0..rows.1 - rows.0 {
-                for lc in 0..cols.1 - cols.0 {
-                    let (t, i) = (buf.depth[lr * TILE + lc], buf.index[lr * TILE + lc]);
-                    let o = lr * w + cols.0 + lc;
-                    (depth[o], seg[o]) = if i == NONE {
-                        (cam.far as f32, NO_HIT)
+                let (from, to) = (lr * TILE, lr * w + cols.0);
+                let seen = &buf.depth[from..from + n];
+                // Depths and segments in separate loops: the depths' vectorises.
+                for (d, &t) in depth[to..to + n].iter_mut().zip(seen) {
+                    *d = if t == f64::INFINITY {
+                        cam.far as f32
                     } else {
-                        (t as f32, self.segs[i as usize])
+                        t as f32
+                    };
+                }
+                let who = seen.iter().zip(&buf.index[from..from + n]);
+                for (s, (&t, &i)) in seg[to..to + n].iter_mut().zip(who) {
+                    *s = if t == f64::INFINITY {
+                        NO_HIT
+                    } else {
+                        self.segs[i as usize]
                     };
                 }
             }
@@ -664,10 +709,10 @@ impl Scene<'_> {
 
 fn scene<'a>(camera: &'a Camera, primitives: &[Primitive]) -> Result<Scene<'a>> {
     camera.check()?;
-    if primitives.len() >= NONE as usize {
+    if primitives.len() >= u32::MAX as usize {
         return Err(GeometryError::range(
             "kinds",
-            format!("must hold fewer than {NONE} primitives"),
+            format!("must hold fewer than {} primitives", u32::MAX),
         ));
     }
     for (i, p) in primitives.iter().enumerate() {
@@ -938,6 +983,9 @@ mod tests {
             })
             .collect()
     }
+
+    /// The oracle's index of pixels that see nothing.
+    const NONE: u32 = u32::MAX;
 
     /// Every pixel against every primitive, no broadphase.
     fn brute_force(cam: &Camera, scene: &[Primitive]) -> Frame {
