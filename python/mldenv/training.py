@@ -83,7 +83,6 @@ WORLD_KEYS = ("action_scale", "physics_hz", "joint_limits", "obstacle_source")
 #: Controllers that do not learn (besides a path to a trained arm).
 CONTROLLERS = ("learn", "idle", "scripted", "random")
 POLICIES = ("lstm", "mlp", "recurrent")
-#: Observation keys VecNormalize scales; the mask stays 0/1 for the extractor.
 # (name, low, high, whether low itself is allowed) for PPO's float hyperparameters.
 _PPO_RANGES = (
     ("learning_rate", 0.0, math.inf, False),
@@ -92,6 +91,7 @@ _PPO_RANGES = (
     ("clip_range", 0.0, math.inf, False),
     ("ent_coef", 0.0, math.inf, True),
 )
+#: Observation keys VecNormalize scales; the mask stays 0/1 for the extractor.
 NORMALIZED_KEYS = ["joint_positions", "obstacle_points", "obstacle_distances"]
 EPISODE_FIELDS = [
     "agent",
