@@ -625,10 +625,14 @@ impl Scene<'_> {
                 depth: [f64::INFINITY; TILE * TILE],
                 index: [0; TILE * TILE],
             };
-            let mut first = true;
             // Depth beyond which nothing can change the tile: its farthest pixel so far.
             let mut worst = f64::INFINITY;
-            for &i in self.tiles.of(band * self.tiles.across + tc) {
+            for (rank, &i) in self
+                .tiles
+                .of(band * self.tiles.across + tc)
+                .iter()
+                .enumerate()
+            {
                 let q = &self.prepared[i as usize];
                 if q.z_min > worst {
                     break;
@@ -639,7 +643,7 @@ impl Scene<'_> {
                     let ray_row = q.row(v);
                     let (us, k) = (&tile_us[c.0..c.1], lr * TILE + c.0);
                     let (best, who) = (&mut buf.depth[k..], &mut buf.index[k..]);
-                    if let (Shape::Plane, true) = (&q.shape, first) {
+                    if let (Shape::Plane, 0) = (&q.shape, rank) {
                         // The tile's first primitive (a plane, at depth minus infinity, sorts
                         // first) replaces nothing: every depth it sees is taken, and the index
                         // can be written everywhere (it means nothing where depth stays
@@ -674,7 +678,6 @@ impl Scene<'_> {
                         }
                     }
                 }
-                first = false;
                 // Pixels outside the image stay infinite and keep `worst` so: only tiles
                 // within the image stop early.
                 worst = buf
