@@ -29,6 +29,7 @@
 
 use crate::deproject::Intrinsics;
 use crate::error::{check_coordinates, check_finite, GeometryError, Result, MAX_COORDINATE};
+use crate::simd::{detect_simd, Simd};
 use nalgebra::{Isometry3, Point3};
 use rayon::prelude::*;
 
@@ -117,7 +118,7 @@ impl Shape {
 
     /// The depths `(t_in, t_out)` at which the ray `o + t d` (local frame) enters and leaves
     /// the solid, or None if it misses.
-    #[inline]
+    #[inline(always)]
     fn interval(&self, o: &[f64; 3], d: &[f64; 3]) -> Option<(f64, f64)> {
         match *self {
             Shape::Plane => {
@@ -610,8 +611,31 @@ struct Scene<'a> {
 }
 
 impl Scene<'_> {
+    /// [`Scene::band`] compiled for the widest vector unit this CPU has a variant for.
+    fn render_band(&self, simd: Simd, band: usize, depth: &mut [f32], seg: &mut [i32]) {
+        match simd {
+            // SAFETY: callers pass a level `detect_simd` found on this CPU (AVX-512 implies
+            // AVX2; an AVX-512 build of the loops measured no faster).
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2 | Simd::Avx512 => unsafe { self.band_avx2(band, depth, seg) },
+            _ => self.band(band, depth, seg),
+        }
+    }
+
+    /// [`Scene::band`] with AVX2's 4-lane registers for its fixed-length loops. No FMA:
+    /// the same roundings, so the same images, as the baseline build.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn band_avx2(&self, band: usize, depth: &mut [f32], seg: &mut [i32]) {
+        self.band(band, depth, seg)
+    }
+
     /// Renders the tiles of tile row `band` into `depth` and `seg`, its image rows.
-    fn render_band(&self, band: usize, depth: &mut [f32], seg: &mut [i32]) {
+    #[inline(always)]
+    fn band(&self, band: usize, depth: &mut [f32], seg: &mut [i32]) {
         let cam = self.camera;
         let (w, k) = (cam.width, &cam.intrinsics);
         let [ox, oy] = cam.pixel_offset;
@@ -739,6 +763,10 @@ fn scene<'a>(camera: &'a Camera, primitives: &[Primitive]) -> Result<Scene<'a>> 
 
 /// Renders the depth and segmentation images of `primitives` seen by `camera`.
 pub fn render(camera: &Camera, primitives: &[Primitive]) -> Result<Frame> {
+    render_with(detect_simd(), camera, primitives)
+}
+
+fn render_with(simd: Simd, camera: &Camera, primitives: &[Primitive]) -> Result<Frame> {
     let scene = scene(camera, primitives)?;
     let (w, h) = (camera.width, camera.height);
     let mut depth = vec![0.0f32; w * h];
@@ -746,14 +774,14 @@ pub fn render(camera: &Camera, primitives: &[Primitive]) -> Result<Frame> {
     let band = TILE * w;
     if w * h < PAR_MIN_PIXELS {
         for (b, (d, s)) in depth.chunks_mut(band).zip(seg.chunks_mut(band)).enumerate() {
-            scene.render_band(b, d, s);
+            scene.render_band(simd, b, d, s);
         }
     } else {
         depth
             .par_chunks_mut(band)
             .zip(seg.par_chunks_mut(band))
             .enumerate()
-            .for_each(|(b, (d, s))| scene.render_band(b, d, s));
+            .for_each(|(b, (d, s))| scene.render_band(simd, b, d, s));
     }
     Ok(Frame { depth, seg })
 }
@@ -1159,6 +1187,34 @@ mod tests {
     }
 
     #[test]
+    fn every_vector_variant_renders_the_baseline_image() {
+        let mut r = Lcg(5);
+        for case in 0..12 {
+            let scene = random_scene(&mut r, 4 + case);
+            let cam = Camera {
+                width: 83,
+                height: 61,
+                intrinsics: Intrinsics {
+                    fx: 60.0,
+                    fy: 60.0,
+                    cx: 41.0 + r.range(-3.0, 3.0),
+                    cy: 30.0 + r.range(-3.0, 3.0),
+                },
+                pixel_offset: [r.range(0.0, 1.0), r.range(0.0, 1.0)],
+                ..camera(Isometry3::identity())
+            };
+            let want = render_with(Simd::Scalar, &cam, &scene).unwrap();
+            for simd in crate::simd::available_simd() {
+                assert_eq!(
+                    render_with(simd, &cam, &scene).unwrap(),
+                    want,
+                    "{simd:?}, case {case}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn large_images_split_across_threads_give_the_serial_answer() {
         let mut r = Lcg(7);
         let scene = random_scene(&mut r, 30);
@@ -1185,7 +1241,7 @@ mod tests {
             .chunks_mut(band)
             .zip(serial.seg.chunks_mut(band));
         for (b, (d, s)) in bands.enumerate() {
-            tiled.render_band(b, d, s);
+            tiled.render_band(Simd::Scalar, b, d, s);
         }
         assert_eq!(par, serial);
         assert!(par.seg.iter().filter(|&&s| s != NO_HIT).count() > 10_000);
