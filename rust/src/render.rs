@@ -128,15 +128,7 @@ impl Shape {
                 let t = -o[2] / d[2];
                 Some((t, t))
             }
-            Shape::Box { half_extents } => {
-                let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
-                for i in 0..3 {
-                    let (a, b) = slab(o[i], d[i], half_extents[i])?;
-                    t0 = most(t0, a);
-                    t1 = least(t1, b);
-                }
-                (t0 <= t1).then_some((t0, t1))
-            }
+            Shape::Box { half_extents } => cuboid(o, d, &half_extents),
             Shape::Sphere { radius } => ball(o, d, 0.0, radius),
             Shape::Cylinder {
                 radius,
@@ -180,14 +172,47 @@ impl Shape {
     }
 }
 
+/// The ray against the box of half extents `h`, without branches.
+#[inline(always)]
+fn cuboid(o: &[f64; 3], d: &[f64; 3], h: &[f64; 3]) -> Option<(f64, f64)> {
+    let (x0, x1) = span(o[0], d[0], h[0]);
+    let (y0, y1) = span(o[1], d[1], h[1]);
+    let (z0, z1) = span(o[2], d[2], h[2]);
+    let (t0, t1) = (most(most(x0, y0), z0), least(least(x1, y1), z1));
+    (t0 <= t1).then_some((t0, t1))
+}
+
 /// Where the ray `o + t d` along one axis lies within `[-h, h]`.
-#[inline]
+#[inline(always)]
 fn slab(o: f64, d: f64, h: f64) -> Option<(f64, f64)> {
-    if d == 0.0 {
-        return (o.abs() <= h).then_some((f64::NEG_INFINITY, f64::INFINITY));
-    }
+    let (a, b) = span(o, d, h);
+    (a <= b).then_some((a, b))
+}
+
+/// [`slab`] as `(t_in, t_out)` with `t_in > t_out` where the ray never lies within: selects
+/// instead of branches, so that a row of pixels' box tests vectorises.
+#[inline(always)]
+fn span(o: f64, d: f64, h: f64) -> (f64, f64) {
     let (a, b) = ((-h - o) / d, (h - o) / d);
-    Some(if a < b { (a, b) } else { (b, a) })
+    let (a, b) = if a < b { (a, b) } else { (b, a) };
+    // Parallel to the slab (where the divisions gave infinities or a NaN): within it
+    // everywhere or nowhere.
+    let within = o.abs() <= h;
+    let a = if d != 0.0 {
+        a
+    } else if within {
+        f64::NEG_INFINITY
+    } else {
+        f64::INFINITY
+    };
+    let b = if d != 0.0 {
+        b
+    } else if within {
+        f64::INFINITY
+    } else {
+        f64::NEG_INFINITY
+    };
+    (a, b)
 }
 
 // The ray tests' `min` and `max` never see a NaN (every division has a nonzero divisor),
@@ -367,19 +392,11 @@ impl Prepared {
     /// The depth the pixel of image coordinates `(u, v)` sees of the primitive: its first
     /// surface at or beyond `near`; infinite if none is, or the first one lies beyond `far`.
     #[inline(always)]
-    fn visible(&self, u: f64, row: &[f64; 3], (near, far): (f64, f64)) -> f64 {
-        let d = self.direction(u, row);
-        match self.shape.interval(&self.origin, &d) {
-            Some((t0, t1)) => {
-                let t = if t0 >= near { t0 } else { t1 };
-                if t >= near && t <= far {
-                    t
-                } else {
-                    f64::INFINITY
-                }
-            }
-            None => f64::INFINITY,
-        }
+    fn visible(&self, u: f64, row: &[f64; 3], clip: (f64, f64)) -> f64 {
+        shown(
+            self.shape.interval(&self.origin, &self.direction(u, row)),
+            clip,
+        )
     }
 
     /// Whether no point of the primitive lies on the inner side of the plane through the
@@ -588,7 +605,7 @@ fn bin(prepared: &[Prepared], camera: &Camera) -> Tiles {
 }
 
 /// The nearest depth so far and the index of its primitive, per pixel of one tile; where
-/// the depth is still infinite nothing was seen and the index means nothing.
+/// the depth is still infinite nothing was seen and the index is [`Scene::nothing`].
 struct TileBuffer {
     depth: [f64; TILE * TILE],
     index: [u32; TILE * TILE],
@@ -601,16 +618,58 @@ fn nearer(t: f64, index: u32, d: f64, i: u32, far: f64) -> bool {
     t <= far && (t < d || (t == d && index < i))
 }
 
+/// The depth a ray meeting a solid over `interval` sees of it: its first surface at or beyond
+/// `near`; infinite if none is, or the first one lies beyond `far`.
+#[inline(always)]
+fn shown(interval: Option<(f64, f64)>, (near, far): (f64, f64)) -> f64 {
+    match interval {
+        Some((t0, t1)) => {
+            let t = if t0 >= near { t0 } else { t1 };
+            if t >= near && t <= far {
+                t
+            } else {
+                f64::INFINITY
+            }
+        }
+        None => f64::INFINITY,
+    }
+}
+
+/// Takes, per pixel of a tile row, depth `seen(u)` of primitive `index` where [`nearer`] than
+/// what the pixel had: selects, not branches, so that the loop vectorises where `seen` does.
+#[inline(always)]
+fn keep_nearer(
+    us: &[f64],
+    best: &mut [f64],
+    who: &mut [u32],
+    index: u32,
+    far: f64,
+    seen: impl Fn(f64) -> f64,
+) {
+    for ((&u, d), i) in us.iter().zip(best).zip(who) {
+        let t = seen(u);
+        let take = nearer(t, index, *d, *i, far);
+        *d = if take { t } else { *d };
+        *i = if take { index } else { *i };
+    }
+}
+
 /// Everything a band of tiles reads.
 struct Scene<'a> {
     camera: &'a Camera,
     prepared: Vec<Prepared>,
     tiles: Tiles,
-    /// The segment of each primitive, by its index.
+    /// The segment of each primitive, by its index, and [`NO_HIT`] last, at index
+    /// [`Scene::nothing`].
     segs: Vec<i32>,
 }
 
 impl Scene<'_> {
+    /// The index of pixels that see nothing: a segment lookup with no test for it.
+    fn nothing(&self) -> u32 {
+        (self.segs.len() - 1) as u32
+    }
+
     /// [`Scene::band`] compiled for the widest vector unit this CPU has a variant for.
     fn render_band(&self, simd: Simd, band: usize, depth: &mut [f32], seg: &mut [i32]) {
         match simd {
@@ -645,9 +704,10 @@ impl Scene<'_> {
         for tc in 0..self.tiles.across {
             let cols = (tc * TILE, (tc * TILE + TILE).min(w));
             let tile_us: [f64; TILE] = std::array::from_fn(|c| ((cols.0 + c) as f64 + ox) / k.fx);
+            let nothing = self.nothing();
             let mut buf = TileBuffer {
                 depth: [f64::INFINITY; TILE * TILE],
-                index: [0; TILE * TILE],
+                index: [nothing; TILE * TILE],
             };
             // Depth beyond which nothing can change the tile: its farthest pixel so far.
             let mut worst = f64::INFINITY;
@@ -669,10 +729,9 @@ impl Scene<'_> {
                     let (best, who) = (&mut buf.depth[k..], &mut buf.index[k..]);
                     if let (Shape::Plane, 0) = (&q.shape, rank) {
                         // The tile's first primitive (a plane, at depth minus infinity, sorts
-                        // first) replaces nothing: every depth it sees is taken, and the index
-                        // can be written everywhere (it means nothing where depth stays
-                        // infinite). A whole tile row at once, its columns beyond the image
-                        // kept infinite, so that the loop has a fixed length and vectorises.
+                        // first) replaces nothing: every depth it sees is taken. A whole tile
+                        // row at once, its columns beyond the image kept empty, so that the
+                        // loop has a fixed length and vectorises.
                         let (a, oz) = (q.axes[0][2], q.origin[2]);
                         let (lanes, row) = (cols.1 - cols.0, lr * TILE);
                         let tile_row = &mut buf.depth[row..row + TILE];
@@ -681,23 +740,34 @@ impl Scene<'_> {
                             let seen = j < lanes && t >= clip.0 && t <= clip.1;
                             *d = if seen { t } else { f64::INFINITY };
                         }
+                        // Where it is not seen, mended below.
                         buf.index[row..row + TILE].fill(q.index);
-                    } else if let Shape::Plane = q.shape {
-                        // Only the direction's z matters: one multiply-add and a division,
-                        // branch-free so that the row vectorises.
-                        let (a, oz) = (q.axes[0][2], q.origin[2]);
-                        for ((&u, d), i) in us.iter().zip(best).zip(who) {
-                            let t = -oz / (a * u + ray_row[2]);
-                            let t = if t >= clip.0 { t } else { f64::INFINITY };
-                            let take = nearer(t, q.index, *d, *i, clip.1);
-                            *d = if take { t } else { *d };
-                            *i = if take { q.index } else { *i };
-                        }
                     } else {
-                        for ((&u, d), i) in us.iter().zip(best).zip(who) {
-                            let t = q.visible(u, &ray_row, clip);
-                            if nearer(t, q.index, *d, *i, clip.1) {
-                                (*d, *i) = (t, q.index);
+                        // A loop per kind of shape, so that the plane's and the box's
+                        // branch-free tests vectorise.
+                        let near = |t: f64| if t >= clip.0 { t } else { f64::INFINITY };
+                        let (o, index) = (&q.origin, q.index);
+                        match q.shape {
+                            // Only the direction's z matters: one multiply-add and a division.
+                            Shape::Plane => {
+                                let a = q.axes[0][2];
+                                keep_nearer(us, best, who, index, clip.1, |u| {
+                                    near(-o[2] / (a * u + ray_row[2]))
+                                })
+                            }
+                            Shape::Box { half_extents: h } => {
+                                keep_nearer(us, best, who, index, clip.1, |u| {
+                                    shown(cuboid(o, &q.direction(u, &ray_row), &h), clip)
+                                })
+                            }
+                            // Curved solids: branches reject most rays early.
+                            _ => {
+                                for ((&u, d), i) in us.iter().zip(best).zip(who) {
+                                    let t = q.visible(u, &ray_row, clip);
+                                    if nearer(t, index, *d, *i, clip.1) {
+                                        (*d, *i) = (t, index);
+                                    }
+                                }
                             }
                         }
                     }
@@ -708,6 +778,16 @@ impl Scene<'_> {
                     .depth
                     .iter()
                     .fold(f64::NEG_INFINITY, |m, &d| if d > m { d } else { m });
+                if rank == 0 && worst == f64::INFINITY {
+                    // A first plane wrote its index everywhere but missed some pixels (rare:
+                    // the floor fills the cell's images). Mended apart: selecting the index in
+                    // its loop vectorises neither.
+                    for (i, &d) in buf.index.iter_mut().zip(&buf.depth) {
+                        if d == f64::INFINITY {
+                            *i = nothing;
+                        }
+                    }
+                }
             }
             let n = cols.1 - cols.0;
             for lr in 0..rows.1 - rows.0 {
@@ -721,13 +801,9 @@ impl Scene<'_> {
                         t as f32
                     };
                 }
-                let who = seen.iter().zip(&buf.index[from..from + n]);
-                for (s, (&t, &i)) in seg[to..to + n].iter_mut().zip(who) {
-                    *s = if t == f64::INFINITY {
-                        NO_HIT
-                    } else {
-                        self.segs[i as usize]
-                    };
+                // No index exceeds `nothing`: the bound lets the lookups go unchecked.
+                for (s, &i) in seg[to..to + n].iter_mut().zip(&buf.index[from..from + n]) {
+                    *s = self.segs[i.min(nothing) as usize];
                 }
             }
         }
@@ -757,7 +833,7 @@ fn scene<'a>(camera: &'a Camera, primitives: &[Primitive]) -> Result<Scene<'a>> 
         camera,
         prepared,
         tiles,
-        segs: primitives.iter().map(|p| p.seg).collect(),
+        segs: primitives.iter().map(|p| p.seg).chain([NO_HIT]).collect(),
     })
 }
 
