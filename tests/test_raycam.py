@@ -235,6 +235,112 @@ def test_poses_to_matrices_matches_pose_to_matrix() -> None:
         geometry.poses_to_matrices(pos, quat[:5])
 
 
+# --- RayScene -----------------------------------------------------------------------------
+
+
+def moving_scene(
+    seed: int,
+) -> tuple[geometry.RayScene, list[Any], dict[str, Any], dict[str, Any]]:
+    """A RayScene of `random_scene`'s primitives spread over 3 frames, the frames' random
+    PyBullet poses, the camera, and `render_depth`'s arguments for the same primitives at
+    the world poses NumPy composes."""
+    rng = np.random.default_rng(seed)
+    kinds, params, world0 = random_scene(rng, 9)
+    frame_of = rng.integers(0, 3, len(kinds))
+    # Frame poses near the identity, so that the scene stays in view.
+    pos = rng.uniform(-0.3, 0.3, (3, 3))
+    quat = Rotation.from_rotvec(rng.uniform(-0.2, 0.2, (3, 3))).as_quat()
+    frames = geometry.poses_to_matrices(pos, quat)
+    local = np.linalg.inv(frames)[frame_of] @ world0
+    seg_ids = 100 + np.arange(len(kinds), dtype=np.int32)
+    scene = geometry.RayScene(kinds, params, local, frame_of, seg_ids, 3)
+    # As PyBullet hands them out: tuples of floats.
+    poses = [(tuple(p), tuple(q)) for p, q in zip(pos, quat, strict=True)]
+    camera = {
+        "width": 40,
+        "height": 30,
+        "intrinsics": (36.0, 36.0, 20.0, 15.0),
+        "camera_to_world": np.eye(4),
+        "near": 0.1,
+        "far": 8.0,
+    }
+    world = {"kinds": kinds, "params": params, "poses": frames[frame_of] @ local}
+    return scene, poses, camera, {**world, "seg_ids": seg_ids}
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_ray_scene_renders_what_render_depth_does_at_the_composed_poses(seed: int) -> None:
+    scene, poses, camera, world = moving_scene(seed)
+    assert len(scene) == len(world["kinds"]) and scene.frames == 3
+    depth, seg = scene.render(**camera, poses=poses)
+    want_depth, want_seg = geometry.render_depth(**camera, **world)
+    # The two compose the same rigid transforms in different orders of rounding: a pixel
+    # exactly on a silhouette may flip, nothing more.
+    same = seg == want_seg
+    assert same.mean() > 0.995 and len(np.unique(seg)) > 3
+    np.testing.assert_allclose(depth[same], want_depth[same], atol=1e-6)
+    # Arrays do as well as tuples, and pixel_offset is the camera's.
+    arrays = [(np.asarray(p), np.asarray(q)) for p, q in poses]
+    np.testing.assert_array_equal(scene.render(**camera, poses=arrays)[1], seg)
+    moved = scene.render(**camera, poses=poses, pixel_offset=(0.0, 1.0))[1]
+    want = geometry.render_depth(**camera, **world, pixel_offset=(0.0, 1.0))
+    assert (moved == want[1]).mean() > 0.995 and (moved != seg).any()
+
+
+REST = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+@pytest.mark.parametrize(
+    ("message", "poses"),
+    [
+        (r"poses must hold one pose per frame \(3\), got 2", [REST, REST]),
+        (r"poses must be a sequence", 3.0),
+        (r"poses\[1\] must be a \(position", [REST, ((0, 0), (0, 0, 0, 1)), REST]),
+        (r"poses\[0\] position must be finite", [((NAN, 0, 0), (0, 0, 0, 1)), REST, REST]),
+        (
+            r"poses\[2\] quaternion must have a non-zero norm",
+            [REST, REST, ((0, 0, 0), (0, 0, 0, 0))],
+        ),
+        (r"poses\[1\] quaternion must be finite", [REST, ((0, 0, 0), (INF, 0, 0, 1)), REST]),
+    ],
+)
+def test_ray_scene_names_bad_poses(message: str, poses: Any) -> None:
+    scene, good, camera, _ = moving_scene(0)
+    scene.render(**camera, poses=good)
+    with pytest.raises(ValueError, match=rf"^{message}"):
+        scene.render(**camera, poses=poses)
+
+
+def test_ray_scene_names_bad_construction() -> None:
+    kinds, params, seg_ids = [K.SPHERE, K.BOX], [(0.5, 0, 0), (0.2, 0.2, 0.2)], [1, 2]
+    local = np.stack([ahead(3.0), ahead(4.0)])
+    geometry.RayScene(kinds, params, local, [0, 1], seg_ids, 2)
+    for frame_of, frames, name in [
+        ([0, 2], 2, "frame_of"),
+        ([0, -1], 2, "frame_of"),
+        ([0], 2, "frame_of"),
+        ([0, 0], -1, "frames"),
+    ]:
+        with pytest.raises(ValueError, match=rf"^{name}\b"):
+            geometry.RayScene(kinds, params, local, frame_of, seg_ids, frames)
+    with pytest.raises(ValueError, match=r"^local_poses\[1\]"):
+        geometry.RayScene(kinds, params, np.stack([ahead(3.0), SHEAR]), [0, 1], seg_ids, 2)
+    with pytest.raises(ValueError, match=r"^local_poses\b"):
+        geometry.RayScene(kinds, params, local[:1], [0, 1], seg_ids, 2)
+    scene = geometry.RayScene(kinds, params, local, [0, 1], seg_ids, 2)
+    for name, value in [("width", 0), ("camera_to_world", SHEAR), ("far", INF)]:
+        camera = {
+            "width": 4,
+            "height": 3,
+            "intrinsics": (4.0, 4.0, 2.0, 1.5),
+            "camera_to_world": np.eye(4),
+            "near": 0.1,
+            "far": 5.0,
+        }
+        with pytest.raises(ValueError, match=rf"^{name}\b"):
+            scene.render(**{**camera, name: value}, poses=[((0, 0, 0), (0, 0, 0, 1))] * 2)
+
+
 # --- RayCamera in the cell ----------------------------------------------------------------
 
 

@@ -1,12 +1,13 @@
 """Type stubs of the native core; its only user is :mod:`mldenv.geometry`."""
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "RayScene",
     "__version__",
     "dbscan",
     "deproject",
@@ -57,6 +58,33 @@ def render_depth(
     seg_ids: npt.ArrayLike,
     pixel_offset: npt.ArrayLike | None = None,
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]: ...
+
+@final
+class RayScene:
+    def __new__(
+        cls,
+        kinds: npt.ArrayLike,
+        params: npt.ArrayLike,
+        local_poses: npt.ArrayLike,
+        frame_of: npt.ArrayLike,
+        seg_ids: npt.ArrayLike,
+        frames: int,
+    ) -> RayScene: ...
+    def __len__(self) -> int: ...
+    @property
+    def frames(self) -> int: ...
+    def render(
+        self,
+        width: int,
+        height: int,
+        intrinsics: npt.ArrayLike,
+        camera_to_world: npt.ArrayLike,
+        near: float,
+        far: float,
+        poses: Sequence[tuple[Sequence[float], Sequence[float]]],
+        pixel_offset: npt.ArrayLike | None = None,
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]: ...
+
 def sample_link(start: npt.ArrayLike, end: npt.ArrayLike, n: int = 100) -> _F: ...
 def sample_links(starts: npt.ArrayLike, ends: npt.ArrayLike, n: int = 100) -> _F: ...
 def nearest_points(cloud: npt.ArrayLike, queries: npt.ArrayLike) -> tuple[_F, _F, _I]: ...

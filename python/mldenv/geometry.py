@@ -22,6 +22,7 @@ __all__ = [
     "DEFAULT_REWARD_WEIGHTS",
     "ObstacleFeatures",
     "PrimitiveKind",
+    "RayScene",
     "RewardCase",
     "axis_frame",
     "dbscan",
@@ -159,6 +160,72 @@ class PrimitiveKind(enum.IntEnum):
     cylinder part alone, ``2 * half_height``)."""
     CYLINDER = 4
     """``params`` = ``(radius, half_height, -)``, flat caps at ``z = +-half_height``."""
+
+
+class RayScene:
+    """P primitives fixed to F moving frames (bodies and links), checked once; each
+    :meth:`render` then reads only the frames' poses, as a camera does once per frame.
+
+    Args:
+        kinds, params, seg_ids: as for :func:`render_depth`.
+        local_poses: (P, 4, 4) rigid pose of each primitive in its frame.
+        frame_of: (P,) integer index of each primitive's frame, in ``[0, frames)``.
+        frames: F, the number of frames.
+
+    Raises:
+        ValueError: as :func:`render_depth` for the primitives, or a ``frame_of`` entry
+            outside ``[0, frames)``, naming the argument.
+    """
+
+    __slots__ = ("_scene",)
+
+    def __init__(
+        self,
+        kinds: ArrayLike,
+        params: ArrayLike,
+        local_poses: ArrayLike,
+        frame_of: ArrayLike,
+        seg_ids: ArrayLike,
+        frames: int,
+    ) -> None:
+        self._scene = _core.RayScene(kinds, params, local_poses, frame_of, seg_ids, frames)
+
+    def __len__(self) -> int:
+        """P, the number of primitives."""
+        return len(self._scene)
+
+    @property
+    def frames(self) -> int:
+        """F, the number of frames :meth:`render` takes a pose for."""
+        return self._scene.frames
+
+    def render(
+        self,
+        width: int,
+        height: int,
+        intrinsics: ArrayLike,
+        camera_to_world: ArrayLike,
+        near: float,
+        far: float,
+        poses: Sequence[tuple[Sequence[float], Sequence[float]]],
+        pixel_offset: ArrayLike = (0.5, 0.5),
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
+        """:func:`render_depth` of the primitives, frame ``f`` at ``poses[f]``.
+
+        Args:
+            width, height, intrinsics, camera_to_world, near, far, pixel_offset: the
+                camera, as for :func:`render_depth`.
+            poses: F PyBullet poses ``(position (3,), quaternion [x, y, z, w] (4,))``, as
+                ``getBasePositionAndOrientation`` returns them (quaternions normalised
+                here). Tuples are read item by item, faster than any array conversion.
+
+        Raises:
+            ValueError: not F poses, a NaN or inf, a zero quaternion, or bad camera
+                parameters, naming the argument.
+        """
+        return self._scene.render(
+            width, height, intrinsics, camera_to_world, near, far, poses, pixel_offset
+        )
 
 
 def render_depth(

@@ -1,5 +1,5 @@
 """A depth and segmentation camera that ray casts the simulation's primitive shapes in
-Rust (:func:`mldenv.geometry.render_depth`) instead of rasterising them with PyBullet's
+Rust (:class:`mldenv.geometry.RayScene`) instead of rasterising them with PyBullet's
 TinyRenderer: the images of :class:`~mldenv.camera.DepthCamera`, 7 to 30 times faster
 (``python -m mldenv.bench camera``).
 
@@ -41,6 +41,7 @@ import numpy.typing as npt
 
 from mldenv import geometry
 from mldenv.camera import TINYRENDERER_PIXEL_OFFSET, CameraConfig, camera_to_world
+from mldenv.geometry import RayScene
 from mldenv.sim import Simulation
 
 __all__ = ["GEOMETRIES", "PIXEL_CENTRES", "TINYRENDERER_PIXEL_OFFSET", "RayCamera"]
@@ -127,11 +128,14 @@ class RayCamera:
         frames = [(b, -1) for b in self._bases]
         frames += [(b, link) for b, links in self._links.items() for link in links]
         index = {f: i for i, f in enumerate(frames)}
-        self._frame_of = np.array([index[(s.body, s.link)] for s in shapes], dtype=np.int64)
-        self._kinds = np.array([s.kind for s in shapes], dtype=np.int64)
-        self._params = np.array([s.params for s in shapes], dtype=np.float64).reshape(-1, 3)
-        self._local = np.array([s.local for s in shapes], dtype=np.float64).reshape(-1, 4, 4)
-        self._seg = np.array([s.body + ((s.link + 1) << 24) for s in shapes], dtype=np.int32)
+        self._scene = RayScene(
+            np.array([s.kind for s in shapes], dtype=np.int64),
+            np.array([s.params for s in shapes], dtype=np.float64).reshape(-1, 3),
+            np.array([s.local for s in shapes], dtype=np.float64).reshape(-1, 4, 4),
+            np.array([index[(s.body, s.link)] for s in shapes], dtype=np.int64),
+            np.array([s.body + ((s.link + 1) << 24) for s in shapes], dtype=np.int32),
+            len(frames),
+        )
         # Bound once: BulletClient resolves every attribute through a Python wrapper.
         self._base_pose = c.getBasePositionAndOrientation
         self._link_states = c.getLinkStates
@@ -215,23 +219,15 @@ class RayCamera:
         state = self._state
         for b, links in self._links.items():
             poses += [s[state] for s in self._link_states(b, links, computeForwardKinematics=1)]
-        if poses:
-            frames = geometry.poses_to_matrices([p[0] for p in poses], [p[1] for p in poses])
-            world = frames[self._frame_of] @ self._local
-        else:
-            world = self._local
         cfg = self.config
-        return geometry.render_depth(
+        return self._scene.render(
             cfg.width,
             cfg.height,
             self.intrinsics,
             self.camera_to_world,
             cfg.near,
             cfg.far,
-            self._kinds,
-            self._params,
-            world,
-            self._seg,
+            poses,
             self.pixel_offset,
         )
 

@@ -1,7 +1,7 @@
 //! The binding layer: converts and validates Python arguments, runs the pure kernels with
 //! the GIL released, and hands results to NumPy without copying them.
 
-use crate::error::GeometryError;
+use crate::error::{GeometryError, MAX_COORDINATE};
 use crate::features::{self, FeatureInput, FeatureParams, ObstacleFeatures};
 use crate::render::{self, Primitive, Shape};
 use crate::reward::{self, RewardParams};
@@ -309,6 +309,104 @@ fn shape_of(kind: i64, p: &[f64], i: usize) -> PyResult<Shape> {
 
 type FrameArrays<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<i32>>);
 
+/// The P primitives of `kinds`, `params` and `seg_ids`, each at its row of `poses`.
+fn primitives_arg(
+    kinds: &Bound<'_, PyAny>,
+    params: &Bound<'_, PyAny>,
+    poses: &Bound<'_, PyAny>,
+    seg_ids: &Bound<'_, PyAny>,
+    poses_name: &'static str,
+) -> PyResult<Vec<Primitive>> {
+    let (kinds, kshape) = int_array(kinds, "kinds")?;
+    check_shape("kinds", &kshape, &[None], &["P"])?;
+    let n = kinds.len();
+    let params = floats_shaped(params, "params", &[Some(n), Some(3)], &["P", "3"])?;
+    let poses = floats_shaped(
+        poses,
+        poses_name,
+        &[Some(n), Some(4), Some(4)],
+        &["P", "4", "4"],
+    )?;
+    let (segs, sshape) = int_array(seg_ids, "seg_ids")?;
+    check_shape("seg_ids", &sshape, &[Some(n)], &["P"])?;
+    let (pv, mv) = (params.values(), poses.values());
+    // Unused entries too: a NaN anywhere is a caller's bug.
+    crate::error::check_finite("params", pv)?;
+    let mut primitives = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut m = [0.0; 16];
+        m.copy_from_slice(&mv[16 * i..16 * i + 16]);
+        let pose = frames::isometry_from_matrix(&m).map_err(|e| match e {
+            GeometryError::Range { what, .. } => value_error(format!("{poses_name}[{i}] {what}")),
+            GeometryError::NonFinite { index, .. } => value_error(format!(
+                "{poses_name}[{i}] must be finite, found NaN or inf at flat index {index}"
+            )),
+            other => value_error(format!("{poses_name}[{i}]: {other}")),
+        })?;
+        let seg = i32::try_from(segs[i]).map_err(|_| {
+            value_error(format!(
+                "seg_ids must fit int32, got {} at index {i}",
+                segs[i]
+            ))
+        })?;
+        primitives.push(Primitive {
+            shape: shape_of(kinds[i], &pv[3 * i..3 * i + 3], i)?,
+            pose,
+            seg,
+        });
+    }
+    Ok(primitives)
+}
+
+/// The camera of `render_depth` and `RayScene.render`.
+#[allow(clippy::too_many_arguments)]
+fn camera_arg(
+    width: i64,
+    height: i64,
+    intrinsics: &Bound<'_, PyAny>,
+    camera_to_world: &Bound<'_, PyAny>,
+    near: f64,
+    far: f64,
+    pixel_offset: Option<&Bound<'_, PyAny>>,
+) -> PyResult<render::Camera> {
+    let size = |n: i64, name: &str| -> PyResult<usize> {
+        usize::try_from(n)
+            .ok()
+            .filter(|&n| n >= 1)
+            .ok_or_else(|| value_error(format!("{name} must be >= 1, got {n}")))
+    };
+    let (width, height) = (size(width, "width")?, size(height, "height")?);
+    let k = floats_shaped(intrinsics, "intrinsics", &[Some(4)], &["4"])?;
+    let k = k.values();
+    Ok(render::Camera {
+        width,
+        height,
+        intrinsics: deproject_kernel::Intrinsics {
+            fx: k[0],
+            fy: k[1],
+            cx: k[2],
+            cy: k[3],
+        },
+        pose: isometry_arg(camera_to_world, "camera_to_world")?,
+        near,
+        far,
+        pixel_offset: pixel_offset_arg(pixel_offset)?,
+    })
+}
+
+fn render_arrays<'py>(
+    py: Python<'py>,
+    camera: &render::Camera,
+    primitives: &[Primitive],
+) -> PyResult<FrameArrays<'py>> {
+    let frame = py.detach(|| render::render(camera, primitives))?;
+    let shape = (camera.height, camera.width);
+    Ok((
+        to_numpy(py, shape, frame.depth)?,
+        to_numpy(py, shape, frame.seg)?,
+    ))
+}
+
 /// Depth (H, W) float32 and segmentation (H, W) int32 images of P primitives by ray
 /// casting (see `render.rs` for the conventions).
 #[pyfunction]
@@ -328,74 +426,150 @@ fn render_depth<'py>(
     seg_ids: &Bound<'py, PyAny>,
     pixel_offset: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<FrameArrays<'py>> {
-    let size = |n: i64, name: &str| -> PyResult<usize> {
-        usize::try_from(n)
-            .ok()
-            .filter(|&n| n >= 1)
-            .ok_or_else(|| value_error(format!("{name} must be >= 1, got {n}")))
-    };
-    let (w, h) = (size(width, "width")?, size(height, "height")?);
-    let k = floats_shaped(intrinsics, "intrinsics", &[Some(4)], &["4"])?;
-    let k = k.values();
-    let pose = isometry_arg(camera_to_world, "camera_to_world")?;
-    let (kinds, kshape) = int_array(kinds, "kinds")?;
-    check_shape("kinds", &kshape, &[None], &["P"])?;
-    let n = kinds.len();
-    let params = floats_shaped(params, "params", &[Some(n), Some(3)], &["P", "3"])?;
-    let poses = floats_shaped(
-        poses,
-        "poses",
-        &[Some(n), Some(4), Some(4)],
-        &["P", "4", "4"],
-    )?;
-    let (segs, sshape) = int_array(seg_ids, "seg_ids")?;
-    check_shape("seg_ids", &sshape, &[Some(n)], &["P"])?;
-    let pixel_offset = pixel_offset_arg(pixel_offset)?;
-    let (pv, mv) = (params.values(), poses.values());
-    // Unused entries too: a NaN anywhere is a caller's bug.
-    crate::error::check_finite("params", pv)?;
-    let mut primitives = Vec::with_capacity(n);
-    for i in 0..n {
-        let mut m = [0.0; 16];
-        m.copy_from_slice(&mv[16 * i..16 * i + 16]);
-        let pose = frames::isometry_from_matrix(&m).map_err(|e| match e {
-            GeometryError::Range { what, .. } => value_error(format!("poses[{i}] {what}")),
-            GeometryError::NonFinite { index, .. } => value_error(format!(
-                "poses[{i}] must be finite, found NaN or inf at flat index {index}"
-            )),
-            other => value_error(format!("poses[{i}]: {other}")),
-        })?;
-        let seg = i32::try_from(segs[i]).map_err(|_| {
-            value_error(format!(
-                "seg_ids must fit int32, got {} at index {i}",
-                segs[i]
-            ))
-        })?;
-        primitives.push(Primitive {
-            shape: shape_of(kinds[i], &pv[3 * i..3 * i + 3], i)?,
-            pose,
-            seg,
-        });
-    }
-    let camera = render::Camera {
-        width: w,
-        height: h,
-        intrinsics: deproject_kernel::Intrinsics {
-            fx: k[0],
-            fy: k[1],
-            cx: k[2],
-            cy: k[3],
-        },
-        pose,
+    let camera = camera_arg(
+        width,
+        height,
+        intrinsics,
+        camera_to_world,
         near,
         far,
         pixel_offset,
-    };
-    let frame = py.detach(|| render::render(&camera, &primitives))?;
-    Ok((
-        to_numpy(py, (h, w), frame.depth)?,
-        to_numpy(py, (h, w), frame.seg)?,
-    ))
+    )?;
+    let primitives = primitives_arg(kinds, params, poses, seg_ids, "poses")?;
+    render_arrays(py, &camera, &primitives)
+}
+
+/// P primitives fixed to F moving frames, checked once: each frame render only reads the
+/// frames' poses.
+#[pyclass(module = "mldenv._core", frozen)]
+struct RayScene {
+    /// Each primitive with its pose in its frame.
+    primitives: Vec<Primitive>,
+    frame_of: Vec<usize>,
+    frames: usize,
+}
+
+#[pymethods]
+impl RayScene {
+    #[new]
+    fn new(
+        kinds: &Bound<'_, PyAny>,
+        params: &Bound<'_, PyAny>,
+        local_poses: &Bound<'_, PyAny>,
+        frame_of: &Bound<'_, PyAny>,
+        seg_ids: &Bound<'_, PyAny>,
+        frames: i64,
+    ) -> PyResult<Self> {
+        let primitives = primitives_arg(kinds, params, local_poses, seg_ids, "local_poses")?;
+        let frames = usize::try_from(frames)
+            .map_err(|_| value_error(format!("frames must be >= 0, got {frames}")))?;
+        let (of, shape) = int_array(frame_of, "frame_of")?;
+        check_shape("frame_of", &shape, &[Some(primitives.len())], &["P"])?;
+        let frame_of = of
+            .iter()
+            .enumerate()
+            .map(|(i, &f)| {
+                usize::try_from(f)
+                    .ok()
+                    .filter(|&f| f < frames)
+                    .ok_or_else(|| {
+                        value_error(format!(
+                            "frame_of must lie in [0, frames = {frames}), got {f} at index {i}"
+                        ))
+                    })
+            })
+            .collect::<PyResult<Vec<usize>>>()?;
+        Ok(Self {
+            primitives,
+            frame_of,
+            frames,
+        })
+    }
+
+    /// The number of primitives.
+    fn __len__(&self) -> usize {
+        self.primitives.len()
+    }
+
+    #[getter]
+    fn frames(&self) -> usize {
+        self.frames
+    }
+
+    #[pyo3(signature = (width, height, intrinsics, camera_to_world, near, far, poses, pixel_offset = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        width: i64,
+        height: i64,
+        intrinsics: &Bound<'py, PyAny>,
+        camera_to_world: &Bound<'py, PyAny>,
+        near: f64,
+        far: f64,
+        poses: &Bound<'py, PyAny>,
+        pixel_offset: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<FrameArrays<'py>> {
+        let camera = camera_arg(
+            width,
+            height,
+            intrinsics,
+            camera_to_world,
+            near,
+            far,
+            pixel_offset,
+        )?;
+        let frames = frame_poses(poses, self.frames)?;
+        let primitives: Vec<Primitive> = self
+            .primitives
+            .iter()
+            .zip(&self.frame_of)
+            .map(|(p, &f)| Primitive {
+                pose: frames[f] * p.pose,
+                ..*p
+            })
+            .collect();
+        render_arrays(py, &camera, &primitives)
+    }
+}
+
+/// `n` PyBullet poses, `(position (3,), quaternion [x, y, z, w] (4,))` pairs, as rigid
+/// transforms. Read item by item: PyBullet hands out tuples, and `numpy.asarray` on a list
+/// of them costs more than the whole conversion.
+fn frame_poses(poses: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<Isometry3<f64>>> {
+    let count = poses
+        .len()
+        .map_err(|_| value_error("poses must be a sequence of (position, quaternion) pairs"))?;
+    if count != n {
+        return Err(value_error(format!(
+            "poses must hold one pose per frame ({n}), got {count}"
+        )));
+    }
+    let mut out = Vec::with_capacity(n);
+    for (i, item) in poses.try_iter()?.enumerate() {
+        let (t, q): ([f64; 3], [f64; 4]) = item?.extract().map_err(|_| {
+            value_error(format!(
+                "poses[{i}] must be a (position (3,), quaternion (4,)) pair of real numbers"
+            ))
+        })?;
+        if !t.iter().all(|v| v.abs() <= MAX_COORDINATE) {
+            return Err(value_error(format!(
+                "poses[{i}] position must be finite, within +-{MAX_COORDINATE:e} m, got {t:?}"
+            )));
+        }
+        if !q.iter().all(|v| v.is_finite()) {
+            return Err(value_error(format!(
+                "poses[{i}] quaternion must be finite, got {q:?}"
+            )));
+        }
+        let rotation = frames::rotation_from_xyzw(q)
+            .map_err(|_| value_error(format!("poses[{i}] quaternion must have a non-zero norm")))?;
+        out.push(Isometry3::from_parts(
+            nalgebra::Translation3::new(t[0], t[1], t[2]),
+            rotation,
+        ));
+    }
+    Ok(out)
 }
 
 /// `sklearn.cluster.DBSCAN(eps, min_samples).fit_predict(points)`: (N,) int64 labels.
@@ -936,6 +1110,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dbscan, m)?)?;
     m.add_function(wrap_pyfunction!(deproject, m)?)?;
     m.add_function(wrap_pyfunction!(render_depth, m)?)?;
+    m.add_class::<RayScene>()?;
     m.add_function(wrap_pyfunction!(sample_link, m)?)?;
     m.add_function(wrap_pyfunction!(sample_links, m)?)?;
     m.add_function(wrap_pyfunction!(nearest_points, m)?)?;
