@@ -2,7 +2,7 @@
 point clouds), with two backends that render the same camera model:
 
 - ``"rust"`` (:class:`~mldenv.raycam.RayCamera`, the default): ray casting of the
-  physics' exact shapes in Rust, 7 to 30 times faster;
+  physics' exact shapes in Rust, 10 to 35 times faster;
 - ``"pybullet"`` (:class:`DepthCamera`): PyBullet's TinyRenderer, its depth buffer
   turned into metres.
 

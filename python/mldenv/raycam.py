@@ -1,12 +1,14 @@
 """A depth and segmentation camera that ray casts the simulation's primitive shapes in
 Rust (:class:`mldenv.geometry.RayScene`) instead of rasterising them with PyBullet's
-TinyRenderer: the images of :class:`~mldenv.camera.DepthCamera`, 7 to 30 times faster
+TinyRenderer: the images of :class:`~mldenv.camera.DepthCamera`, 10 to 35 times faster
 (``python -m mldenv.bench camera``).
 
-Every body's shapes are read once, at construction: planes, boxes, spheres, capsules and
-cylinders, what the cell is built of. Each frame then reads the poses (one PyBullet call
-per body with a shape on its base, one per articulated body for all its links) and
-renders in one call into Rust. Bodies must not be added or removed afterwards
+Every body's shapes are read once, at construction, and checked once, into a
+:class:`~mldenv.geometry.RayScene`: planes, boxes, spheres, capsules and cylinders, what the
+cell is built of. Each frame then reads the poses (one PyBullet call per body with a shape
+on its base, one per articulated body for all its links; PyBullet has no call for several
+bodies' bases) and renders in one call into Rust, which composes the shapes' poses from
+PyBullet's pose tuples as they come. Bodies must not be added or removed afterwards
 (:meth:`RayCamera.capture` raises if they are); moving, resetting and articulating them
 is what the camera is for.
 
