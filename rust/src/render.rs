@@ -792,20 +792,30 @@ impl Scene<'_> {
             let n = cols.1 - cols.0;
             for lr in 0..rows.1 - rows.0 {
                 let (from, to) = (lr * TILE, lr * w + cols.0);
-                let seen = &buf.depth[from..from + n];
-                // Depths and segments in separate loops: the depths' vectorises.
-                for (d, &t) in depth[to..to + n].iter_mut().zip(seen) {
-                    *d = if t == f64::INFINITY {
-                        cam.far as f32
-                    } else {
-                        t as f32
-                    };
-                }
-                // No index exceeds `nothing`: the bound lets the lookups go unchecked.
-                for (s, &i) in seg[to..to + n].iter_mut().zip(&buf.index[from..from + n]) {
-                    *s = self.segs[i.min(nothing) as usize];
+                let tile = (&buf.depth[from..from + TILE], &buf.index[from..from + TILE]);
+                // Whole tile rows apart: a fixed length unrolls and vectorises.
+                if n == TILE {
+                    self.write_back(tile, &mut depth[to..to + TILE], &mut seg[to..to + TILE]);
+                } else {
+                    self.write_back(tile, &mut depth[to..to + n], &mut seg[to..to + n]);
                 }
             }
+        }
+    }
+
+    /// Writes a tile row's depths (as f32, `far` where nothing is seen) and segments into
+    /// the images' `depth` and `seg`, as many pixels as they hold.
+    #[inline(always)]
+    fn write_back(&self, (seen, who): (&[f64], &[u32]), depth: &mut [f32], seg: &mut [i32]) {
+        let far = self.camera.far as f32;
+        // Depths and segments in separate loops: the depths' vectorises.
+        for (d, &t) in depth.iter_mut().zip(seen) {
+            *d = if t == f64::INFINITY { far } else { t as f32 };
+        }
+        // No index exceeds the last: the bound lets the lookups go unchecked.
+        let last = self.segs.len() - 1;
+        for (s, &i) in seg.iter_mut().zip(who) {
+            *s = self.segs[(i as usize).min(last)];
         }
     }
 }
