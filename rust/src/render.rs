@@ -363,6 +363,7 @@ struct Prepared {
     centre: [f64; 3],
     frame: [[f64; 3]; 3],
     index: u32,
+    seg: i32,
     /// A lower bound of the depth of every point of the primitive.
     z_min: f64,
     /// Pixels whose rays can meet it: columns `cols.0..cols.1`, rows `rows.0..rows.1`.
@@ -450,6 +451,7 @@ fn prepare(p: &Primitive, index: usize, camera: &Camera) -> Prepared {
         centre: [centre.x, centre.y, centre.z],
         frame: [col(&r, 0), col(&r, 1), col(&r, 2)],
         index: index as u32,
+        seg: p.seg,
         z_min: f64::NEG_INFINITY,
         cols: (0, camera.width),
         rows: (0, camera.height),
@@ -604,11 +606,14 @@ fn bin(prepared: &[Prepared], camera: &Camera) -> Tiles {
     }
 }
 
-/// The nearest depth so far and the index of its primitive, per pixel of one tile; where
-/// the depth is still infinite nothing was seen and the index is [`Scene::nothing`].
+/// The nearest depth so far, the index of its primitive (for ties) and its segment, per
+/// pixel of one tile; where the depth is still infinite nothing was seen, the index means
+/// nothing and the segment is [`NO_HIT`]. The segment kept beside the index spares the
+/// write-back a lookup per pixel.
 struct TileBuffer {
     depth: [f64; TILE * TILE],
     index: [u32; TILE * TILE],
+    seg: [i32; TILE * TILE],
 }
 
 /// Whether depth `t` of primitive `index` replaces depth `d` of primitive `i` at a pixel:
@@ -640,17 +645,17 @@ fn shown(interval: Option<(f64, f64)>, (near, far): (f64, f64)) -> f64 {
 #[inline(always)]
 fn keep_nearer(
     us: &[f64],
-    best: &mut [f64],
-    who: &mut [u32],
-    index: u32,
+    (best, who, segs): (&mut [f64], &mut [u32], &mut [i32]),
+    (index, seg): (u32, i32),
     far: f64,
     seen: impl Fn(f64) -> f64,
 ) {
-    for ((&u, d), i) in us.iter().zip(best).zip(who) {
+    for (((&u, d), i), s) in us.iter().zip(best).zip(who).zip(segs) {
         let t = seen(u);
         let take = nearer(t, index, *d, *i, far);
         *d = if take { t } else { *d };
         *i = if take { index } else { *i };
+        *s = if take { seg } else { *s };
     }
 }
 
@@ -659,17 +664,9 @@ struct Scene<'a> {
     camera: &'a Camera,
     prepared: Vec<Prepared>,
     tiles: Tiles,
-    /// The segment of each primitive, by its index, and [`NO_HIT`] last, at index
-    /// [`Scene::nothing`].
-    segs: Vec<i32>,
 }
 
 impl Scene<'_> {
-    /// The index of pixels that see nothing: a segment lookup with no test for it.
-    fn nothing(&self) -> u32 {
-        (self.segs.len() - 1) as u32
-    }
-
     /// [`Scene::band`] compiled for the widest vector unit this CPU has a variant for.
     fn render_band(&self, simd: Simd, band: usize, depth: &mut [f32], seg: &mut [i32]) {
         match simd {
@@ -704,10 +701,10 @@ impl Scene<'_> {
         for tc in 0..self.tiles.across {
             let cols = (tc * TILE, (tc * TILE + TILE).min(w));
             let tile_us: [f64; TILE] = std::array::from_fn(|c| ((cols.0 + c) as f64 + ox) / k.fx);
-            let nothing = self.nothing();
             let mut buf = TileBuffer {
                 depth: [f64::INFINITY; TILE * TILE],
-                index: [nothing; TILE * TILE],
+                index: [0; TILE * TILE],
+                seg: [NO_HIT; TILE * TILE],
             };
             // Depth beyond which nothing can change the tile: its farthest pixel so far.
             let mut worst = f64::INFINITY;
@@ -726,7 +723,8 @@ impl Scene<'_> {
                 for (lr, &v) in vs.iter().enumerate().take(r.1).skip(r.0) {
                     let ray_row = q.row(v);
                     let (us, k) = (&tile_us[c.0..c.1], lr * TILE + c.0);
-                    let (best, who) = (&mut buf.depth[k..], &mut buf.index[k..]);
+                    let (best, who, segs) =
+                        (&mut buf.depth[k..], &mut buf.index[k..], &mut buf.seg[k..]);
                     if let (Shape::Plane, 0) = (&q.shape, rank) {
                         // The tile's first primitive (a plane, at depth minus infinity, sorts
                         // first) replaces nothing: every depth it sees is taken. A whole tile
@@ -740,32 +738,34 @@ impl Scene<'_> {
                             let seen = j < lanes && t >= clip.0 && t <= clip.1;
                             *d = if seen { t } else { f64::INFINITY };
                         }
-                        // Where it is not seen, mended below.
+                        // The segment where it is not seen is mended below.
                         buf.index[row..row + TILE].fill(q.index);
+                        buf.seg[row..row + TILE].fill(q.seg);
                     } else {
                         // A loop per kind of shape, so that the plane's and the box's
                         // branch-free tests vectorise.
                         let near = |t: f64| if t >= clip.0 { t } else { f64::INFINITY };
-                        let (o, index) = (&q.origin, q.index);
+                        let (o, index, seg) = (&q.origin, q.index, q.seg);
                         match q.shape {
                             // Only the direction's z matters: one multiply-add and a division.
                             Shape::Plane => {
                                 let a = q.axes[0][2];
-                                keep_nearer(us, best, who, index, clip.1, |u| {
+                                keep_nearer(us, (best, who, segs), (index, seg), clip.1, |u| {
                                     near(-o[2] / (a * u + ray_row[2]))
                                 })
                             }
                             Shape::Box { half_extents: h } => {
-                                keep_nearer(us, best, who, index, clip.1, |u| {
+                                keep_nearer(us, (best, who, segs), (index, seg), clip.1, |u| {
                                     shown(cuboid(o, &q.direction(u, &ray_row), &h), clip)
                                 })
                             }
                             // Curved solids: branches reject most rays early.
                             _ => {
-                                for ((&u, d), i) in us.iter().zip(best).zip(who) {
+                                let pixels = us.iter().zip(best).zip(who).zip(segs);
+                                for (((&u, d), i), s) in pixels {
                                     let t = q.visible(u, &ray_row, clip);
                                     if nearer(t, index, *d, *i, clip.1) {
-                                        (*d, *i) = (t, index);
+                                        (*d, *i, *s) = (t, index, seg);
                                     }
                                 }
                             }
@@ -779,12 +779,12 @@ impl Scene<'_> {
                     .iter()
                     .fold(f64::NEG_INFINITY, |m, &d| if d > m { d } else { m });
                 if rank == 0 && worst == f64::INFINITY {
-                    // A first plane wrote its index everywhere but missed some pixels (rare:
-                    // the floor fills the cell's images). Mended apart: selecting the index in
-                    // its loop vectorises neither.
-                    for (i, &d) in buf.index.iter_mut().zip(&buf.depth) {
+                    // A first plane wrote its segment everywhere but missed some pixels
+                    // (rare: the floor fills the cell's images). Mended apart: selecting the
+                    // segment in its loop vectorises neither.
+                    for (s, &d) in buf.seg.iter_mut().zip(&buf.depth) {
                         if d == f64::INFINITY {
-                            *i = nothing;
+                            *s = NO_HIT;
                         }
                     }
                 }
@@ -792,7 +792,7 @@ impl Scene<'_> {
             let n = cols.1 - cols.0;
             for lr in 0..rows.1 - rows.0 {
                 let (from, to) = (lr * TILE, lr * w + cols.0);
-                let tile = (&buf.depth[from..from + TILE], &buf.index[from..from + TILE]);
+                let tile = (&buf.depth[from..from + TILE], &buf.seg[from..from + TILE]);
                 // Whole tile rows apart: a fixed length unrolls and vectorises.
                 if n == TILE {
                     self.write_back(tile, &mut depth[to..to + TILE], &mut seg[to..to + TILE]);
@@ -806,17 +806,13 @@ impl Scene<'_> {
     /// Writes a tile row's depths (as f32, `far` where nothing is seen) and segments into
     /// the images' `depth` and `seg`, as many pixels as they hold.
     #[inline(always)]
-    fn write_back(&self, (seen, who): (&[f64], &[u32]), depth: &mut [f32], seg: &mut [i32]) {
+    fn write_back(&self, (seen, segs): (&[f64], &[i32]), depth: &mut [f32], seg: &mut [i32]) {
         let far = self.camera.far as f32;
         // Depths and segments in separate loops: the depths' vectorises.
         for (d, &t) in depth.iter_mut().zip(seen) {
             *d = if t == f64::INFINITY { far } else { t as f32 };
         }
-        // No index exceeds the last: the bound lets the lookups go unchecked.
-        let last = self.segs.len() - 1;
-        for (s, &i) in seg.iter_mut().zip(who) {
-            *s = self.segs[(i as usize).min(last)];
-        }
+        seg.copy_from_slice(&segs[..seg.len()]);
     }
 }
 
@@ -843,7 +839,6 @@ fn scene<'a>(camera: &'a Camera, primitives: &[Primitive]) -> Result<Scene<'a>> 
         camera,
         prepared,
         tiles,
-        segs: primitives.iter().map(|p| p.seg).chain([NO_HIT]).collect(),
     })
 }
 
