@@ -328,15 +328,10 @@ def test_ray_scene_names_bad_construction() -> None:
     with pytest.raises(ValueError, match=r"^local_poses\b"):
         geometry.RayScene(kinds, params, local[:1], [0, 1], seg_ids, 2)
     scene = geometry.RayScene(kinds, params, local, [0, 1], seg_ids, 2)
+    camera = {
+        k: GOOD[k] for k in ("width", "height", "intrinsics", "camera_to_world", "near", "far")
+    }
     for name, value in [("width", 0), ("camera_to_world", SHEAR), ("far", INF)]:
-        camera = {
-            "width": 4,
-            "height": 3,
-            "intrinsics": (4.0, 4.0, 2.0, 1.5),
-            "camera_to_world": np.eye(4),
-            "near": 0.1,
-            "far": 5.0,
-        }
         with pytest.raises(ValueError, match=rf"^{name}\b"):
             scene.render(**{**camera, name: value}, poses=[((0, 0, 0), (0, 0, 0, 1))] * 2)
 
