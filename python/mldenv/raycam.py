@@ -7,10 +7,10 @@ Every body's shapes are read once, at construction, and checked once, into a
 :class:`~mldenv.geometry.RayScene`: planes, boxes, spheres, capsules and cylinders, what the
 cell is built of. Each frame then reads the poses (one PyBullet call per body with a shape
 on its base, one per articulated body for all its links; PyBullet has no call for several
-bodies' bases) and renders in one call into Rust, which composes the shapes' poses from
-PyBullet's pose tuples as they come. Bodies must not be added or removed afterwards
-(:meth:`RayCamera.capture` raises if they are); moving, resetting and articulating them
-is what the camera is for.
+bodies' bases, bullet3 issue #4153) and renders in one call into Rust, which composes the
+shapes' poses from PyBullet's pose tuples as they come. Bodies must not be added or removed
+afterwards (:meth:`RayCamera.capture` raises if they are); moving, resetting and
+articulating them is what the camera is for.
 
 Two geometries can be drawn:
 
