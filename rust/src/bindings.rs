@@ -1,7 +1,7 @@
 //! The binding layer: converts and validates Python arguments, runs the pure kernels with
 //! the GIL released, and hands results to NumPy without copying them.
 
-use crate::error::{GeometryError, MAX_COORDINATE};
+use crate::error::GeometryError;
 use crate::features::{self, FeatureInput, FeatureParams, ObstacleFeatures};
 use crate::render::{self, Primitive, Shape};
 use crate::reward::{self, RewardParams};
@@ -552,22 +552,10 @@ fn frame_poses(poses: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<Isometry3<f64
                 "poses[{i}] must be a (position (3,), quaternion (4,)) pair of real numbers"
             ))
         })?;
-        if !t.iter().all(|v| v.abs() <= MAX_COORDINATE) {
-            return Err(value_error(format!(
-                "poses[{i}] position must be finite, within +-{MAX_COORDINATE:e} m, got {t:?}"
-            )));
-        }
-        if !q.iter().all(|v| v.is_finite()) {
-            return Err(value_error(format!(
-                "poses[{i}] quaternion must be finite, got {q:?}"
-            )));
-        }
-        let rotation = frames::rotation_from_xyzw(q)
-            .map_err(|_| value_error(format!("poses[{i}] quaternion must have a non-zero norm")))?;
-        out.push(Isometry3::from_parts(
-            nalgebra::Translation3::new(t[0], t[1], t[2]),
-            rotation,
-        ));
+        let pose = crate::error::check_coordinates("position", &t)
+            .and_then(|()| frames::isometry_from_pose(t, q))
+            .map_err(|e| value_error(format!("poses[{i}] {e}")))?;
+        out.push(pose);
     }
     Ok(out)
 }

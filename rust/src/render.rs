@@ -744,14 +744,18 @@ impl Scene<'_> {
                     } else {
                         // A loop per kind of shape, so that the plane's and the box's
                         // branch-free tests vectorise.
-                        let near = |t: f64| if t >= clip.0 { t } else { f64::INFINITY };
                         let (o, index, seg) = (&q.origin, q.index, q.seg);
                         match q.shape {
                             // Only the direction's z matters: one multiply-add and a division.
                             Shape::Plane => {
                                 let a = q.axes[0][2];
                                 keep_nearer(us, (best, who, segs), (index, seg), clip.1, |u| {
-                                    near(-o[2] / (a * u + ray_row[2]))
+                                    let t = -o[2] / (a * u + ray_row[2]);
+                                    if t >= clip.0 {
+                                        t
+                                    } else {
+                                        f64::INFINITY
+                                    }
                                 })
                             }
                             Shape::Box { half_extents: h } => {
