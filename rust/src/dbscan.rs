@@ -43,6 +43,8 @@ trait SortKey:
     fn of(v: u64) -> Self;
     fn low32(self) -> u32;
     fn sentinel() -> Self;
+    /// Sorts keys made in point-index order, so that equal cells keep that order.
+    fn sort(keys: Vec<Self>) -> Vec<Self>;
 }
 
 impl SortKey for u64 {
@@ -54,6 +56,9 @@ impl SortKey for u64 {
     }
     fn low32(self) -> u32 {
         self as u32
+    }
+    fn sort(keys: Vec<Self>) -> Vec<Self> {
+        radix_sort_cells(keys)
     }
 }
 
@@ -67,7 +72,51 @@ impl SortKey for u128 {
     fn low32(self) -> u32 {
         self as u32
     }
+    fn sort(mut keys: Vec<Self>) -> Vec<Self> {
+        keys.par_sort_unstable();
+        keys
+    }
 }
+
+/// Sorts `cell key << 32 | point index` keys, made in index order, by cell key: a stable
+/// least-significant-digit radix sort over only the bits the largest cell key uses (about
+/// 20 for a depth-camera cloud: two passes), all histograms counted in one read. The
+/// comparison sort it replaced spent a fifth of a 20k-point clustering here.
+fn radix_sort_cells(keys: Vec<u64>) -> Vec<u64> {
+    let top = keys.iter().fold(0, |m, &k| m.max(k >> 32));
+    let bits = 64 - top.leading_zeros();
+    let passes = bits.div_ceil(RADIX_BITS);
+    if passes == 0 {
+        return keys;
+    }
+    let width = bits.div_ceil(passes);
+    let mask = (1u64 << width) - 1;
+    let mut counts = vec![[0u32; 1 << RADIX_BITS]; passes as usize];
+    for &k in &keys {
+        for (p, count) in counts.iter_mut().enumerate() {
+            count[((k >> (32 + p as u32 * width)) & mask) as usize] += 1;
+        }
+    }
+    let mut src = keys;
+    let mut dst = vec![0u64; src.len()];
+    for (p, count) in counts.iter_mut().enumerate() {
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            (*c, sum) = (sum, sum + *c);
+        }
+        let shift = 32 + p as u32 * width;
+        for &k in &src {
+            let slot = &mut count[((k >> shift) & mask) as usize];
+            dst[*slot as usize] = k;
+            *slot += 1;
+        }
+        std::mem::swap(&mut src, &mut dst);
+    }
+    src
+}
+
+/// Bits of the cell key sorted per radix pass at most: 2048 counters stay in L1.
+const RADIX_BITS: u32 = 11;
 
 /// Cells per rayon task when building neighbour lists.
 const CELL_CHUNK: usize = 1024;
@@ -279,12 +328,13 @@ impl Grid {
         let linear = |c: [i64; 3]| -> K {
             (K::of(c[0] as u64) * dims[1] + K::of(c[1] as u64)) * dims[2] + K::of(c[2] as u64)
         };
-        let mut keyed: Vec<K> = points
-            .par_chunks_exact(3)
-            .enumerate()
-            .map(|(i, p)| linear(f.cell_of(p)) << 32 | K::of(i as u64))
-            .collect();
-        keyed.par_sort_unstable();
+        let keyed: Vec<K> = K::sort(
+            points
+                .par_chunks_exact(3)
+                .enumerate()
+                .map(|(i, p)| linear(f.cell_of(p)) << 32 | K::of(i as u64))
+                .collect(),
+        );
 
         let orig: Vec<u32> = keyed.par_iter().map(|&k| k.low32()).collect();
         let pts: Vec<[f64; 3]> = orig
@@ -338,10 +388,13 @@ impl Grid {
                     .collect();
                 let mut nbrs = Vec::new();
                 let mut counts = Vec::with_capacity(last - first);
+                // Every window writes 5 slots, so 125 hold a cell's list before its count
+                // is known.
+                let mut found = [0u32; 125];
                 for c in first..last {
                     // A window holds at most 5 cells (consecutive keys from the cursor):
-                    // count them without a data-dependent branch, which mispredicts here.
-                    let mut found = [0u32; 125];
+                    // count them without a data-dependent branch, which mispredicts here,
+                    // and on fixed-size views, so no slot is bounds-checked.
                     let mut len = 0;
                     for (cur, &o) in cursors.iter_mut().zip(&offsets) {
                         let lo = lo_key(c, o);
@@ -349,10 +402,12 @@ impl Grid {
                             *cur += 1;
                         }
                         let hi = lo + four;
-                        for i in 0..5 {
-                            found[len] = (*cur + i) as u32;
-                            len += usize::from(padded[*cur + i] <= hi);
+                        let window: &[K; 5] = padded[*cur..*cur + 5].try_into().unwrap();
+                        let slots: &mut [u32; 5] = (&mut found[len..len + 5]).try_into().unwrap();
+                        for (i, slot) in slots.iter_mut().enumerate() {
+                            *slot = (*cur + i) as u32;
                         }
+                        len += window.iter().filter(|&&k| k <= hi).count();
                     }
                     nbrs.extend_from_slice(&found[..len]);
                     counts.push(len as u32);
