@@ -18,6 +18,7 @@
 use crate::error::{check_coordinates, check_rows, GeometryError, Result};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::Mutex;
 
 /// Label of a point in no cluster.
 pub const NOISE: i64 = -1;
@@ -43,8 +44,9 @@ trait SortKey:
     fn of(v: u64) -> Self;
     fn low32(self) -> u32;
     fn sentinel() -> Self;
-    /// Sorts keys made in point-index order, so that equal cells keep that order.
-    fn sort(keys: Vec<Self>) -> Vec<Self>;
+    /// Sorts `keys`, made in point-index order, so that equal cells keep that order;
+    /// `spare` is scratch space.
+    fn sort(keys: &mut Vec<Self>, spare: &mut Vec<Self>);
 }
 
 impl SortKey for u64 {
@@ -57,8 +59,8 @@ impl SortKey for u64 {
     fn low32(self) -> u32 {
         self as u32
     }
-    fn sort(keys: Vec<Self>) -> Vec<Self> {
-        radix_sort_cells(keys)
+    fn sort(keys: &mut Vec<Self>, spare: &mut Vec<Self>) {
+        radix_sort_cells(keys, spare);
     }
 }
 
@@ -72,47 +74,44 @@ impl SortKey for u128 {
     fn low32(self) -> u32 {
         self as u32
     }
-    fn sort(mut keys: Vec<Self>) -> Vec<Self> {
+    fn sort(keys: &mut Vec<Self>, _: &mut Vec<Self>) {
         keys.par_sort_unstable();
-        keys
     }
 }
 
 /// Sorts `cell key << 32 | point index` keys, made in index order, by cell key: a stable
 /// least-significant-digit radix sort over only the bits the largest cell key uses (about
-/// 20 for a depth-camera cloud: two passes), all histograms counted in one read. The
-/// comparison sort it replaced spent a fifth of a 20k-point clustering here.
-fn radix_sort_cells(keys: Vec<u64>) -> Vec<u64> {
+/// 20 for a depth-camera cloud: two passes), all histograms counted in one read, where a
+/// comparison sort makes about log2(N) passes.
+fn radix_sort_cells(keys: &mut Vec<u64>, spare: &mut Vec<u64>) {
     let top = keys.iter().fold(0, |m, &k| m.max(k >> 32));
     let bits = 64 - top.leading_zeros();
     let passes = bits.div_ceil(RADIX_BITS);
     if passes == 0 {
-        return keys;
+        return;
     }
     let width = bits.div_ceil(passes);
     let mask = (1u64 << width) - 1;
     let mut counts = vec![[0u32; 1 << RADIX_BITS]; passes as usize];
-    for &k in &keys {
+    for &k in keys.iter() {
         for (p, count) in counts.iter_mut().enumerate() {
             count[((k >> (32 + p as u32 * width)) & mask) as usize] += 1;
         }
     }
-    let mut src = keys;
-    let mut dst = vec![0u64; src.len()];
+    spare.resize(keys.len(), 0);
     for (p, count) in counts.iter_mut().enumerate() {
         let mut sum = 0;
         for c in count.iter_mut() {
             (*c, sum) = (sum, sum + *c);
         }
         let shift = 32 + p as u32 * width;
-        for &k in &src {
+        for &k in keys.iter() {
             let slot = &mut count[((k >> shift) & mask) as usize];
-            dst[*slot as usize] = k;
+            spare[*slot as usize] = k;
             *slot += 1;
         }
-        std::mem::swap(&mut src, &mut dst);
+        std::mem::swap(keys, spare);
     }
-    src
 }
 
 /// Bits of the cell key sorted per radix pass at most: 2048 counters stay in L1.
@@ -128,15 +127,16 @@ const PRUNE_SLACK: f64 = 1e-12;
 /// Union-find over `u32` ids, safe to use from many threads at once: a root only ever
 /// changes by compare-and-swap to a smaller id, so parents point downwards and finds
 /// terminate.
-struct AtomicUnionFind {
-    parent: Vec<AtomicU32>,
+struct AtomicUnionFind<'a> {
+    parent: &'a [AtomicU32],
 }
 
-impl AtomicUnionFind {
-    fn new(n: usize) -> Self {
-        AtomicUnionFind {
-            parent: (0..n as u32).map(AtomicU32::new).collect(),
-        }
+impl<'a> AtomicUnionFind<'a> {
+    /// `n` singletons in `parent`'s storage.
+    fn new(parent: &'a mut Vec<AtomicU32>, n: usize) -> Self {
+        parent.clear();
+        parent.par_extend((0..n as u32).into_par_iter().map(AtomicU32::new));
+        AtomicUnionFind { parent }
     }
 
     fn find(&self, mut x: u32) -> u32 {
@@ -253,6 +253,8 @@ impl Frame {
 }
 
 /// The grid: points sorted by cell, cells sorted by key, and each cell's neighbour cells.
+/// Rebuilt in place by each call, so its buffers keep their pages between calls.
+#[derive(Default)]
 struct Grid {
     /// Coordinates in cell order.
     pts: Vec<[f64; 3]>,
@@ -266,9 +268,17 @@ struct Grid {
     /// Whether every pair in the cell is within eps, checked on its bounding box (rounding
     /// included), so the shortcuts below never trust geometry alone.
     tight: Vec<bool>,
-    /// Cell `c`'s neighbour cells (itself included) are `nbrs[nbr_start[c]..nbr_start[c + 1]]`.
-    nbr_start: Vec<u32>,
-    nbrs: Vec<u32>,
+    /// Neighbour cells (itself included) of each run of [`CELL_CHUNK`] cells, one list per
+    /// run as its rayon task wrote it: cell `c`'s are `lists[c / CELL_CHUNK]` up to
+    /// `nbr_end[c]`, from the end of the previous cell of its run.
+    lists: Vec<Vec<u32>>,
+    nbr_end: Vec<u32>,
+    /// Sort keys (`cell key << 32 | point index`) and their radix-sort partner, for grids
+    /// of fewer than 2^32 cells.
+    keys: Vec<u64>,
+    spare: Vec<u64>,
+    /// Each cell's key, then five sentinels above every real one.
+    cell_keys: Vec<u64>,
 }
 
 impl Grid {
@@ -277,7 +287,12 @@ impl Grid {
     }
 
     fn neighbours(&self, c: usize) -> &[u32] {
-        &self.nbrs[self.nbr_start[c] as usize..self.nbr_start[c + 1] as usize]
+        let begin = if c.is_multiple_of(CELL_CHUNK) {
+            0
+        } else {
+            self.nbr_end[c - 1] as usize
+        };
+        &self.lists[c / CELL_CHUNK][begin..self.nbr_end[c] as usize]
     }
 
     /// Whether two cells touch (offsets of at most one cell on every axis).
@@ -285,7 +300,7 @@ impl Grid {
         (0..3).all(|k| (self.coords[a][k] - self.coords[b][k]).abs() <= 1)
     }
 
-    fn build(points: &[f64], n: usize, eps: f64, eps2: f64) -> Result<Grid> {
+    fn build(&mut self, points: &[f64], n: usize, eps: f64, eps2: f64) -> Result<()> {
         // Slightly under eps / sqrt(3) so a cell's diagonal stays within eps despite rounding;
         // `tight` below still checks it.
         let side = eps / 3f64.sqrt() * (1.0 - 1e-9);
@@ -317,53 +332,77 @@ impl Grid {
         let total = dims.iter().fold(1u128, |a, &d| a * u128::from(d));
         let frame = Frame { lo, side, dims };
         if total < 1 << 32 {
-            Self::build_keyed::<u64>(points, n, eps2, &frame)
+            let mut bufs = (
+                std::mem::take(&mut self.keys),
+                std::mem::take(&mut self.spare),
+                std::mem::take(&mut self.cell_keys),
+            );
+            self.build_keyed::<u64>(points, n, eps2, &frame, &mut bufs);
+            (self.keys, self.spare, self.cell_keys) = bufs;
         } else {
-            Self::build_keyed::<u128>(points, n, eps2, &frame)
+            self.build_keyed::<u128>(points, n, eps2, &frame, &mut Default::default());
         }
+        Ok(())
     }
 
-    fn build_keyed<K: SortKey>(points: &[f64], n: usize, eps2: f64, f: &Frame) -> Result<Grid> {
+    fn build_keyed<K: SortKey>(
+        &mut self,
+        points: &[f64],
+        n: usize,
+        eps2: f64,
+        f: &Frame,
+        (keys, spare, padded): &mut (Vec<K>, Vec<K>, Vec<K>),
+    ) {
         let dims = f.dims.map(K::of);
         let linear = |c: [i64; 3]| -> K {
             (K::of(c[0] as u64) * dims[1] + K::of(c[1] as u64)) * dims[2] + K::of(c[2] as u64)
         };
-        let keyed: Vec<K> = K::sort(
+        keys.clear();
+        keys.par_extend(
             points
                 .par_chunks_exact(3)
                 .enumerate()
-                .map(|(i, p)| linear(f.cell_of(p)) << 32 | K::of(i as u64))
-                .collect(),
+                .map(|(i, p)| linear(f.cell_of(p)) << 32 | K::of(i as u64)),
         );
+        K::sort(keys, spare);
+        let keys = &keys[..];
 
-        let orig: Vec<u32> = keyed.par_iter().map(|&k| k.low32()).collect();
-        let pts: Vec<[f64; 3]> = orig
-            .par_iter()
-            .map(|&i| {
-                let i = 3 * i as usize;
-                [points[i], points[i + 1], points[i + 2]]
-            })
-            .collect();
-        let mut start: Vec<u32> = (0..n)
-            .filter(|&s| s == 0 || keyed[s] >> 32 != keyed[s - 1] >> 32)
-            .map(|s| s as u32)
-            .collect();
-        let cell_keys: Vec<K> = start.iter().map(|&s| keyed[s as usize] >> 32).collect();
-        start.push(n as u32);
-        let n_cells = cell_keys.len();
-        drop(keyed);
+        self.orig.clear();
+        self.orig.par_extend(keys.par_iter().map(|&k| k.low32()));
+        self.pts.clear();
+        self.pts.par_extend(self.orig.par_iter().map(|&i| {
+            let i = 3 * i as usize;
+            [points[i], points[i + 1], points[i + 2]]
+        }));
+        self.start.clear();
+        self.start.extend(
+            (0..n)
+                .filter(|&s| s == 0 || keys[s] >> 32 != keys[s - 1] >> 32)
+                .map(|s| s as u32),
+        );
+        padded.clear();
+        padded.extend(self.start.iter().map(|&s| keys[s as usize] >> 32));
+        self.start.push(n as u32);
+        let n_cells = padded.len();
+        let (pts, start) = (&self.pts, &self.start);
 
-        let coords: Vec<[i64; 3]> = start[..n_cells]
-            .iter()
-            .map(|&s| f.cell_of(&pts[s as usize]))
-            .collect();
-        let boxes: Vec<Aabb> = (0..n_cells)
-            .into_par_iter()
-            .map(|c| Aabb::of(&pts[start[c] as usize..start[c + 1] as usize]))
-            .collect();
+        self.coords.clear();
+        self.coords.extend(
+            start[..n_cells]
+                .iter()
+                .map(|&s| f.cell_of(&pts[s as usize])),
+        );
+        self.boxes.clear();
+        self.boxes.par_extend(
+            (0..n_cells)
+                .into_par_iter()
+                .map(|c| Aabb::of(&pts[start[c] as usize..start[c + 1] as usize])),
+        );
         // Rounded subtraction, squaring and addition are monotone, so no pair in the cell can
         // have a larger rounded distance than its bounding box's diagonal.
-        let tight: Vec<bool> = boxes.iter().map(|b| dist2(&b.hi, &b.lo) <= eps2).collect();
+        self.tight.clear();
+        self.tight
+            .extend(self.boxes.iter().map(|b| dist2(&b.hi, &b.lo) <= eps2));
 
         // Neighbours by a merge sweep per offset: a neighbour column's key window is the
         // cell's key plus a constant, so one cursor per offset only moves forward.
@@ -374,24 +413,28 @@ impl Grid {
         let (two, four) = (K::of(2), K::of(4));
         let back = (two * dims[1] + two) * dims[2] + two;
         // Five sentinel keys above every real one end each window without a bounds test.
-        let mut padded = cell_keys.clone();
         padded.extend([K::sentinel(); 5]);
-        let lists: Vec<(Vec<u32>, Vec<u32>)> = (0..n_cells)
-            .into_par_iter()
-            .step_by(CELL_CHUNK)
-            .map(|first| {
-                let last = (first + CELL_CHUNK).min(n_cells);
+        let padded = &padded[..];
+        let cell_keys = &padded[..n_cells];
+        self.lists
+            .resize_with(n_cells.div_ceil(CELL_CHUNK), Vec::new);
+        self.nbr_end.resize(n_cells, 0);
+        self.lists
+            .par_iter_mut()
+            .zip(self.nbr_end.par_chunks_mut(CELL_CHUNK))
+            .enumerate()
+            .for_each(|(chunk, (nbrs, ends))| {
+                let first = chunk * CELL_CHUNK;
                 let lo_key = |c: usize, o: K| padded[c] + o - back;
                 let mut cursors: Vec<usize> = offsets
                     .iter()
                     .map(|&o| cell_keys.partition_point(|&k| k < lo_key(first, o)))
                     .collect();
-                let mut nbrs = Vec::new();
-                let mut counts = Vec::with_capacity(last - first);
+                nbrs.clear();
                 // Every window writes 5 slots, so 125 hold a cell's list before its count
                 // is known.
                 let mut found = [0u32; 125];
-                for c in first..last {
+                for (c, end) in (first..).zip(ends.iter_mut()) {
                     // A window holds at most 5 cells (consecutive keys from the cursor):
                     // count them without a data-dependent branch, which mispredicts here,
                     // and on fixed-size views, so no slot is bounds-checked.
@@ -410,30 +453,9 @@ impl Grid {
                         len += window.iter().filter(|&&k| k <= hi).count();
                     }
                     nbrs.extend_from_slice(&found[..len]);
-                    counts.push(len as u32);
+                    *end = nbrs.len() as u32;
                 }
-                (nbrs, counts)
-            })
-            .collect();
-        let mut nbr_start = Vec::with_capacity(n_cells + 1);
-        let mut nbrs = Vec::with_capacity(lists.iter().map(|l| l.0.len()).sum());
-        nbr_start.push(0u32);
-        for (list, counts) in lists {
-            nbrs.extend_from_slice(&list);
-            for c in counts {
-                nbr_start.push(nbr_start.last().copied().unwrap_or(0) + c);
-            }
-        }
-        Ok(Grid {
-            pts,
-            orig,
-            start,
-            coords,
-            boxes,
-            tight,
-            nbr_start,
-            nbrs,
-        })
+            });
     }
 
     /// Whether sorted point `i` of cell `c` has `min_samples` neighbours.
@@ -489,42 +511,92 @@ fn validate(points: &[f64], eps: f64, min_samples: usize) -> Result<usize> {
 /// Clusters `points` (rows of `[x, y, z]`): one label per point, [`NOISE`] (-1) for noise and
 /// `0..K` for clusters, equal to `sklearn.cluster.DBSCAN(eps=eps, min_samples=min_samples)`.
 pub fn dbscan(points: &[f64], eps: f64, min_samples: usize) -> Result<Vec<i64>> {
+    let mut ws = WORKSPACES
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .pop()
+        .unwrap_or_default();
     // One hand-off to rayon's pool for the whole call: called from outside it, each of the
     // parallel phases below would be injected into the pool and waited for on its own
     // (50 points: 152 us before, 63 us after).
-    if rayon::current_thread_index().is_none() {
-        return rayon::scope(|_| dbscan_in_pool(points, eps, min_samples));
+    let labels = if rayon::current_thread_index().is_none() {
+        rayon::scope(|_| dbscan_in(&mut ws, points, eps, min_samples))
+    } else {
+        dbscan_in(&mut ws, points, eps, min_samples)
+    };
+    if points.len() <= 3 * KEEP_POINTS {
+        let mut kept = WORKSPACES.lock().unwrap_or_else(|e| e.into_inner());
+        if kept.len() < KEEP_WORKSPACES {
+            kept.push(ws);
+        }
     }
-    dbscan_in_pool(points, eps, min_samples)
+    labels
 }
 
-fn dbscan_in_pool(points: &[f64], eps: f64, min_samples: usize) -> Result<Vec<i64>> {
+/// Every buffer of one clustering but its output. Fresh pages cost a fault each on first
+/// touch (about 6 us apiece on the 2-core development VM), and a 20k-point call that
+/// allocated its buffers anew took 684 faults, a fifth of its time; calls reuse finished
+/// calls' workspaces instead.
+#[derive(Default)]
+struct Workspace {
+    grid: Grid,
+    core: Vec<bool>,
+    has_core: Vec<bool>,
+    parent: Vec<AtomicU32>,
+    root: Vec<u32>,
+    pos: Vec<u32>,
+    root_label: Vec<i64>,
+    sorted_label: Vec<i64>,
+}
+
+/// Workspaces of finished calls, one taken by each running call.
+static WORKSPACES: Mutex<Vec<Workspace>> = Mutex::new(Vec::new());
+/// Workspaces kept at most: one per Python thread clustering at the same time, usually one.
+const KEEP_WORKSPACES: usize = 4;
+/// Calls on clouds of at most this many points keep their workspace (about 40 MB at the
+/// bound for a depth-camera cloud); larger clouds free theirs rather than hold on to it.
+const KEEP_POINTS: usize = 1 << 18;
+
+fn dbscan_in(ws: &mut Workspace, points: &[f64], eps: f64, min_samples: usize) -> Result<Vec<i64>> {
     let n = validate(points, eps, min_samples)?;
     if n == 0 {
         return Ok(Vec::new());
     }
     let eps2 = eps * eps;
-    let g = Grid::build(points, n, eps, eps2)?;
+    let Workspace {
+        grid: g,
+        core,
+        has_core,
+        parent,
+        root,
+        pos,
+        root_label,
+        sorted_label,
+    } = ws;
+    g.build(points, n, eps, eps2)?;
+    let g = &*g;
     let n_cells = g.start.len() - 1;
 
     // Core points, in sorted order; a full tight cell is all core without a distance.
-    let core: Vec<bool> = (0..n_cells)
-        .into_par_iter()
-        .with_min_len(64)
-        .flat_map_iter(|c| {
-            let g = &g;
-            let dense = g.tight[c] && g.cell(c as u32).len() >= min_samples;
-            g.cell(c as u32)
-                .map(move |i| dense || g.is_core(c, i, eps2, min_samples))
-        })
-        .collect();
-    let has_core: Vec<bool> = (0..n_cells)
-        .map(|c| core[g.cell(c as u32)].iter().any(|&b| b))
-        .collect();
+    core.clear();
+    core.par_extend(
+        (0..n_cells)
+            .into_par_iter()
+            .with_min_len(64)
+            .flat_map_iter(|c| {
+                let dense = g.tight[c] && g.cell(c as u32).len() >= min_samples;
+                g.cell(c as u32)
+                    .map(move |i| dense || g.is_core(c, i, eps2, min_samples))
+            }),
+    );
+    let core = &core[..];
+    has_core.clear();
+    has_core.extend((0..n_cells).map(|c| core[g.cell(c as u32)].iter().any(|&b| b)));
+    let has_core = &has_core[..];
 
     // Connect core points: within each cell, then touching cells, then the farther ones
     // (by then mostly joined already, and skipped on one find).
-    let uf = AtomicUnionFind::new(n);
+    let uf = AtomicUnionFind::new(parent, n);
     let cores = |c: usize| g.cell(c as u32).filter(|&i| core[i]);
     (0..n_cells).into_par_iter().for_each(|c| {
         if !has_core[c] {
@@ -583,10 +655,13 @@ fn dbscan_in_pool(points: &[f64], eps: f64, min_samples: usize) -> Result<Vec<i6
     // Touching cells have joined most of what will join. A snapshot of each cell's root lets
     // the far pass skip pairs already connected without touching the union-find; a stale
     // snapshot only costs a redundant check, since sets merge and never split.
-    let root: Vec<u32> = (0..n_cells)
-        .into_par_iter()
-        .map(|c| cores(c).next().map_or(u32::MAX, |i| uf.find(i as u32)))
-        .collect();
+    root.clear();
+    root.par_extend(
+        (0..n_cells)
+            .into_par_iter()
+            .map(|c| cores(c).next().map_or(u32::MAX, |i| uf.find(i as u32))),
+    );
+    let root = &root[..];
     (0..n_cells).into_par_iter().for_each(|c| {
         if has_core[c] {
             for &nb in g.neighbours(c) {
@@ -600,14 +675,16 @@ fn dbscan_in_pool(points: &[f64], eps: f64, min_samples: usize) -> Result<Vec<i6
     });
 
     // Number clusters by their lowest original index, as scikit-learn's scan does.
-    let mut pos = vec![0u32; n];
+    pos.resize(n, 0);
     for (s, &o) in g.orig.iter().enumerate() {
         pos[o as usize] = s as u32;
     }
-    let mut root_label = vec![NOISE; n];
-    let mut sorted_label = vec![NOISE; n];
+    root_label.clear();
+    root_label.resize(n, NOISE);
+    sorted_label.clear();
+    sorted_label.resize(n, NOISE);
     let mut next = 0i64;
-    for &s in &pos {
+    for &s in &pos[..n] {
         let s = s as usize;
         if core[s] {
             let r = uf.find(s as u32) as usize;
@@ -623,7 +700,7 @@ fn dbscan_in_pool(points: &[f64], eps: f64, min_samples: usize) -> Result<Vec<i6
     let border: Vec<(usize, i64)> = (0..n_cells)
         .into_par_iter()
         .flat_map_iter(|c| {
-            let (g, core, has_core, sorted_label) = (&g, &core, &has_core, &sorted_label);
+            let sorted_label = &*sorted_label;
             g.cell(c as u32).filter(|&i| !core[i]).filter_map(move |i| {
                 let p = &g.pts[i];
                 let mut best = i64::MAX;
@@ -744,6 +821,44 @@ mod tests {
     }
 
     #[test]
+    fn a_reused_workspace_gives_fresh_results() {
+        // Larger clouds leave longer buffers and more neighbour lists behind; each call
+        // must read only what it wrote.
+        let mut seed = 7u64;
+        let mut cloud = |n: usize, span: f64| -> Vec<f64> {
+            (0..3 * n)
+                .map(|_| {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (seed >> 11) as f64 / (1u64 << 53) as f64 * span
+                })
+                .collect()
+        };
+        let mut ws = Workspace::default();
+        let far = {
+            let mut p = cloud(40, 0.3);
+            p.extend([1e6, 0.0, 0.0, 1e6, 0.01, 0.0]);
+            p
+        };
+        for (p, eps, ms) in [
+            (cloud(3000, 1.0), 0.08, 4),
+            (cloud(200, 1.0), 0.2, 3),
+            (far, 0.05, 2),
+            (cloud(2500, 2.0), 0.1, 5),
+            (Vec::new(), 0.1, 5),
+            (cloud(50, 0.5), 0.3, 1),
+        ] {
+            assert_eq!(
+                dbscan_in(&mut ws, &p, eps, ms).unwrap(),
+                dbscan_brute_force(&p, eps, ms).unwrap(),
+                "{} points, eps {eps}",
+                p.len() / 3
+            );
+        }
+    }
+
+    #[test]
     fn one_huge_cluster() {
         let p: Vec<f64> = (0..20_000)
             .flat_map(|i| [(i % 100) as f64 * 0.01, (i / 100) as f64 * 0.01, 0.0])
@@ -800,7 +915,8 @@ mod tests {
 
     #[test]
     fn union_find_joins_transitively() {
-        let uf = AtomicUnionFind::new(6);
+        let mut parent = Vec::new();
+        let uf = AtomicUnionFind::new(&mut parent, 6);
         uf.union(5, 3);
         uf.union(3, 1);
         uf.union(0, 4);
