@@ -553,7 +553,7 @@ struct Workspace {
 static WORKSPACES: Mutex<Vec<Workspace>> = Mutex::new(Vec::new());
 /// Workspaces kept at most: one per Python thread clustering at the same time, usually one.
 const KEEP_WORKSPACES: usize = 4;
-/// Calls on clouds of at most this many points keep their workspace (about 40 MB at the
+/// Calls on clouds of at most this many points keep their workspace (about 25 MB of RSS at the
 /// bound for a depth-camera cloud); larger clouds free theirs rather than hold on to it.
 const KEEP_POINTS: usize = 1 << 18;
 
