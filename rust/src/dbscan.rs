@@ -185,6 +185,18 @@ fn dist2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     dx * dx + dy * dy + dz * dz
 }
 
+/// The larger of two numbers that are not NaN (inputs are checked finite): one `maxsd`,
+/// where `f64::max`'s NaN handling costs a compare and a blend more, in the box tests that
+/// run for every point against every neighbour cell.
+#[inline]
+fn larger(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
 /// Axis-aligned bounding box of a cell's points.
 #[derive(Clone, Copy)]
 struct Aabb {
@@ -210,31 +222,21 @@ impl Aabb {
     /// Squared distance from `p` to the box (0 inside).
     fn min_d2(&self, p: &[f64; 3]) -> f64 {
         (0..3)
-            .map(|k| (self.lo[k] - p[k]).max(p[k] - self.hi[k]).max(0.0).powi(2))
+            .map(|k| larger(larger(self.lo[k] - p[k], p[k] - self.hi[k]), 0.0).powi(2))
             .sum()
     }
 
     /// Squared distance from `p` to the farthest corner of the box.
     fn max_d2(&self, p: &[f64; 3]) -> f64 {
         (0..3)
-            .map(|k| {
-                (p[k] - self.lo[k])
-                    .abs()
-                    .max((self.hi[k] - p[k]).abs())
-                    .powi(2)
-            })
+            .map(|k| larger((p[k] - self.lo[k]).abs(), (self.hi[k] - p[k]).abs()).powi(2))
             .sum()
     }
 
     /// Squared distance between two boxes (0 when they overlap).
     fn gap_d2(&self, o: &Aabb) -> f64 {
         (0..3)
-            .map(|k| {
-                (o.lo[k] - self.hi[k])
-                    .max(self.lo[k] - o.hi[k])
-                    .max(0.0)
-                    .powi(2)
-            })
+            .map(|k| larger(larger(o.lo[k] - self.hi[k], self.lo[k] - o.hi[k]), 0.0).powi(2))
             .sum()
     }
 }
@@ -247,8 +249,10 @@ struct Frame {
 }
 
 impl Frame {
+    /// The cell of one of the points the frame was fitted to: at or above `lo`, so the
+    /// truncating cast is the floor (`f64::floor` is a libm call on baseline x86-64).
     fn cell_of(&self, p: &[f64]) -> [i64; 3] {
-        std::array::from_fn(|k| ((p[k] - self.lo[k]) / self.side).floor() as i64 + 2)
+        std::array::from_fn(|k| ((p[k] - self.lo[k]) / self.side) as i64 + 2)
     }
 }
 
@@ -425,10 +429,9 @@ impl Grid {
             .enumerate()
             .for_each(|(chunk, (nbrs, ends))| {
                 let first = chunk * CELL_CHUNK;
-                let lo_key = |c: usize, o: K| padded[c] + o - back;
                 let mut cursors: Vec<usize> = offsets
                     .iter()
-                    .map(|&o| cell_keys.partition_point(|&k| k < lo_key(first, o)))
+                    .map(|&o| cell_keys.partition_point(|&k| k < padded[first] - back + o))
                     .collect();
                 nbrs.clear();
                 // Every window writes 5 slots, so 125 hold a cell's list before its count
@@ -439,8 +442,11 @@ impl Grid {
                     // count them without a data-dependent branch, which mispredicts here,
                     // and on fixed-size views, so no slot is bounds-checked.
                     let mut len = 0;
+                    // The key of the cell at offset (-2, -2, -2), which exists: coordinates
+                    // start at 2.
+                    let corner = padded[c] - back;
                     for (cur, &o) in cursors.iter_mut().zip(&offsets) {
-                        let lo = lo_key(c, o);
+                        let lo = corner + o;
                         while padded[*cur] < lo {
                             *cur += 1;
                         }
