@@ -281,7 +281,7 @@ struct Grid {
     /// of fewer than 2^32 cells.
     keys: Vec<u64>,
     spare: Vec<u64>,
-    /// Each cell's key, then five sentinels above every real one.
+    /// Each cell's key, then eight sentinels above every real one.
     cell_keys: Vec<u64>,
 }
 
@@ -416,8 +416,8 @@ impl Grid {
             .collect();
         let (two, four) = (K::of(2), K::of(4));
         let back = (two * dims[1] + two) * dims[2] + two;
-        // Five sentinel keys above every real one end each window without a bounds test.
-        padded.extend([K::sentinel(); 5]);
+        // Sentinel keys above every real one end each look-ahead without a bounds test.
+        padded.extend([K::sentinel(); 8]);
         let padded = &padded[..];
         let cell_keys = &padded[..n_cells];
         self.lists
@@ -447,8 +447,17 @@ impl Grid {
                     let corner = padded[c] - back;
                     for (cur, &o) in cursors.iter_mut().zip(&offsets) {
                         let lo = corner + o;
-                        while padded[*cur] < lo {
-                            *cur += 1;
+                        // A cursor moves a few cells per cell (one as its window slides
+                        // up a column, a window's worth to the next column): step over the
+                        // keys below `lo` among the next 8 by counting them, without the
+                        // branch per step that mispredicted, on again only if all were.
+                        loop {
+                            let ahead: &[K; 8] = padded[*cur..*cur + 8].try_into().unwrap();
+                            let below = ahead.iter().filter(|&&k| k < lo).count();
+                            *cur += below;
+                            if below < 8 {
+                                break;
+                            }
                         }
                         let hi = lo + four;
                         let window: &[K; 5] = padded[*cur..*cur + 5].try_into().unwrap();
