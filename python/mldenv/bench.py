@@ -97,6 +97,10 @@ class Contender:
     # of a core, measured while the process slept), which would slow everything timed
     # after it: such contenders are timed last, after every other case.
     spins_after: bool = False
+    # Computes `note` by running the contender once, just before it is timed: run while
+    # the cases were built, the `dbscan` package's spinning threads slowed the first
+    # contenders timed (mldenv at 20k points and eps 0.05: 15.1 ms against 11.9 ms).
+    check: Callable[[], str] | None = None
 
 
 def _dbscan_cases(cloud: npt.NDArray[np.float64], eps: float) -> list[Contender]:
@@ -138,11 +142,15 @@ def _dbscan_cases(cloud: npt.NDArray[np.float64], eps: float) -> list[Contender]
         def wang() -> Any:
             return pkg.DBSCAN(cloud, eps=eps, min_samples=5)
 
-        theirs, _ = wang()
-        same = "identical" if np.array_equal(theirs < 0, ours < 0) else "differs"
+        def wang_noise() -> str:
+            theirs, _ = wang()
+            return "noise set " + (
+                "identical" if np.array_equal(theirs < 0, ours < 0) else "differs"
+            )
+
         threads = os.environ["PARLAY_NUM_THREADS"]
         name = f"dbscan (Wang et al.) {threads} threads"
-        out.append(Contender(case, name, wang, f"noise set {same}", spins_after=True))
+        out.append(Contender(case, name, wang, spins_after=True, check=wang_noise))
     return out
 
 
@@ -201,6 +209,8 @@ def run_geometry(
     order = [c for c in contenders if not c.spins_after] + [c for c in contenders if c.spins_after]
     timed = {}
     for c in order:
+        if c.check is not None:
+            c.note = c.check()
         runs = repeat if c.case.startswith("dbscan") else repeat * 20
         timed[id(c)] = _median_time(c.run, runs, budget)
     rows = [Row(c.case, c.name, timed[id(c)], note=c.note) for c in contenders]
