@@ -16,6 +16,7 @@
 //! found already connected.
 
 use crate::error::{check_coordinates, check_rows, GeometryError, Result};
+use crate::simd::{detect_simd, Simd};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::Mutex;
@@ -47,20 +48,37 @@ trait SortKey:
     /// Sorts `keys`, made in point-index order, so that equal cells keep that order;
     /// `spare` is scratch space.
     fn sort(keys: &mut Vec<Self>, spare: &mut Vec<Self>);
+    /// Lists a run of cells' neighbours (see [`sweep_cells`]) with the widest loop `simd`
+    /// allows for this key type.
+    fn sweep(simd: Simd, sweep: Sweep<'_, Self>, nbrs: &mut Vec<u32>, ends: &mut [u32]) {
+        let _ = simd;
+        sweep_cells(sweep, nbrs, ends, step_scalar);
+    }
 }
 
 impl SortKey for u64 {
     fn of(v: u64) -> Self {
         v
     }
+    /// Above every cell key (those are below 2^32) and positive as an `i64`, for AVX2's
+    /// signed compares.
     fn sentinel() -> Self {
-        u64::MAX
+        i64::MAX as u64
     }
     fn low32(self) -> u32 {
         self as u32
     }
     fn sort(keys: &mut Vec<Self>, spare: &mut Vec<Self>) {
         radix_sort_cells(keys, spare);
+    }
+    fn sweep(simd: Simd, sweep: Sweep<'_, Self>, nbrs: &mut Vec<u32>, ends: &mut [u32]) {
+        match simd {
+            // SAFETY: `simd` is a level `detect_simd` found on this CPU (AVX-512 implies
+            // AVX2).
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2 | Simd::Avx512 => unsafe { sweep_avx2(sweep, nbrs, ends) },
+            _ => sweep_cells(sweep, nbrs, ends, step_scalar),
+        }
     }
 }
 
@@ -304,7 +322,7 @@ impl Grid {
         (0..3).all(|k| (self.coords[a][k] - self.coords[b][k]).abs() <= 1)
     }
 
-    fn build(&mut self, points: &[f64], n: usize, eps: f64, eps2: f64) -> Result<()> {
+    fn build(&mut self, simd: Simd, points: &[f64], n: usize, eps: f64, eps2: f64) -> Result<()> {
         // Slightly under eps / sqrt(3) so a cell's diagonal stays within eps despite rounding;
         // `tight` below still checks it.
         let side = eps / 3f64.sqrt() * (1.0 - 1e-9);
@@ -341,16 +359,17 @@ impl Grid {
                 std::mem::take(&mut self.spare),
                 std::mem::take(&mut self.cell_keys),
             );
-            self.build_keyed::<u64>(points, n, eps2, &frame, &mut bufs);
+            self.build_keyed::<u64>(simd, points, n, eps2, &frame, &mut bufs);
             (self.keys, self.spare, self.cell_keys) = bufs;
         } else {
-            self.build_keyed::<u128>(points, n, eps2, &frame, &mut Default::default());
+            self.build_keyed::<u128>(simd, points, n, eps2, &frame, &mut Default::default());
         }
         Ok(())
     }
 
     fn build_keyed<K: SortKey>(
         &mut self,
+        simd: Simd,
         points: &[f64],
         n: usize,
         eps2: f64,
@@ -414,12 +433,11 @@ impl Grid {
             .flat_map(|dx| (0..5u64).map(move |dy| (dx, dy)))
             .map(|(dx, dy)| (K::of(dx) * dims[1] + K::of(dy)) * dims[2])
             .collect();
-        let (two, four) = (K::of(2), K::of(4));
+        let two = K::of(2);
         let back = (two * dims[1] + two) * dims[2] + two;
         // Sentinel keys above every real one end each look-ahead without a bounds test.
         padded.extend([K::sentinel(); 8]);
         let padded = &padded[..];
-        let cell_keys = &padded[..n_cells];
         self.lists
             .resize_with(n_cells.div_ceil(CELL_CHUNK), Vec::new);
         self.nbr_end.resize(n_cells, 0);
@@ -428,48 +446,8 @@ impl Grid {
             .zip(self.nbr_end.par_chunks_mut(CELL_CHUNK))
             .enumerate()
             .for_each(|(chunk, (nbrs, ends))| {
-                let first = chunk * CELL_CHUNK;
-                let mut cursors: Vec<usize> = offsets
-                    .iter()
-                    .map(|&o| cell_keys.partition_point(|&k| k < padded[first] - back + o))
-                    .collect();
-                nbrs.clear();
-                // Every window writes 5 slots, so 125 hold a cell's list before its count
-                // is known.
-                let mut found = [0u32; 125];
-                for (c, end) in (first..).zip(ends.iter_mut()) {
-                    // A window holds at most 5 cells (consecutive keys from the cursor):
-                    // count them without a data-dependent branch, which mispredicts here,
-                    // and on fixed-size views, so no slot is bounds-checked.
-                    let mut len = 0;
-                    // The key of the cell at offset (-2, -2, -2), which exists: coordinates
-                    // start at 2.
-                    let corner = padded[c] - back;
-                    for (cur, &o) in cursors.iter_mut().zip(&offsets) {
-                        let lo = corner + o;
-                        // A cursor moves a few cells per cell (one as its window slides
-                        // up a column, a window's worth to the next column): step over the
-                        // keys below `lo` among the next 8 by counting them, without the
-                        // branch per step that mispredicted, on again only if all were.
-                        loop {
-                            let ahead: &[K; 8] = padded[*cur..*cur + 8].try_into().unwrap();
-                            let below = ahead.iter().filter(|&&k| k < lo).count();
-                            *cur += below;
-                            if below < 8 {
-                                break;
-                            }
-                        }
-                        let hi = lo + four;
-                        let window: &[K; 5] = padded[*cur..*cur + 5].try_into().unwrap();
-                        let slots: &mut [u32; 5] = (&mut found[len..len + 5]).try_into().unwrap();
-                        for (i, slot) in slots.iter_mut().enumerate() {
-                            *slot = (*cur + i) as u32;
-                        }
-                        len += window.iter().filter(|&&k| k <= hi).count();
-                    }
-                    nbrs.extend_from_slice(&found[..len]);
-                    *end = nbrs.len() as u32;
-                }
+                let sweep = (padded, n_cells, &offsets[..], back, chunk * CELL_CHUNK);
+                K::sweep(simd, sweep, nbrs, ends);
             });
     }
 
@@ -497,6 +475,124 @@ impl Grid {
         }
         false
     }
+}
+
+/// What [`sweep_cells`] reads: the cell keys followed by 8 sentinels, the number of real
+/// cells, the 25 column offsets, the offset of the (-2, -2, -2) neighbour and the first
+/// cell of the run.
+type Sweep<'a, K> = (&'a [K], usize, &'a [K], K, usize);
+
+/// Lists the neighbour cells of the run of cells from `first` (one per entry of `ends`)
+/// into `nbrs`, by a merge sweep per offset: a neighbour column's key window is the cell's
+/// key plus a constant, so one cursor per offset only moves forward. `step` moves a cursor
+/// to its window and counts the window's cells ([`step_scalar`]).
+#[inline(always)]
+fn sweep_cells<K: SortKey>(
+    (padded, n_cells, offsets, back, first): Sweep<'_, K>,
+    nbrs: &mut Vec<u32>,
+    ends: &mut [u32],
+    step: impl Fn(&[K], &mut usize, K, &mut [u32; 5]) -> usize,
+) {
+    let cell_keys = &padded[..n_cells];
+    let mut cursors: Vec<usize> = offsets
+        .iter()
+        .map(|&o| cell_keys.partition_point(|&k| k < padded[first] - back + o))
+        .collect();
+    nbrs.clear();
+    // Every window writes 5 slots, so 125 hold a cell's list before its count is known.
+    let mut found = [0u32; 125];
+    for (c, end) in (first..).zip(ends.iter_mut()) {
+        let mut len = 0;
+        // The key of the cell at offset (-2, -2, -2), which exists: coordinates start at 2.
+        let corner = padded[c] - back;
+        for (cur, &o) in cursors.iter_mut().zip(offsets) {
+            let slots: &mut [u32; 5] = (&mut found[len..len + 5]).try_into().unwrap();
+            len += step(padded, cur, corner + o, slots);
+        }
+        nbrs.extend_from_slice(&found[..len]);
+        *end = nbrs.len() as u32;
+    }
+}
+
+/// Moves `cur` to the first key at or above `lo` and counts the window's keys, those of
+/// `lo..=lo + 4` (at most 5, consecutive from `cur`); writes the indices `cur..cur + 5` to
+/// `slots` whatever the count. A cursor moves a few cells per cell (one as its window slides
+/// up a column, a window's worth to the next column): it steps over the keys below `lo`
+/// among the next 8 by counting them, on again only if all 8 were, instead of a branch
+/// per step, which mispredicted; the window is counted without a branch too, on fixed-size
+/// views, so no slot is bounds-checked.
+#[inline(always)]
+fn step_scalar<K: SortKey>(padded: &[K], cur: &mut usize, lo: K, slots: &mut [u32; 5]) -> usize {
+    loop {
+        let ahead: &[K; 8] = padded[*cur..*cur + 8].try_into().unwrap();
+        let below = ahead.iter().filter(|&&k| k < lo).count();
+        *cur += below;
+        if below < 8 {
+            break;
+        }
+    }
+    let hi = lo + K::of(4);
+    let window: &[K; 5] = padded[*cur..*cur + 5].try_into().unwrap();
+    for (i, slot) in slots.iter_mut().enumerate() {
+        *slot = (*cur + i) as u32;
+    }
+    window.iter().filter(|&&k| k <= hi).count()
+}
+
+/// [`sweep_cells`] for `u64` keys with [`step_avx2`].
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sweep_avx2(sweep: Sweep<'_, u64>, nbrs: &mut Vec<u32>, ends: &mut [u32]) {
+    // The closure inherits this function's AVX2, so `step_avx2` inlines into it.
+    sweep_cells(sweep, nbrs, ends, |p, cur, lo, slots| {
+        step_avx2(p, cur, lo, slots)
+    })
+}
+
+/// [`step_scalar`] in AVX2 registers: the keys below `lo` among the next 8 by two compares
+/// and a trailing-one count (the keys are sorted, so they are the first ones; baseline
+/// x86-64 has no popcount), the window's keys by one compare and a trailing-zero count,
+/// four indices by one store. Keys are below 2^32
+/// and the sentinel below 2^63, so signed compares order them.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2")]
+fn step_avx2(padded: &[u64], cur: &mut usize, lo: u64, slots: &mut [u32; 5]) -> usize {
+    use std::arch::x86_64::*;
+    let below_lo = _mm256_set1_epi64x(lo as i64);
+    loop {
+        let ahead: &[u64; 8] = padded[*cur..*cur + 8].try_into().unwrap();
+        // SAFETY: `ahead` holds 8 readable u64: two unaligned loads of 4.
+        let below = unsafe {
+            let (a, b) = (
+                _mm256_loadu_si256(ahead.as_ptr().cast()),
+                _mm256_loadu_si256(ahead.as_ptr().add(4).cast()),
+            );
+            let mask = |k| _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_cmpgt_epi64(below_lo, k)));
+            (!(mask(a) | mask(b) << 4)).trailing_zeros() as usize
+        };
+        *cur += below;
+        if below < 8 {
+            break;
+        }
+    }
+    let hi = lo + 4;
+    let window: &[u64; 5] = padded[*cur..*cur + 5].try_into().unwrap();
+    // SAFETY: `window` holds 5 readable u64 and `slots` 5 writable u32; an unaligned load
+    // of the first 4 keys and store of the first 4 indices.
+    let above = unsafe {
+        let keys = _mm256_loadu_si256(window.as_ptr().cast());
+        let index = _mm_add_epi32(_mm_set1_epi32(*cur as i32), _mm_setr_epi32(0, 1, 2, 3));
+        _mm_storeu_si128(slots.as_mut_ptr().cast(), index);
+        let gt = _mm256_cmpgt_epi64(keys, _mm256_set1_epi64x(hi as i64));
+        _mm256_movemask_pd(_mm256_castsi256_pd(gt)) as u32
+    };
+    slots[4] = (*cur + 4) as u32;
+    let first4 = (above | 0x10).trailing_zeros() as usize;
+    first4 + (first4 >> 2 & usize::from(window[4] <= hi))
 }
 
 fn validate(points: &[f64], eps: f64, min_samples: usize) -> Result<usize> {
@@ -588,7 +684,7 @@ fn dbscan_in(ws: &mut Workspace, points: &[f64], eps: f64, min_samples: usize) -
         root_label,
         sorted_label,
     } = ws;
-    g.build(points, n, eps, eps2)?;
+    g.build(detect_simd(), points, n, eps, eps2)?;
     let g = &*g;
     let n_cells = g.start.len() - 1;
 
@@ -835,21 +931,51 @@ mod tests {
         assert_eq!(grid, vec![0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1]);
     }
 
+    /// `n` points uniform in `[0, span)^3` from a seeded linear congruential generator.
+    fn uniform_cloud(seed: &mut u64, n: usize, span: f64) -> Vec<f64> {
+        (0..3 * n)
+            .map(|_| {
+                *seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (*seed >> 11) as f64 / (1u64 << 53) as f64 * span
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_vector_variant_lists_the_same_neighbours() {
+        let mut seed = 3u64;
+        // Dense and sparse grids, and a flat layer (the floor's many single-cell columns).
+        let mut flat = uniform_cloud(&mut seed, 3000, 2.0);
+        flat.iter_mut().skip(2).step_by(3).for_each(|z| *z *= 0.01);
+        for (p, eps) in [
+            (uniform_cloud(&mut seed, 4000, 1.0), 0.03),
+            (uniform_cloud(&mut seed, 4000, 3.0), 0.2),
+            (flat, 0.05),
+        ] {
+            let n = p.len() / 3;
+            let mut scalar = Grid::default();
+            scalar.build(Simd::Scalar, &p, n, eps, eps * eps).unwrap();
+            assert!(
+                scalar.lists.len() > 1,
+                "the runs of cells must be exercised"
+            );
+            for simd in crate::simd::available_simd() {
+                let mut g = Grid::default();
+                g.build(simd, &p, n, eps, eps * eps).unwrap();
+                assert_eq!(g.nbr_end, scalar.nbr_end, "{simd:?} eps {eps}");
+                assert_eq!(g.lists, scalar.lists, "{simd:?} eps {eps}");
+            }
+        }
+    }
+
     #[test]
     fn a_reused_workspace_gives_fresh_results() {
         // Larger clouds leave longer buffers and more neighbour lists behind; each call
         // must read only what it wrote.
         let mut seed = 7u64;
-        let mut cloud = |n: usize, span: f64| -> Vec<f64> {
-            (0..3 * n)
-                .map(|_| {
-                    seed = seed
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    (seed >> 11) as f64 / (1u64 << 53) as f64 * span
-                })
-                .collect()
-        };
+        let mut cloud = |n: usize, span: f64| uniform_cloud(&mut seed, n, span);
         let mut ws = Workspace::default();
         let far = {
             let mut p = cloud(40, 0.3);
