@@ -50,8 +50,7 @@ trait SortKey:
     fn sort(keys: &mut Vec<Self>, spare: &mut Vec<Self>);
     /// Lists a run of cells' neighbours (see [`sweep_cells`]) with the widest loop `simd`
     /// allows for this key type.
-    fn sweep(simd: Simd, sweep: Sweep<'_, Self>, nbrs: &mut Vec<u32>, ends: &mut [u32]) {
-        let _ = simd;
+    fn sweep(_simd: Simd, sweep: Sweep<'_, Self>, nbrs: &mut Vec<u32>, ends: &mut [u32]) {
         sweep_cells(sweep, nbrs, ends, step_scalar);
     }
 }
@@ -427,8 +426,7 @@ impl Grid {
         self.tight
             .extend(self.boxes.iter().map(|b| dist2(&b.hi, &b.lo) <= eps2));
 
-        // Neighbours by a merge sweep per offset: a neighbour column's key window is the
-        // cell's key plus a constant, so one cursor per offset only moves forward.
+        // Neighbour lists (see `sweep_cells`), a run of cells per rayon task.
         let offsets: Vec<K> = (0..5u64)
             .flat_map(|dx| (0..5u64).map(move |dy| (dx, dy)))
             .map(|(dx, dy)| (K::of(dx) * dims[1] + K::of(dy)) * dims[2])
@@ -555,8 +553,8 @@ unsafe fn sweep_avx2(sweep: Sweep<'_, u64>, nbrs: &mut Vec<u32>, ends: &mut [u32
 /// [`step_scalar`] in AVX2 registers: the keys below `lo` among the next 8 by two compares
 /// and a trailing-one count (the keys are sorted, so they are the first ones; baseline
 /// x86-64 has no popcount), the window's keys by one compare and a trailing-zero count,
-/// four indices by one store. Keys are below 2^32
-/// and the sentinel below 2^63, so signed compares order them.
+/// four indices by one store. Keys are below 2^32 and the sentinel below 2^63, so signed
+/// compares order them.
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
@@ -795,7 +793,7 @@ fn dbscan_in(ws: &mut Workspace, points: &[f64], eps: f64, min_samples: usize) -
     sorted_label.clear();
     sorted_label.resize(n, NOISE);
     let mut next = 0i64;
-    for &s in &pos[..n] {
+    for &s in pos.iter() {
         let s = s as usize;
         if core[s] {
             let r = uf.find(s as u32) as usize;
@@ -875,6 +873,7 @@ pub fn dbscan_brute_force(points: &[f64], eps: f64, min_samples: usize) -> Resul
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::Lcg;
     use proptest::prelude::*;
 
     fn flat(p: &[[f64; 3]]) -> Vec<f64> {
@@ -931,27 +930,15 @@ mod tests {
         assert_eq!(grid, vec![0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1]);
     }
 
-    /// `n` points uniform in `[0, span)^3` from a seeded linear congruential generator.
-    fn uniform_cloud(seed: &mut u64, n: usize, span: f64) -> Vec<f64> {
-        (0..3 * n)
-            .map(|_| {
-                *seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (*seed >> 11) as f64 / (1u64 << 53) as f64 * span
-            })
-            .collect()
-    }
-
     #[test]
     fn every_vector_variant_lists_the_same_neighbours() {
-        let mut seed = 3u64;
+        let mut r = Lcg(3);
         // Dense and sparse grids, and a flat layer (the floor's many single-cell columns).
-        let mut flat = uniform_cloud(&mut seed, 3000, 2.0);
+        let mut flat = r.cloud(3000, 0.0, 2.0);
         flat.iter_mut().skip(2).step_by(3).for_each(|z| *z *= 0.01);
         for (p, eps) in [
-            (uniform_cloud(&mut seed, 4000, 1.0), 0.03),
-            (uniform_cloud(&mut seed, 4000, 3.0), 0.2),
+            (r.cloud(4000, 0.0, 1.0), 0.03),
+            (r.cloud(4000, 0.0, 3.0), 0.2),
             (flat, 0.05),
         ] {
             let n = p.len() / 3;
@@ -974,8 +961,8 @@ mod tests {
     fn a_reused_workspace_gives_fresh_results() {
         // Larger clouds leave longer buffers and more neighbour lists behind; each call
         // must read only what it wrote.
-        let mut seed = 7u64;
-        let mut cloud = |n: usize, span: f64| uniform_cloud(&mut seed, n, span);
+        let mut r = Lcg(7);
+        let mut cloud = |n: usize, span: f64| r.cloud(n, 0.0, span);
         let mut ws = Workspace::default();
         let far = {
             let mut p = cloud(40, 0.3);

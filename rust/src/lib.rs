@@ -17,5 +17,7 @@ pub mod simd;
 
 #[cfg(feature = "python")]
 mod bindings;
+#[cfg(test)]
+mod testing;
 
 pub use error::{GeometryError, Result};

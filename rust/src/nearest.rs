@@ -495,6 +495,7 @@ pub fn point_capsule_distances(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::Lcg;
     use proptest::prelude::*;
 
     fn brute(cloud: &[f64], q: [f64; 3]) -> (usize, f64) {
@@ -509,15 +510,7 @@ mod tests {
     }
 
     fn pseudo_cloud(n: usize, seed: u64) -> Vec<f64> {
-        let mut s = seed;
-        (0..3 * n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (s >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
-            })
-            .collect()
+        Lcg(seed).cloud(n, -2.0, 2.0)
     }
 
     #[test]

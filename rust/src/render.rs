@@ -874,6 +874,7 @@ fn render_with(simd: Simd, camera: &Camera, primitives: &[Primitive]) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::Lcg;
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
     use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -1052,22 +1053,6 @@ mod tests {
             prim(Shape::Plane, at(0.0, 0.0, 4.0), 2),
         ];
         assert_eq!(centre(&render(&cam, &scene).unwrap()), (4.0, 2));
-    }
-
-    /// A small deterministic generator for the random scenes.
-    struct Lcg(u64);
-
-    impl Lcg {
-        fn unit(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-        fn range(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * self.unit()
-        }
     }
 
     fn random_scene(r: &mut Lcg, n: usize) -> Vec<Primitive> {
