@@ -1,7 +1,18 @@
 """mldenv: learning manipulation in dynamic, shared 3D workspaces.
 
-The geometry of the MLDEnv obstacle pipeline (DBSCAN, link sampling, nearest points,
-frames, the paper's reward) runs in a Rust core; :mod:`mldenv.geometry` is its typed face.
+The package's parts, in layer order (each imports only the ones before it; a test checks):
+
+- :mod:`mldenv.geometry`: the Rust core's typed face (DBSCAN, link sampling, nearest
+  points, frames, the paper's reward, the ray-cast camera), with :mod:`mldenv.records`
+  and :mod:`mldenv.policies` (the policy network saved models name);
+- :mod:`mldenv.sim`: the cell's bodies in PyBullet;
+- :mod:`mldenv.sensing`: cameras, point clouds, labels, the segmenter's network;
+- :mod:`mldenv.world`: the shared workspace that steps, its obstacle sources and task;
+- :mod:`mldenv.envs`: the Gymnasium and PettingZoo environments;
+- :mod:`mldenv.perception`: the segmenter's datasets and training;
+- :mod:`mldenv.learning`: PPO for both arms, evaluation, the experiment;
+- :mod:`mldenv.bench`, :mod:`mldenv.cli`: the benchmarks and the command line.
+
 Importing the package registers ``mldenv/SharedWorkspace-v0`` with Gymnasium.
 """
 
@@ -9,12 +20,19 @@ import gymnasium
 
 from mldenv import geometry
 from mldenv._core import __version__
-from mldenv.parallel import parallel_env
+from mldenv.envs.parallel import SharedWorkspaceParallelEnv, parallel_env
+from mldenv.envs.shared_workspace import SharedWorkspaceEnv
 
-__all__ = ["__version__", "geometry", "parallel_env"]
+__all__ = [
+    "SharedWorkspaceEnv",
+    "SharedWorkspaceParallelEnv",
+    "__version__",
+    "geometry",
+    "parallel_env",
+]
 
 gymnasium.register(
     id="mldenv/SharedWorkspace-v0",
-    entry_point="mldenv.env:SharedWorkspaceEnv",
+    entry_point="mldenv.envs.shared_workspace:SharedWorkspaceEnv",
     max_episode_steps=40,
 )

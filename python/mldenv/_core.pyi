@@ -7,6 +7,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "PinholeCamera",
     "RayScene",
     "__version__",
     "dbscan",
@@ -45,18 +46,41 @@ def deproject(
     upper: npt.ArrayLike,
     pixel_offset: npt.ArrayLike | None = None,
 ) -> tuple[_I, _F, _F]: ...
+
+@final
+class PinholeCamera:
+    def __new__(
+        cls,
+        width: int,
+        height: int,
+        intrinsics: npt.ArrayLike,
+        camera_to_world: npt.ArrayLike,
+        near: float,
+        far: float,
+        pixel_offset: npt.ArrayLike | None = None,
+    ) -> PinholeCamera: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def intrinsics(self) -> tuple[float, float, float, float]: ...
+    @property
+    def camera_to_world(self) -> _F: ...
+    @property
+    def near(self) -> float: ...
+    @property
+    def far(self) -> float: ...
+    @property
+    def pixel_offset(self) -> tuple[float, float]: ...
+    def with_pixel_offset(self, pixel_offset: npt.ArrayLike) -> PinholeCamera: ...
+
 def render_depth(
-    width: int,
-    height: int,
-    intrinsics: npt.ArrayLike,
-    camera_to_world: npt.ArrayLike,
-    near: float,
-    far: float,
+    camera: PinholeCamera,
     kinds: npt.ArrayLike,
     params: npt.ArrayLike,
     poses: npt.ArrayLike,
     seg_ids: npt.ArrayLike,
-    pixel_offset: npt.ArrayLike | None = None,
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]: ...
 
 @final
@@ -74,15 +98,7 @@ class RayScene:
     @property
     def frames(self) -> int: ...
     def render(
-        self,
-        width: int,
-        height: int,
-        intrinsics: npt.ArrayLike,
-        camera_to_world: npt.ArrayLike,
-        near: float,
-        far: float,
-        poses: Sequence[tuple[Sequence[float], Sequence[float]]],
-        pixel_offset: npt.ArrayLike | None = None,
+        self, camera: PinholeCamera, poses: Sequence[tuple[Sequence[float], Sequence[float]]]
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]: ...
 
 def sample_link(start: npt.ArrayLike, end: npt.ArrayLike, n: int = 100) -> _F: ...

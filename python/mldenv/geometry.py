@@ -4,6 +4,11 @@ This module is the only importer of :mod:`mldenv._core`. Every function accepts 
 array-like of the right shape (float32 or float64, C- or Fortran-ordered, views, lists);
 a wrong shape, a NaN or inf, or an out-of-range parameter raises :class:`ValueError`
 naming the argument. Heavy work runs with the GIL released. Distances are in metres.
+
+Why this module is long: it is the whole typed face of the native core, one documented
+wrapper per kernel, kept in one place so that nothing else imports :mod:`mldenv._core`.
+
+Layer 0: imports only :mod:`mldenv._core`.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ __all__ = [
     "DEFAULT_LINK_SAMPLES",
     "DEFAULT_REWARD_WEIGHTS",
     "ObstacleFeatures",
+    "PinholeCamera",
     "PrimitiveKind",
     "RayScene",
     "RewardCase",
@@ -162,6 +168,83 @@ class PrimitiveKind(enum.IntEnum):
     """``params`` = ``(radius, half_height, -)``, flat caps at ``z = +-half_height``."""
 
 
+class PinholeCamera:
+    """A pinhole camera for :func:`render_depth` and :meth:`RayScene.render`, checked once
+    when it is made.
+
+    Args:
+        width, height: image size, pixels, >= 1.
+        intrinsics: (fx, fy, cx, cy) in pixels, fx and fy > 0.
+        camera_to_world: (4, 4) pose of the camera frame (x right, y down, z forward).
+        near, far: clip planes, metres along the optical axis, ``0 < near < far``.
+        pixel_offset: (2,) where in its pixel each ray passes: pixel (row, col) looks
+            through image point ``(col + ox, row + oy)``; (0.5, 0.5) is the pixel's centre,
+            as :func:`deproject` assumes.
+
+    Raises:
+        ValueError: a wrong shape, a NaN or inf, a size < 1, intrinsics or clip planes out
+            of range, or a pose that is not rigid, naming the argument.
+    """
+
+    __slots__ = ("_camera",)
+
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        intrinsics: ArrayLike,
+        camera_to_world: ArrayLike,
+        near: float,
+        far: float,
+        pixel_offset: ArrayLike = (0.5, 0.5),
+    ) -> None:
+        self._camera = _core.PinholeCamera(
+            width, height, intrinsics, camera_to_world, near, far, pixel_offset
+        )
+
+    @property
+    def width(self) -> int:
+        return self._camera.width
+
+    @property
+    def height(self) -> int:
+        return self._camera.height
+
+    @property
+    def intrinsics(self) -> tuple[float, float, float, float]:
+        """(fx, fy, cx, cy), pixels."""
+        return self._camera.intrinsics
+
+    @property
+    def camera_to_world(self) -> FloatArray:
+        """(4, 4) pose of the camera frame in the world."""
+        return self._camera.camera_to_world
+
+    @property
+    def near(self) -> float:
+        return self._camera.near
+
+    @property
+    def far(self) -> float:
+        return self._camera.far
+
+    @property
+    def pixel_offset(self) -> tuple[float, float]:
+        return self._camera.pixel_offset
+
+    def with_pixel_offset(self, pixel_offset: ArrayLike) -> PinholeCamera:
+        """The same camera with its rays through another point of each pixel."""
+        out = object.__new__(PinholeCamera)
+        out._camera = self._camera.with_pixel_offset(pixel_offset)
+        return out
+
+
+def _native_camera(camera: PinholeCamera) -> _core.PinholeCamera:
+    if not isinstance(camera, PinholeCamera):
+        raise TypeError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
+    return camera._camera
+
+
 class RayScene:
     """P primitives fixed to F moving frames (bodies and links), checked once; each
     :meth:`render` then reads only the frames' poses, as a camera does once per frame.
@@ -200,62 +283,40 @@ class RayScene:
         return self._scene.frames
 
     def render(
-        self,
-        width: int,
-        height: int,
-        intrinsics: ArrayLike,
-        camera_to_world: ArrayLike,
-        near: float,
-        far: float,
-        poses: Sequence[tuple[Sequence[float], Sequence[float]]],
-        pixel_offset: ArrayLike = (0.5, 0.5),
+        self, camera: PinholeCamera, poses: Sequence[tuple[Sequence[float], Sequence[float]]]
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
         """:func:`render_depth` of the primitives, frame ``f`` at ``poses[f]``.
 
         Args:
-            width, height, intrinsics, camera_to_world, near, far, pixel_offset: the
-                camera, as for :func:`render_depth`.
+            camera: the camera.
             poses: F PyBullet poses ``(position (3,), quaternion [x, y, z, w] (4,))``, as
                 ``getBasePositionAndOrientation`` returns them (quaternions normalised
                 here). Tuples are read item by item, faster than any array conversion.
 
         Raises:
-            ValueError: not F poses, a NaN or inf, a zero quaternion, or bad camera
-                parameters, naming the argument.
+            ValueError: not F poses, a NaN or inf, or a zero quaternion, naming the
+                argument.
+            TypeError: ``camera`` is not a :class:`PinholeCamera`.
         """
-        return self._scene.render(
-            width, height, intrinsics, camera_to_world, near, far, poses, pixel_offset
-        )
+        return self._scene.render(_native_camera(camera), poses)
 
 
 def render_depth(
-    width: int,
-    height: int,
-    intrinsics: ArrayLike,
-    camera_to_world: ArrayLike,
-    near: float,
-    far: float,
+    camera: PinholeCamera,
     kinds: ArrayLike,
     params: ArrayLike,
     poses: ArrayLike,
     seg_ids: ArrayLike,
-    pixel_offset: ArrayLike = (0.5, 0.5),
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
     """Depth and segmentation images of P primitives by ray casting (on rayon's threads
     from 32768 pixels on, e.g. 320 x 240).
 
     Args:
-        width, height: image size, pixels, >= 1.
-        intrinsics: (fx, fy, cx, cy) in pixels, fx and fy > 0.
-        camera_to_world: (4, 4) pose of the camera frame (x right, y down, z forward).
-        near, far: clip planes, metres along the optical axis, ``0 < near < far``.
+        camera: the camera.
         kinds: (P,) :class:`PrimitiveKind` codes.
         params: (P, 3) dimensions per kind, metres, > 0 where used.
         poses: (P, 4, 4) rigid pose of each primitive's frame in the world.
         seg_ids: (P,) int32 value each primitive writes to ``seg``.
-        pixel_offset: (2,) where in its pixel each ray passes: pixel (row, col) looks
-            through image point ``(col + ox, row + oy)``; (0.5, 0.5) is the pixel's centre,
-            as :func:`deproject` assumes.
 
     Returns:
         ``(depth (H, W) float32, seg (H, W) int32)``: per pixel the nearest surface at or
@@ -264,22 +325,11 @@ def render_depth(
         writes them. Equal depths go to the lower primitive index.
 
     Raises:
-        ValueError: a wrong shape, a NaN or inf, an unknown kind, a dimension <= 0, a pose
-            that is not rigid, or bad camera parameters, naming the argument.
+        ValueError: a wrong shape, a NaN or inf, an unknown kind, a dimension <= 0 or a
+            pose that is not rigid, naming the argument.
+        TypeError: ``camera`` is not a :class:`PinholeCamera`.
     """
-    return _core.render_depth(
-        width,
-        height,
-        intrinsics,
-        camera_to_world,
-        near,
-        far,
-        kinds,
-        params,
-        poses,
-        seg_ids,
-        pixel_offset,
-    )
+    return _core.render_depth(_native_camera(camera), kinds, params, poses, seg_ids)
 
 
 def sample_link(start: ArrayLike, end: ArrayLike, n: int = DEFAULT_LINK_SAMPLES) -> FloatArray:

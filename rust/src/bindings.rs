@@ -358,40 +358,98 @@ fn primitives_arg(
     Ok(primitives)
 }
 
-/// The camera of `render_depth` and `RayScene.render`.
-#[allow(clippy::too_many_arguments)]
-fn camera_arg(
-    width: i64,
-    height: i64,
-    intrinsics: &Bound<'_, PyAny>,
-    camera_to_world: &Bound<'_, PyAny>,
-    near: f64,
-    far: f64,
-    pixel_offset: Option<&Bound<'_, PyAny>>,
-) -> PyResult<render::Camera> {
-    let size = |n: i64, name: &str| -> PyResult<usize> {
-        usize::try_from(n)
-            .ok()
-            .filter(|&n| n >= 1)
-            .ok_or_else(|| value_error(format!("{name} must be >= 1, got {n}")))
-    };
-    let (width, height) = (size(width, "width")?, size(height, "height")?);
-    let k = floats_shaped(intrinsics, "intrinsics", &[Some(4)], &["4"])?;
-    let k = k.values();
-    Ok(render::Camera {
-        width,
-        height,
-        intrinsics: deproject_kernel::Intrinsics {
-            fx: k[0],
-            fy: k[1],
-            cx: k[2],
-            cy: k[3],
-        },
-        pose: isometry_arg(camera_to_world, "camera_to_world")?,
-        near,
-        far,
-        pixel_offset: pixel_offset_arg(pixel_offset)?,
-    })
+/// A pinhole camera for `render_depth` and `RayScene.render`: image size, intrinsics, pose,
+/// clip planes and where in its pixel each ray passes, checked once when it is made.
+#[pyclass(module = "mldenv._core", frozen)]
+struct PinholeCamera {
+    camera: render::Camera,
+}
+
+#[pymethods]
+impl PinholeCamera {
+    #[new]
+    #[pyo3(signature = (width, height, intrinsics, camera_to_world, near, far, pixel_offset = None))]
+    fn new(
+        width: i64,
+        height: i64,
+        intrinsics: &Bound<'_, PyAny>,
+        camera_to_world: &Bound<'_, PyAny>,
+        near: f64,
+        far: f64,
+        pixel_offset: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let size = |n: i64, name: &str| -> PyResult<usize> {
+            usize::try_from(n)
+                .ok()
+                .filter(|&n| n >= 1)
+                .ok_or_else(|| value_error(format!("{name} must be >= 1, got {n}")))
+        };
+        let (width, height) = (size(width, "width")?, size(height, "height")?);
+        let k = floats_shaped(intrinsics, "intrinsics", &[Some(4)], &["4"])?;
+        let k = k.values();
+        let camera = render::Camera {
+            width,
+            height,
+            intrinsics: deproject_kernel::Intrinsics {
+                fx: k[0],
+                fy: k[1],
+                cx: k[2],
+                cy: k[3],
+            },
+            pose: isometry_arg(camera_to_world, "camera_to_world")?,
+            near,
+            far,
+            pixel_offset: pixel_offset_arg(pixel_offset)?,
+        };
+        camera.check()?;
+        Ok(Self { camera })
+    }
+
+    #[getter]
+    fn width(&self) -> usize {
+        self.camera.width
+    }
+
+    #[getter]
+    fn height(&self) -> usize {
+        self.camera.height
+    }
+
+    #[getter]
+    fn intrinsics(&self) -> (f64, f64, f64, f64) {
+        let k = &self.camera.intrinsics;
+        (k.fx, k.fy, k.cx, k.cy)
+    }
+
+    #[getter]
+    fn camera_to_world<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        matrix_out(py, &self.camera.pose)
+    }
+
+    #[getter]
+    fn near(&self) -> f64 {
+        self.camera.near
+    }
+
+    #[getter]
+    fn far(&self) -> f64 {
+        self.camera.far
+    }
+
+    #[getter]
+    fn pixel_offset(&self) -> (f64, f64) {
+        (self.camera.pixel_offset[0], self.camera.pixel_offset[1])
+    }
+
+    /// The same camera with its rays through another point of each pixel.
+    fn with_pixel_offset(&self, pixel_offset: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let camera = render::Camera {
+            pixel_offset: pixel_offset_arg(Some(pixel_offset))?,
+            ..self.camera
+        };
+        camera.check()?;
+        Ok(Self { camera })
+    }
 }
 
 fn render_arrays<'py>(
@@ -410,33 +468,17 @@ fn render_arrays<'py>(
 /// Depth (H, W) float32 and segmentation (H, W) int32 images of P primitives by ray
 /// casting (see `render.rs` for the conventions).
 #[pyfunction]
-#[pyo3(signature = (width, height, intrinsics, camera_to_world, near, far, kinds, params, poses, seg_ids, pixel_offset = None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (camera, kinds, params, poses, seg_ids))]
 fn render_depth<'py>(
     py: Python<'py>,
-    width: i64,
-    height: i64,
-    intrinsics: &Bound<'py, PyAny>,
-    camera_to_world: &Bound<'py, PyAny>,
-    near: f64,
-    far: f64,
+    camera: PyRef<'py, PinholeCamera>,
     kinds: &Bound<'py, PyAny>,
     params: &Bound<'py, PyAny>,
     poses: &Bound<'py, PyAny>,
     seg_ids: &Bound<'py, PyAny>,
-    pixel_offset: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<FrameArrays<'py>> {
-    let camera = camera_arg(
-        width,
-        height,
-        intrinsics,
-        camera_to_world,
-        near,
-        far,
-        pixel_offset,
-    )?;
     let primitives = primitives_arg(kinds, params, poses, seg_ids, "poses")?;
-    render_arrays(py, &camera, &primitives)
+    render_arrays(py, &camera.camera, &primitives)
 }
 
 /// P primitives fixed to F moving frames, checked once: each frame render only reads the
@@ -496,29 +538,13 @@ impl RayScene {
         self.frames
     }
 
-    #[pyo3(signature = (width, height, intrinsics, camera_to_world, near, far, poses, pixel_offset = None))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (camera, poses))]
     fn render<'py>(
         &self,
         py: Python<'py>,
-        width: i64,
-        height: i64,
-        intrinsics: &Bound<'py, PyAny>,
-        camera_to_world: &Bound<'py, PyAny>,
-        near: f64,
-        far: f64,
+        camera: PyRef<'py, PinholeCamera>,
         poses: &Bound<'py, PyAny>,
-        pixel_offset: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<FrameArrays<'py>> {
-        let camera = camera_arg(
-            width,
-            height,
-            intrinsics,
-            camera_to_world,
-            near,
-            far,
-            pixel_offset,
-        )?;
         let frames = frame_poses(poses, self.frames)?;
         let primitives: Vec<Primitive> = self
             .primitives
@@ -529,7 +555,7 @@ impl RayScene {
                 ..*p
             })
             .collect();
-        render_arrays(py, &camera, &primitives)
+        render_arrays(py, &camera.camera, &primitives)
     }
 }
 
@@ -1098,6 +1124,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dbscan, m)?)?;
     m.add_function(wrap_pyfunction!(deproject, m)?)?;
     m.add_function(wrap_pyfunction!(render_depth, m)?)?;
+    m.add_class::<PinholeCamera>()?;
     m.add_class::<RayScene>()?;
     m.add_function(wrap_pyfunction!(sample_link, m)?)?;
     m.add_function(wrap_pyfunction!(sample_links, m)?)?;

@@ -299,7 +299,9 @@ pub struct Camera {
 }
 
 impl Camera {
-    fn check(&self) -> Result<()> {
+    /// Checks every field (sizes, finite and positive intrinsics, `0 < near < far`, a
+    /// finite pixel offset and pose), naming the argument that is wrong.
+    pub fn check(&self) -> Result<()> {
         for (arg, n) in [("width", self.width), ("height", self.height)] {
             if n == 0 {
                 return Err(GeometryError::range(arg, "must be >= 1, got 0"));

@@ -1,0 +1,258 @@
+"""The arms' commands: ``train``, ``evaluate``, ``plot``, ``reproduce`` and ``demo``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from mldenv.cli.common import config_file, overrides
+
+__all__ = ["add_arm_parsers"]
+
+ARM_HELP = (
+    "'learn', 'idle', 'scripted', 'random', 'shipped' (the trained arm inside the package) "
+    "or a trained arm's directory"
+)
+
+
+def _add_world(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--human",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="a person walks in the cell (default: yes)",
+    )
+    p.add_argument(
+        "--speed-range",
+        type=float,
+        nargs=2,
+        metavar=("LOW", "HIGH"),
+        help="the person's walking speed per episode, m/s (default 0.3 1.5)",
+    )
+    p.add_argument("--action-scale", type=float, help="fraction of the velocity limits (0.5)")
+    p.add_argument(
+        "--physics-hz",
+        dest="physics_hz",
+        type=float,
+        help="physics steps per simulated second (240; trained arms: as trained)",
+    )
+    p.add_argument(
+        "--obstacle-source",
+        dest="obstacle_source",
+        choices=["privileged", "camera_labels", "pointnet"],
+        help="where the obstacle state comes from (privileged; trained arms: as trained)",
+    )
+
+
+def _resolve_arm(spec: str, agent: str) -> str:
+    if spec == "shipped":
+        from mldenv.learning.arms import shipped_arm
+
+        return str(shipped_arm(agent))
+    return spec
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from mldenv.learning.config import TrainConfig
+    from mldenv.learning.trainer import Trainer
+
+    run_dir = Path(args.run_dir)
+    if args.resume:
+        trainer = Trainer.resume(run_dir, args.timesteps)
+    else:
+        if (run_dir / "checkpoint").exists():
+            raise SystemExit(f"{run_dir} holds a run already: pass --resume or another --run-dir")
+        d = config_file(args.config)
+        d.update(
+            overrides(
+                args,
+                [
+                    "seed",
+                    "timesteps",
+                    "policy",
+                    "human",
+                    "action_scale",
+                    "physics_hz",
+                    "obstacle_source",
+                    "n_steps",
+                    "checkpoint_every",
+                ],
+            )
+        )
+        if args.speed_range:
+            d["speed_range"] = tuple(args.speed_range)
+        for agent in ("robot_1", "robot_2"):
+            spec = getattr(args, agent)
+            if spec is not None:
+                d[agent] = _resolve_arm(spec, agent)
+        d.setdefault("progress", sys.stderr.isatty())
+        trainer = Trainer(TrainConfig.from_dict(d), run_dir)
+    try:
+        trainer.train()
+        out = trainer.save()
+    finally:
+        trainer.close()
+    print(f"trained {', '.join(trainer.models)}: {out}")
+    return 0
+
+
+def _arm_dirs(args: argparse.Namespace) -> tuple[str, str]:
+    specs = []
+    for agent in ("robot_1", "robot_2"):
+        spec = getattr(args, agent)
+        if spec is None and args.run_dir is not None:
+            spec = str(Path(args.run_dir, agent))
+            if not Path(spec, "model.zip").is_file():
+                raise SystemExit(
+                    f"{args.run_dir} has no trained {agent}: pass --{agent.replace('_', '-')}"
+                )
+        specs.append(_resolve_arm(spec or "shipped", agent))
+    return specs[0], specs[1]
+
+
+def _world(args: argparse.Namespace) -> dict[str, Any]:
+    w: dict[str, Any] = {}
+    if args.human is not None:
+        w["human"] = args.human
+    if args.speed_range:
+        w["speed_range"] = tuple(args.speed_range)
+    for name in ("action_scale", "physics_hz", "obstacle_source"):
+        if getattr(args, name) is not None:
+            w[name] = getattr(args, name)
+    return w
+
+
+def _trained_world(robot_1: str, robot_2: str) -> dict[str, Any]:
+    """The action scale and physics rate the arms were trained with (their run's config)."""
+    from mldenv.learning.arms import trained_world
+
+    return trained_world(robot_1, robot_2)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from mldenv.learning.evaluation import evaluate
+
+    r1, r2 = _arm_dirs(args)
+    world = {**_trained_world(r1, r2), **_world(args)}
+    result = evaluate(r1, r2, args.episodes, args.seed, progress=sys.stderr.isatty(), **world)
+    if args.json:
+        result.to_json(args.json)
+    print(result.table())
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from mldenv.learning.curves import learning_curves, plot_curves
+
+    curves = learning_curves({"runs": [Path(r) for r in args.runs]}, args.bin)
+    plot_curves(curves, args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from mldenv.learning.experiment import ExperimentConfig, reproduce
+
+    d = config_file(args.config)
+    base = {k: v for k, v in d.items() if k != "experiment"}
+    if args.physics_hz is not None:
+        base["physics_hz"] = args.physics_hz
+    exp = ExperimentConfig(
+        output=Path(args.output),
+        seeds=args.seeds,
+        timesteps=args.budget or args.timesteps,
+        workers=args.workers,
+        eval_episodes=args.eval_episodes,
+        conditions=tuple(args.conditions),
+        obstacle_source=args.obstacle_source,
+        train=base,
+    )
+    report = reproduce(exp, progress=sys.stderr.isatty())
+    print(report.read_text())
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from mldenv.learning.demo import record
+
+    r1, r2 = _arm_dirs(args)
+    world = {**_trained_world(r1, r2), **_world(args)}
+    out = record(r1, r2, args.output, seed=args.seed, episodes=args.episodes, **world)
+    print(f"wrote {out}")
+    return 0
+
+
+def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Registers the arms' commands under ``sub``."""
+    p = sub.add_parser("train", help="train one or both arms (one PPO each, lock-step)")
+    p.add_argument("--config", help="TOML file of training options")
+    p.add_argument("--run-dir", default="runs/train", help="where logs, checkpoints and arms go")
+    p.add_argument("--resume", action="store_true", help="go on from --run-dir's checkpoint")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--timesteps", type=int, help="steps per learning arm (56000)")
+    p.add_argument("--policy", choices=["lstm", "mlp"])
+    p.add_argument("--robot-1", dest="robot_1", help=ARM_HELP + " (default: learn)")
+    p.add_argument("--robot-2", dest="robot_2", help=ARM_HELP + " (default: learn)")
+    p.add_argument("--n-steps", dest="n_steps", type=int, help="PPO rollout length (512)")
+    p.add_argument(
+        "--checkpoint-every",
+        dest="checkpoint_every",
+        type=int,
+        help="steps between checkpoints (5120; 0: none)",
+    )
+    _add_world(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="success, return, distances, collisions over N episodes")
+    p.add_argument("--run-dir", help="a training run whose arms to evaluate")
+    p.add_argument("--robot-1", dest="robot_1", help=ARM_HELP + " (default: shipped)")
+    p.add_argument("--robot-2", dest="robot_2", help=ARM_HELP + " (default: shipped)")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--seed", type=int, default=10_000, help="first episode's seed")
+    p.add_argument("--json", help="write the metrics and episodes as JSON here")
+    _add_world(p)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("plot", help="per-episode return curves of training runs (PNG)")
+    p.add_argument("runs", nargs="+", help="training run directories (seeds of one setting)")
+    p.add_argument("--output", default="curves.png")
+    p.add_argument("--bin", type=int, default=2000, help="steps per curve point")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("reproduce", help="the paper's experiment: seeds x (person, no person)")
+    p.add_argument("--config", help="TOML file of training options for every run")
+    p.add_argument("--output", default="results", help="where runs, curves and the report go")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--timesteps", type=int, default=56_000, help="steps per arm (the paper's)")
+    p.add_argument("--budget", type=int, help="a longer run: steps per arm, overrides --timesteps")
+    p.add_argument("--workers", type=int, default=2, help="runs trained at once (processes)")
+    p.add_argument("--eval-episodes", dest="eval_episodes", type=int, default=30)
+    p.add_argument(
+        "--conditions", nargs="+", default=["person", "no_person"], choices=["person", "no_person"]
+    )
+    p.add_argument(
+        "--physics-hz",
+        dest="physics_hz",
+        type=float,
+        help="physics steps per simulated second of every run (240)",
+    )
+    p.add_argument(
+        "--obstacle-source",
+        dest="obstacle_source",
+        default="privileged",
+        choices=["privileged", "camera_labels", "pointnet"],
+        help="where the obstacle state comes from (pointnet: the paper's full pipeline)",
+    )
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("demo", help="a GIF of a trained pair with the person walking")
+    p.add_argument("--run-dir", help="a training run whose arms to show")
+    p.add_argument("--robot-1", dest="robot_1", help=ARM_HELP + " (default: shipped)")
+    p.add_argument("--robot-2", dest="robot_2", help=ARM_HELP + " (default: shipped)")
+    p.add_argument("--output", default="demo.gif")
+    p.add_argument("--seed", type=int, default=10_000)
+    p.add_argument("--episodes", type=int, default=2)
+    _add_world(p)
+    p.set_defaults(func=cmd_demo)

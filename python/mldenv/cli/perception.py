@@ -1,0 +1,204 @@
+"""The segmenter's commands: ``dataset`` (annotated clouds), ``perception train`` and
+``perception eval``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from mldenv.cli.common import config_file, overrides
+from mldenv.records import json_ready
+
+__all__ = ["add_perception_parsers"]
+
+
+def cmd_dataset(args: argparse.Namespace) -> int:
+    from mldenv.perception.generation import DatasetConfig, generate
+
+    d = config_file(args.config, "dataset")
+    d.update(
+        overrides(
+            args,
+            [
+                "scenes",
+                "composites",
+                "num_points",
+                "shard_size",
+                "seed",
+                "close_fraction",
+                "arm_poses",
+                "camera_backend",
+                "pixel_jitter",
+            ],
+        )
+    )
+    if args.image_size is not None:
+        d["camera"] = {
+            **d.get("camera", {}),
+            "width": args.image_size[0],
+            "height": args.image_size[1],
+        }
+    if args.depth_sigma is not None:
+        d["noise"] = {**d.get("noise", {}), "depth_sigma": args.depth_sigma}
+    try:
+        config = DatasetConfig(**d)
+    except (TypeError, ValueError) as e:
+        raise SystemExit(f"bad dataset configuration: {e}") from None
+    manifest = generate(args.output, config, progress=not args.quiet)
+    total = sum(e["samples"] for e in manifest["shards"])
+    shards = len(manifest["shards"])
+    print(f"{args.output}: {total} clouds of {config.num_points} points in {shards} shards")
+    return 0
+
+
+def cmd_perception_train(args: argparse.Namespace) -> int:
+    from mldenv.perception.training import SegTrainConfig, checkpoint_config, train
+
+    names = [
+        "epochs",
+        "batch_size",
+        "lr",
+        "seed",
+        "num_points",
+        "input_transform",
+        "feature_transform",
+        "val_dataset",
+        "val_fraction",
+    ]
+    given = overrides(args, names)
+    if args.threads is not None:
+        given["torch_threads"] = args.threads
+    try:
+        if args.resume:
+            d = checkpoint_config(args.run_dir).to_dict()
+        else:
+            d = config_file(args.config, "perception")
+        d.update(given)
+        config = SegTrainConfig.from_dict(d)
+        out = train(
+            args.dataset, args.run_dir, config, resume=args.resume, progress=sys.stderr.isatty()
+        )
+    except (ValueError, FileExistsError, FileNotFoundError) as e:
+        raise SystemExit(str(e)) from e
+    print(f"trained the segmenter: {out}")
+    return 0
+
+
+def cmd_perception_eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from mldenv.perception.evaluation import evaluate, plot_accuracy
+    from mldenv.perception.training import LOG
+
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    result = evaluate(args.model, args.dataset, args.batch_size)
+    print(f"accuracy {result['accuracy']:.4f}  mIoU {result['miou']:.4f}")
+    for name, v in result["iou"].items():
+        print(f"  {name:<6} IoU {v:.4f}")
+    if args.output is not None:
+        out = Path(args.output)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(json_ready(result), indent=1) + "\n")
+        log = Path(args.log) if args.log is not None else Path(args.model).with_name(LOG)
+        if log.is_file():
+            plot_accuracy(log, out / "accuracy.png")
+        elif args.log is not None:
+            raise SystemExit(f"--log {args.log} does not exist")
+        print(f"wrote {out}")
+    return 0
+
+
+def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Registers ``dataset``, ``perception train`` and ``perception eval`` under ``sub``."""
+    p = sub.add_parser(
+        "dataset", help="annotated point clouds for PointNet (scenes and the paper's composites)"
+    )
+    p.add_argument("--config", help="TOML file of DatasetConfig options (or a [dataset] table)")
+    p.add_argument("--output", default="data/train", help="dataset directory (resumed if present)")
+    p.add_argument("--scenes", type=int, help="whole-cell clouds (240)")
+    p.add_argument(
+        "--composites", type=int, help="clouds of objects captured alone, combined (240)"
+    )
+    p.add_argument("--num-points", dest="num_points", type=int, help="points per cloud (2048)")
+    p.add_argument("--shard-size", dest="shard_size", type=int, help="clouds per shard (40)")
+    p.add_argument("--seed", type=int, help="held-out data: a seed never used in training (0)")
+    p.add_argument(
+        "--close-fraction",
+        dest="close_fraction",
+        type=float,
+        help="share of people placed right next to an arm (0.5)",
+    )
+    p.add_argument(
+        "--arm-poses",
+        dest="arm_poses",
+        choices=["uniform", "task", "mixed"],
+        help="the scenes' arm configurations: any, the episodes' kind, or both (mixed)",
+    )
+    p.add_argument(
+        "--camera-backend",
+        dest="camera_backend",
+        choices=["rust", "pybullet"],
+        help="the renderer: Rust ray casting of the physics' shapes (rust) or TinyRenderer",
+    )
+    p.add_argument("--image-size", dest="image_size", type=int, nargs=2, metavar=("W", "H"))
+    p.add_argument("--depth-sigma", dest="depth_sigma", type=float, help="depth noise at 1 m (0)")
+    p.add_argument(
+        "--pixel-jitter",
+        dest="pixel_jitter",
+        action="store_true",
+        default=None,
+        help="sample each capture's pixels at a random point of the pixel (rust backend)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_dataset)
+
+    parser = sub.add_parser("perception", help="the point-cloud segmenter (PointNet)")
+    psub = parser.add_subparsers(dest="perception_command", required=True)
+
+    p = psub.add_parser("train", help="train the segmenter on an annotated dataset")
+    p.add_argument("--dataset", required=True, help="the training dataset's directory")
+    p.add_argument("--run-dir", default="runs/perception", help="where logs and models go")
+    p.add_argument("--config", help="TOML file of options (top level or [perception])")
+    p.add_argument("--resume", action="store_true", help="go on from --run-dir's checkpoint")
+    p.add_argument("--epochs", type=int, help="total epochs (50)")
+    p.add_argument("--batch-size", dest="batch_size", type=int, help="clouds per step (8)")
+    p.add_argument("--lr", type=float, help="Adam's learning rate (0.001)")
+    p.add_argument("--seed", type=int)
+    p.add_argument(
+        "--num-points", dest="num_points", type=int, help="points per cloud per epoch (all)"
+    )
+    p.add_argument(
+        "--input-transform",
+        dest="input_transform",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the 3 x 3 input T-Net (default: no)",
+    )
+    p.add_argument(
+        "--feature-transform",
+        dest="feature_transform",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the 64 x 64 feature T-Net with its regulariser (default: no)",
+    )
+    p.add_argument("--val-dataset", dest="val_dataset", help="a separate validation dataset")
+    p.add_argument(
+        "--val-fraction",
+        dest="val_fraction",
+        type=float,
+        help="clouds held out for validation without --val-dataset (0.1)",
+    )
+    p.add_argument("--threads", type=int, help="torch CPU threads (1)")
+    p.set_defaults(func=cmd_perception_train)
+
+    p = psub.add_parser("eval", help="accuracy and IoUs of a trained segmenter on a dataset")
+    p.add_argument("--model", required=True, help="a model.pt from perception train")
+    p.add_argument("--dataset", required=True, help="the dataset to evaluate on")
+    p.add_argument("--output", help="write metrics.json (and accuracy.png) here")
+    p.add_argument("--log", help="the run's log.csv for accuracy.png (default: beside --model)")
+    p.add_argument("--batch-size", dest="batch_size", type=int, default=8)
+    p.add_argument("--threads", type=int, help="torch CPU threads (as set)")
+    p.set_defaults(func=cmd_perception_eval)

@@ -1,0 +1,6 @@
+"""The environments: one arm of the shared cell as a Gymnasium env
+(:mod:`~mldenv.envs.shared_workspace`, registered as ``mldenv/SharedWorkspace-v0``) and
+both arms at once as a PettingZoo ``ParallelEnv`` (:mod:`~mldenv.envs.parallel`).
+
+Layer 4: thin shells over :mod:`mldenv.world`; they import it and the layers below.
+"""

@@ -1,0 +1,120 @@
+"""Trained arms: loading a saved model with its observation normaliser
+(:class:`ArmPolicy`), the world options it was trained under (:func:`trained_world`), any
+controller by name (:func:`controller`), and the pair that ships inside the package
+(:func:`shipped_arm`; ``TRAINED.md`` beside it gives the command that reproduces it).
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from gymnasium import spaces
+from sb3_contrib import RecurrentPPO
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+from mldenv.learning.config import WORLD_KEYS, TrainConfig
+from mldenv.learning.lockstep import batch_of_one
+from mldenv.sim.cell import AGENTS
+from mldenv.world.controllers import FIXED_CONTROLLERS, Controller, fixed_controller
+from mldenv.world.observation import Obs
+from mldenv.world.workspace import Workspace
+
+__all__ = ["ALGORITHMS", "ArmPolicy", "controller", "load_model", "shipped_arm", "trained_world"]
+
+
+#: The algorithm a saved arm was trained with, by the name in its ``arm.json``.
+ALGORITHMS: dict[str, type[PPO] | type[RecurrentPPO]] = {
+    "PPO": PPO,
+    "RecurrentPPO": RecurrentPPO,
+}
+
+
+def load_model(path: Path, **kwargs: Any) -> PPO | RecurrentPPO:
+    """A saved arm's model (``model.zip``), with the class its ``arm.json`` names."""
+    meta = path.parent / "arm.json"
+    name = json.loads(meta.read_text())["algorithm"] if meta.is_file() else "PPO"
+    if name not in ALGORITHMS:
+        raise ValueError(f"{meta}: unknown algorithm {name!r}")
+    return ALGORITHMS[name].load(path, **kwargs)
+
+
+class ArmPolicy:
+    """A trained arm: the policy with its observation normaliser, acting on one raw
+    observation of the env (deterministic by default). Call :meth:`reset` at every
+    episode start (a recurrent policy forgets its memory there)."""
+
+    def __init__(self, model: PPO | RecurrentPPO, normalizer: VecNormalize | None) -> None:
+        self.model = model
+        self.normalizer = normalizer
+        self.reset()
+
+    @classmethod
+    def load(cls, directory: str | Path, device: str = "cpu") -> ArmPolicy:
+        d = Path(directory)
+        if not (d / "model.zip").is_file():
+            raise FileNotFoundError(f"no trained arm in {d} (model.zip missing)")
+        model = load_model(d / "model.zip", device=device)
+        normalizer = None
+        if (d / "vecnormalize.pkl").is_file():
+            with open(d / "vecnormalize.pkl", "rb") as f:
+                normalizer = pickle.load(f)
+            normalizer.training = False
+        return cls(model, normalizer)
+
+    @property
+    def flat(self) -> bool:
+        return not isinstance(self.model.observation_space, spaces.Dict)
+
+    def reset(self) -> None:
+        self._state: Any = None
+        self._start = np.ones(1, dtype=bool)
+
+    def __call__(self, obs: Obs, deterministic: bool = True) -> npt.NDArray[np.float32]:
+        batch = batch_of_one(obs)
+        if self.normalizer is not None:
+            batch = self.normalizer.normalize_obs(batch)
+        action, self._state = self.model.predict(
+            batch, self._state, self._start, deterministic=deterministic
+        )
+        self._start = np.zeros(1, dtype=bool)
+        return np.asarray(action, np.float32).reshape(6)
+
+
+def trained_world(*arms: str) -> dict[str, Any]:
+    """The world options a trained arm expects (action scale, physics rate, joint limits,
+    obstacle source), from the
+    ``config.json`` of the run that trained the first of ``arms`` that has one; the
+    training defaults otherwise."""
+    for spec in arms:
+        cfg = Path(spec).parent / "config.json"
+        if cfg.is_file():
+            d = json.loads(cfg.read_text())
+            return {k: d[k] for k in WORLD_KEYS if k in d}
+    defaults = TrainConfig.__dataclass_fields__
+    return {k: defaults[k].default for k in WORLD_KEYS}
+
+
+def controller(name: str, world: Workspace, seed: int) -> Controller:
+    """The controller called ``name``: a fixed one (``idle``, ``scripted``, ``random``;
+    :func:`~mldenv.world.controllers.fixed_controller`) or a trained arm's directory."""
+    if name in FIXED_CONTROLLERS:
+        return fixed_controller(name, world, seed)
+    policy = ArmPolicy.load(name)
+    return lambda agent, obs: policy(obs)
+
+
+def shipped_arm(agent: str) -> Path:
+    """The directory of the shipped trained ``agent`` (``model.zip``, ``vecnormalize.pkl``)."""
+    if agent not in AGENTS:
+        raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")
+    path = Path(str(files("mldenv") / "assets" / "policies" / agent))
+    if not (path / "model.zip").is_file():
+        raise FileNotFoundError(f"this install ships no trained {agent} ({path})")
+    return path

@@ -1,0 +1,163 @@
+"""The options of a training run (:class:`TrainConfig`): the world the arms learn in, who
+controls each arm, and PPO's settings, with the values the experiment found to work and why.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mldenv.records import Options
+from mldenv.sim.cell import AGENTS
+from mldenv.world.config import WorkspaceConfig
+from mldenv.world.controllers import FIXED_CONTROLLERS
+
+__all__ = ["CONTROLLERS", "POLICIES", "TRAINING_JOINT_LIMITS", "WORLD_KEYS", "TrainConfig"]
+
+#: The cell's joint limits for training: the URDF's, with the shoulder lift kept in
+#: [-pi, 0.5] (upper arm in front of the base; the start pose and both boxes lie inside).
+TRAINING_JOINT_LIMITS = (
+    (-2 * math.pi, 2 * math.pi),
+    (-math.pi, 0.5),
+    (-math.pi, math.pi),
+    (-2 * math.pi, 2 * math.pi),
+    (-2 * math.pi, 2 * math.pi),
+    (-2 * math.pi, 2 * math.pi),
+)
+#: Training options an arm's evaluation must share.
+WORLD_KEYS = ("action_scale", "physics_hz", "joint_limits", "obstacle_source")
+#: Controllers that do not learn (besides a path to a trained arm).
+CONTROLLERS = ("learn", *FIXED_CONTROLLERS)
+POLICIES = ("lstm", "mlp", "recurrent")
+# (name, low, high, whether low itself is allowed) for PPO's float hyperparameters.
+_PPO_RANGES = (
+    ("learning_rate", 0.0, math.inf, False),
+    ("gamma", 0.0, 1.0, False),
+    ("gae_lambda", 0.0, 1.0, True),
+    ("clip_range", 0.0, math.inf, False),
+    ("ent_coef", 0.0, math.inf, True),
+)
+
+
+@dataclass
+class TrainConfig(Options):
+    """Everything a training run depends on (``mldenv train`` reads it from TOML + flags).
+
+    The PPO settings start from what a prototype of this cell needed (VecNormalize on
+    observations and rewards, actions at half the velocity limits, ``n_steps`` 512), with
+    a shorter horizon (``gamma``, ``gae_lambda``) under which the arm near the person
+    learned about twice as fast.
+    """
+
+    seed: int = 0
+    timesteps: int = 56_000
+    """Steps per learning arm (the paper: 56,000)."""
+    robot_1: str = "learn"
+    """``learn``, ``idle``, ``scripted``, ``random`` or the directory of a trained arm."""
+    robot_2: str = "learn"
+    policy: str = "lstm"
+    """``lstm`` (the paper's obstacle encoder), or the baselines on the flat 90-vector:
+    ``mlp`` (PPO) and ``recurrent`` (RecurrentPPO, an LSTM over time)."""
+    human: bool = True
+    people: int = 1
+    fixed_path: bool = False
+    speed_range: tuple[float, float] = (0.3, 1.5)
+    action_scale: float = 0.5
+    physics_hz: float = 240.0
+    """Physics steps per simulated second (the env's default)."""
+    joint_limits: Sequence[tuple[float, float]] | None = TRAINING_JOINT_LIMITS
+    """Six (lower, upper) joint limits for both arms, or None for the URDF's (+-2 pi, the
+    elbow +-pi). The default narrows the shoulder lift to [-pi, 0.5], so the upper arm
+    cannot swing over the back: with the URDF's limits robot-2 got trapped there, in a
+    mirrored pose with its elbow at the limit, in one seed of three."""
+    obstacle_source: str = "privileged"
+    """Where the arms' obstacle state comes from: ``privileged`` (the fastest faithful
+    source), ``camera_labels`` or ``pointnet`` (the paper's full pipeline)."""
+    max_obstacles: int = 8
+    episode_steps: int = 40
+    n_steps: int = 512
+    batch_size: int = 64
+    n_epochs: int = 10
+    learning_rate: float = 3e-4
+    gamma: float = 0.95
+    """Discount. At SB3's 0.99 (and ``gae_lambda`` 0.95) robot-1 reached 43% success at 56k
+    steps in a held-out evaluation; at 0.95 with ``gae_lambda`` 0.9, 100% (seed 0)."""
+    gae_lambda: float = 0.9
+    clip_range: float = 0.2
+    ent_coef: float = 0.01
+    """PPO's entropy bonus (SB3's default is 0.0). Without it robot-2 of seed 1 got trapped
+    at the far end of its pan range (the elbow folded at its limit, the actions saturated)
+    and reached 7% held-out success at 56k steps; with 0.01, 100%."""
+    lstm_units: int = 64
+    pi: tuple[int, ...] = (128, 128, 128)
+    vf: tuple[int, ...] = (32, 32)
+    normalize: bool = True
+    checkpoint_every: int = 5120
+    torch_threads: int = 1
+    progress: bool = False
+    tensorboard: bool = True
+    extra: dict[str, Any] = field(default_factory=dict)
+    """Further world options, as :class:`~mldenv.world.config.WorkspaceConfig` names them."""
+
+    KIND = "training options"
+
+    def __post_init__(self) -> None:
+        self.speed_range = (float(self.speed_range[0]), float(self.speed_range[1]))
+        self.pi, self.vf = tuple(self.pi), tuple(self.vf)
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        for agent in AGENTS:
+            c = getattr(self, agent)
+            if c not in CONTROLLERS and not Path(c, "model.zip").is_file():
+                raise ValueError(
+                    f"{agent} must be one of {CONTROLLERS} or a trained arm's directory "
+                    f"(holding model.zip), got {c!r}"
+                )
+        if not self.learners:
+            raise ValueError("at least one of robot_1, robot_2 must be 'learn'")
+        for name in ("timesteps", "n_steps", "batch_size", "n_epochs", "episode_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name, low, high, closed in _PPO_RANGES:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and low <= value <= high) or (not closed and value == low):
+                opening, closing = "[" if closed else "(", ")" if high == math.inf else "]"
+                interval = f"{opening}{low}, {high}{closing}"
+                raise ValueError(f"{name} must be a finite number in {interval}, got {value}")
+        _check_sequence("pi", self.pi)
+        _check_sequence("vf", self.vf)
+        if self.checkpoint_every < 0:
+            raise ValueError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
+        self.world_config()
+
+    @property
+    def flat(self) -> bool:
+        """Whether the policy reads the original's flat 90-vector."""
+        return self.policy != "lstm"
+
+    @property
+    def learners(self) -> list[str]:
+        return [a for a in AGENTS if getattr(self, a) == "learn"]
+
+    def world_config(self) -> WorkspaceConfig:
+        return WorkspaceConfig(
+            human=self.human,
+            people=self.people,
+            fixed_path=self.fixed_path,
+            speed_range=self.speed_range,
+            action_scale=self.action_scale,
+            physics_hz=self.physics_hz,
+            joint_limits=self.joint_limits,
+            obstacle_source=self.obstacle_source,
+            max_obstacles=self.max_obstacles,
+            flat_observation=self.flat,
+            **self.extra,
+        )
+
+
+def _check_sequence(name: str, values: Sequence[int]) -> None:
+    if not values or any(v < 1 for v in values):
+        raise ValueError(f"{name} must hold positive layer sizes, got {values}")

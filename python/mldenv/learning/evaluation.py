@@ -1,0 +1,183 @@
+"""Evaluating a pair of arms: N seeded episodes of the two-arm cell, both arms moving.
+
+Episodes run in :func:`mldenv.envs.parallel.parallel_env` (both arms start together, the person on a
+fresh walk at a speed drawn from ``speed_range``, default up to 1.5 m/s), reset with the
+seeds ``seed, seed + 1, ...``; the default ``seed`` (10,000) lies far from the small seeds
+training runs use, whose episodes all come from one generator seeded once.
+
+Per arm: success rate, return, time to goal (successful episodes), minimum distance to the
+person and to the mate, contact points by type and the episodes that had any, and the time
+spent with an obstacle inside the 0.40 m safety spheres.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv.envs.parallel import SharedWorkspaceParallelEnv
+from mldenv.learning.arms import ArmPolicy
+from mldenv.learning.episodes import EpisodeStats
+from mldenv.records import json_ready
+from mldenv.sim.cell import AGENTS
+from mldenv.world.controllers import Controller, fixed_controller
+from mldenv.world.observation import Obs
+
+__all__ = ["EVAL_SEED", "Evaluation", "evaluate", "load_controllers"]
+
+EVAL_SEED = 10_000
+COLLISIONS = ("arm_person", "arm_arm", "arm_table")
+
+
+@dataclass
+class Evaluation:
+    """Per-arm summaries (``metrics[agent][name]``) and the per-episode records."""
+
+    metrics: dict[str, dict[str, float]]
+    episodes: list[dict[str, Any]]
+
+    def to_json(self, path: str | Path | None = None) -> str:
+        metrics = {a: json_ready(m) for a, m in self.metrics.items()}
+        text = json.dumps({"metrics": metrics, "episodes": self.episodes}, indent=2)
+        if path is not None:
+            Path(path).write_text(text + "\n")
+        return text
+
+    def table(self) -> str:
+        """The summaries as a Markdown table, one column per arm."""
+        rows = [
+            ("episodes", "episodes", "{:.0f}"),
+            ("success rate", "success_rate", "{:.1%}"),
+            ("return (mean)", "return_mean", "{:.2f}"),
+            ("return (std)", "return_std", "{:.2f}"),
+            ("time to goal, s (successes)", "time_to_goal", "{:.2f}"),
+            ("min person distance, m", "min_person_distance", "{:.3f}"),
+            ("min mate distance, m", "min_mate_distance", "{:.3f}"),
+            *[(f"{c} contacts (points)", f"{c}_points", "{:.0f}") for c in COLLISIONS],
+            *[(f"{c} episodes", f"{c}_episodes", "{:.0f}") for c in COLLISIONS],
+            ("time in 0.40 m spheres, s / episode", "time_in_spheres", "{:.2f}"),
+        ]
+        agents = list(self.metrics)
+        lines = ["| metric | " + " | ".join(agents) + " |", "|---|" + "---|" * len(agents)]
+        for label, key, fmt in rows:
+            cells = []
+            for a in agents:
+                v = self.metrics[a][key]
+                cells.append("n/a" if v is None or not np.isfinite(v) else fmt.format(v))
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+
+def load_controllers(
+    robot_1: str, robot_2: str, env: SharedWorkspaceParallelEnv, seed: int = 0
+) -> dict[str, ArmPolicy | Controller]:
+    """Each arm's controller: a trained arm's directory or ``idle`` / ``scripted`` /
+    ``random``."""
+    out = {}
+    for agent, spec in zip(AGENTS, (robot_1, robot_2), strict=True):
+        out[agent] = (
+            ArmPolicy.load(spec)
+            if Path(spec, "model.zip").is_file()
+            else fixed_controller(spec, env.world, seed)
+        )
+    return out
+
+
+def policies_flat(*specs: str) -> bool:
+    """Whether the trained arms among ``specs`` read the flat 90-vector (they must agree)."""
+    kinds = {ArmPolicy.load(s).flat for s in specs if Path(s, "model.zip").is_file()}
+    if len(kinds) > 1:
+        raise ValueError("the two trained arms read different observations (flat and Dict)")
+    return kinds.pop() if kinds else False
+
+
+def act(control: ArmPolicy | Controller, agent: str, obs: Obs) -> npt.NDArray[np.float64]:
+    """The action of a controller from :func:`load_controllers` for ``agent``."""
+    if isinstance(control, ArmPolicy):
+        return np.asarray(control(obs), np.float64)
+    return np.asarray(control(agent, obs), np.float64)
+
+
+def start_episode(controllers: dict[str, ArmPolicy | Controller]) -> None:
+    """Tells the trained arms a new episode begins (recurrent ones forget)."""
+    for c in controllers.values():
+        if isinstance(c, ArmPolicy):
+            c.reset()
+
+
+def evaluate(
+    robot_1: str,
+    robot_2: str,
+    episodes: int = 50,
+    seed: int = EVAL_SEED,
+    progress: bool = False,
+    **world: Any,
+) -> Evaluation:
+    """Runs ``episodes`` seeded episodes of both arms (trained directories or fixed
+    controllers) and summarises them; ``world`` are the cell's options (``human``,
+    ``speed_range``, ``action_scale``, ...)."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    world.setdefault("flat_observation", policies_flat(robot_1, robot_2))
+    env = SharedWorkspaceParallelEnv(**world)
+    try:
+        controllers = load_controllers(robot_1, robot_2, env, seed)
+        period = env.world.config.control_period
+        radius = env.world.config.safety_radius
+        records = []
+        iterator = range(episodes)
+        if progress:
+            from tqdm import tqdm
+
+            iterator = tqdm(iterator, desc="evaluate", unit="episode")
+        for i in iterator:
+            obs, _ = env.reset(seed=seed + i)
+            start_episode(controllers)
+            stats = {a: EpisodeStats() for a in AGENTS}
+            while env.agents:
+                actions = {a: act(controllers[a], a, obs[a]) for a in env.agents}
+                obs, rewards, terms, _, infos = env.step(actions)
+                for a, info in infos.items():
+                    stats[a].add(rewards[a], info, terms[a], radius, period)
+            for a, st in stats.items():
+                rec = {
+                    "return": st.ret,
+                    "steps": st.length,
+                    "success": st.success,
+                    "min_person_distance": st.person,
+                    "min_mate_distance": st.mate,
+                    "time_in_spheres": st.in_spheres,
+                    **{f"{c}_points": st.collisions[c] for c in COLLISIONS},
+                }
+                records.append({"episode": i, "seed": seed + i, "agent": a, **json_ready(rec)})
+        return Evaluation({a: _summary(records, a, period) for a in AGENTS}, records)
+    finally:
+        env.close()
+
+
+def _summary(records: list[dict[str, Any]], agent: str, period: float) -> dict[str, float]:
+    rs = [r for r in records if r["agent"] == agent]
+    success = np.array([r["success"] for r in rs], dtype=bool)
+    returns = np.array([r["return"] for r in rs])
+    steps = np.array([r["steps"] for r in rs])
+    person = [r["min_person_distance"] for r in rs if r["min_person_distance"] is not None]
+    out: dict[str, float] = {
+        "episodes": float(len(rs)),
+        "success_rate": float(success.mean()),
+        "return_mean": float(returns.mean()),
+        "return_std": float(returns.std()),
+        "time_to_goal": float(steps[success].mean() * period) if success.any() else float("nan"),
+        "min_person_distance": float(min(person)) if person else float("nan"),
+        "min_mate_distance": float(min(r["min_mate_distance"] for r in rs)),
+        "time_in_spheres": float(np.mean([r["time_in_spheres"] for r in rs])),
+    }
+    for c in COLLISIONS:
+        points = np.array([r[f"{c}_points"] for r in rs])
+        out[f"{c}_points"] = float(points.sum())
+        out[f"{c}_episodes"] = float((points > 0).sum())
+    return out

@@ -1,0 +1,258 @@
+"""The paper's experiment (``mldenv reproduce``): both arms learning at once, with the
+person in the cell and without (the original's ablation), over several seeds.
+
+Writes into the output directory:
+
+- ``runs/<condition>/seed<k>/``: each training run (see
+  :class:`~mldenv.learning.trainer.Trainer`)
+  and its ``evaluation.json`` (held-out episodes with the person, both arms moving);
+- ``curves.png`` and ``curves.csv``: per-episode return of robot-1 and robot-2 against
+  training steps, mean and spread over seeds, per condition;
+- ``evaluation.md`` and ``report.md``: the evaluation table and what the numbers say,
+  including whether robot-2 (far from the person) learns faster than robot-1.
+
+A killed ``reproduce`` started again with the same output goes on: finished runs are kept,
+runs with a checkpoint resume from it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mldenv.learning.curves import (
+    LEARNED,
+    learning_curves,
+    plot_curves,
+    steps_to_learn,
+    write_curves_csv,
+)
+from mldenv.records import json_ready
+from mldenv.sim.cell import AGENTS
+
+__all__ = ["ExperimentConfig", "evaluation_table", "reproduce"]
+
+CONDITIONS = {"person": {"human": True}, "no_person": {"human": False}}
+
+
+@dataclass
+class ExperimentConfig:
+    output: Path = Path("results")
+    seeds: int = 3
+    timesteps: int = 56_000
+    workers: int = 2
+    eval_episodes: int = 30
+    conditions: tuple[str, ...] = ("person", "no_person")
+    obstacle_source: str = "privileged"
+    train: dict[str, Any] = field(default_factory=dict)
+    """Training options shared by every run (:class:`~mldenv.learning.config.TrainConfig`)."""
+    bin: int = 2000
+
+    def __post_init__(self) -> None:
+        self.output = Path(self.output)
+        if self.seeds < 1 or self.timesteps < 1 or self.workers < 1 or self.eval_episodes < 1:
+            raise ValueError("seeds, timesteps, workers and eval_episodes must be >= 1")
+        unknown = set(self.conditions) - set(CONDITIONS)
+        if unknown or not self.conditions:
+            raise ValueError(
+                f"conditions must be among {sorted(CONDITIONS)}, got {self.conditions}"
+            )
+
+
+def _run(run_dir: str, options: dict[str, Any], eval_episodes: int) -> dict[str, Any]:
+    """One seed of one condition: train (or resume), save, evaluate with the person."""
+    from mldenv.learning.arms import trained_world
+    from mldenv.learning.config import TrainConfig
+    from mldenv.learning.evaluation import evaluate
+    from mldenv.learning.trainer import Trainer
+
+    run = Path(run_dir)
+    done = run / "evaluation.json"
+    if done.is_file():
+        result: dict[str, Any] = json.loads(done.read_text())
+        return result
+    start = time.perf_counter()
+    if (run / "checkpoint" / "state.pkl").is_file():
+        trainer = Trainer.resume(run, options["timesteps"])
+    else:
+        trainer = Trainer(TrainConfig.from_dict(options), run)
+    try:
+        trainer.train()
+        trainer.save()
+    finally:
+        trainer.close()
+    train_s = time.perf_counter() - start
+    ev = evaluate(
+        str(run / "robot_1"),
+        str(run / "robot_2"),
+        eval_episodes,
+        human=True,
+        **trained_world(str(run / "robot_1")),
+    )
+    result = {"metrics": ev.metrics, "train_seconds": train_s}
+    ev.to_json(run / "evaluation_episodes.json")
+    done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+    return result
+
+
+def reproduce(config: ExperimentConfig, progress: bool = False) -> Path:
+    """Runs the experiment (see the module docstring); returns the report's path."""
+    out = config.output
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    jobs = {}
+    for cond in config.conditions:
+        for seed in range(config.seeds):
+            options = {
+                **config.train,
+                **CONDITIONS[cond],
+                "obstacle_source": config.obstacle_source,
+                "seed": seed,
+                "timesteps": config.timesteps,
+                "progress": False,
+            }
+            jobs[(cond, seed)] = (str(out / "runs" / cond / f"seed{seed}"), options)
+    results: dict[tuple[str, int], dict[str, Any]] = {}
+    ctx = get_context("spawn")
+    with ProcessPoolExecutor(config.workers, mp_context=ctx) as pool:
+        futures = {
+            key: pool.submit(_run, run_dir, opts, config.eval_episodes)
+            for key, (run_dir, opts) in jobs.items()
+        }
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(futures), desc="reproduce", unit="run")
+        for key, fut in futures.items():
+            results[key] = fut.result()
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+    # Wall time over every invocation that worked on this output (a resumed experiment
+    # adds its part).
+    timing = out / "timing.json"
+    before = json.loads(timing.read_text())["wall_seconds"] if timing.is_file() else 0.0
+    wall = before + time.perf_counter() - start
+    timing.write_text(json.dumps({"wall_seconds": round(wall, 1)}) + "\n")
+    runs = {
+        cond: [Path(jobs[(cond, s)][0]) for s in range(config.seeds)] for cond in config.conditions
+    }
+    curves = learning_curves(runs, config.bin)
+    plot_curves(curves, out / "curves.png")
+    write_curves_csv(curves, out / "curves.csv")
+    table = evaluation_table(results, config)
+    (out / "evaluation.md").write_text(table + "\n")
+    report = out / "report.md"
+    report.write_text(_report(config, curves, results, table, wall))
+    return report
+
+
+def evaluation_table(
+    results: dict[tuple[str, int], dict[str, Any]], config: ExperimentConfig
+) -> str:
+    """Held-out evaluation with the person, mean over seeds (min to max in brackets)."""
+    keys = [
+        ("success rate", "success_rate", "{:.0%}"),
+        ("return", "return_mean", "{:.1f}"),
+        ("time to goal, s", "time_to_goal", "{:.2f}"),
+        ("min person distance, m", "min_person_distance", "{:.2f}"),
+        ("arm-person contact episodes", "arm_person_episodes", "{:.0f}"),
+        ("arm-arm contact episodes", "arm_arm_episodes", "{:.0f}"),
+        ("arm-table contact episodes", "arm_table_episodes", "{:.0f}"),
+        ("time in 0.40 m spheres, s", "time_in_spheres", "{:.2f}"),
+    ]
+    head = ["condition (trained)", "arm"] + [k[0] for k in keys]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for cond in config.conditions:
+        for agent in AGENTS:
+            cells = [cond.replace("_", " "), agent.replace("_", "-")]
+            for _, key, fmt in keys:
+                vals = [results[(cond, s)]["metrics"][agent][key] for s in range(config.seeds)]
+                vals = [v for v in vals if v is not None and np.isfinite(v)]
+                if not vals:
+                    cells.append("n/a")
+                    continue
+                mean, lo, hi = np.mean(vals), np.min(vals), np.max(vals)
+                cells.append(f"{fmt.format(mean)} [{fmt.format(lo)}, {fmt.format(hi)}]")
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _report(
+    config: ExperimentConfig,
+    curves: dict[str, dict[str, dict[str, np.ndarray]]],
+    results: dict[tuple[str, int], dict[str, Any]],
+    table: str,
+    wall: float,
+) -> str:
+    lines = [
+        "# mldenv reproduce: both arms learning in the shared cell",
+        "",
+        f"{config.seeds} seeds x {len(config.conditions)} conditions, {config.timesteps:,} "
+        f"steps per arm, 40-step episodes, obstacle source `{config.obstacle_source}`, "
+        f"{config.workers} runs at a time; wall time {wall / 60:.1f} min (all invocations).",
+        "",
+        "![curves](curves.png)",
+        "",
+        "## Which arm learns faster",
+        "",
+        f"Learning speed: training steps until the success rate of an arm's training "
+        f"episodes (per {config.bin:,}-step bin) first reaches {LEARNED:.0%}, per seed, "
+        "compared seed by seed (the two arms of a seed learn in the same world); and the mean "
+        "training success rate over the whole run (higher is faster).",
+        "",
+    ]
+    for cond in config.conditions:
+        arms = curves.get(cond, {})
+        if set(arms) != set(AGENTS):
+            continue
+        stl = {a: steps_to_learn(arms[a]) for a in AGENTS}
+        auc = {a: float(np.nanmean(arms[a]["success"])) for a in AGENTS}
+        sooner = sum(r2 < r1 for r1, r2 in zip(stl["robot_1"], stl["robot_2"], strict=True))
+        later = sum(r2 > r1 for r1, r2 in zip(stl["robot_1"], stl["robot_2"], strict=True))
+        runs = len(stl["robot_1"])
+        if sooner > runs / 2:
+            verdict = "robot-2 learns faster than robot-1, as the paper found"
+        elif later > runs / 2:
+            verdict = "robot-2 does **not** learn faster than robot-1 here, unlike the paper"
+        else:
+            verdict = "no clear difference between the arms"
+        lines.append(
+            f"- **{cond.replace('_', ' ')}**: steps to {LEARNED:.0%} success per seed: robot-1 "
+            f"{_steps(stl['robot_1'])}; robot-2 {_steps(stl['robot_2'])}. robot-2 got there "
+            f"sooner in {sooner} of {runs} seeds, later in {later}; mean training success "
+            f"robot-1 {auc['robot_1']:.1%}, robot-2 {auc['robot_2']:.1%}. Verdict (the seed "
+            f"count decides): {verdict}."
+        )
+    lines += [
+        "",
+        "## Held-out evaluation",
+        "",
+        f"{config.eval_episodes} episodes per seed with the person walking at 0.3 to 1.5 m/s "
+        "on seeds never used in training, both arms moving under their trained policies "
+        "(deterministic actions); mean over seeds, [min, max] in brackets.",
+        "",
+        table,
+        "",
+        "Training seconds per run: "
+        + ", ".join(
+            f"{c} seed {s}: {results[(c, s)].get('train_seconds', float('nan')):.0f}"
+            for c in config.conditions
+            for s in range(config.seeds)
+        ),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _steps(values: list[float]) -> str:
+    return ", ".join("never" if not np.isfinite(v) else f"{v:,.0f}" for v in values)

@@ -1,0 +1,112 @@
+"""The shared workspace's options: everything about the world that the environments, the
+trainer and the evaluation expose as keyword arguments, checked once, here."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mldenv import geometry
+from mldenv.sensing.camera import CameraConfig, check_camera_backend
+from mldenv.sensing.pointcloud import CloudConfig, SensorNoise
+from mldenv.sim.people import DEFAULT_LANES, Lane
+from mldenv.world.obstacles import check_dbscan_parameters
+
+__all__ = ["FLAT_SLOTS", "OBSTACLE_SOURCES", "WorkspaceConfig"]
+
+#: The original's flat observation: 7 obstacle slots of 4 points.
+FLAT_SLOTS = 7
+OBSTACLE_SOURCES = ("privileged", "camera_labels", "pointnet")
+
+
+@dataclass(frozen=True)
+class WorkspaceConfig:
+    """Everything about the world that the environments expose as keyword arguments."""
+
+    human: bool = True
+    people: int = 1
+    """People walking in the cell when ``human`` is on, each on a walk of their own."""
+    fixed_path: bool = False
+    """The original's walk instead of drawn ones: one straight lane at 0.9 m/s, the same
+    every episode (:data:`~mldenv.sim.people.ORIGINAL_WALK`)."""
+    obstacle_source: str = "privileged"
+    """``"privileged"``, ``"camera_labels"`` or ``"pointnet"`` (:mod:`mldenv.world.obstacles`)."""
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    """The overhead depth camera the camera sources see the cell with."""
+    camera_backend: str = "rust"
+    """``"rust"`` (ray casting of the physics' shapes) or ``"pybullet"`` (TinyRenderer)."""
+    cloud_points: int | None = None
+    """Points the camera sources keep per frame (None: every valid pixel)."""
+    sensor_noise: SensorNoise = field(default_factory=SensorNoise)
+    dbscan_eps: float = 0.2
+    dbscan_min_samples: int = 5
+    segmenter: str | None = None
+    """The PointNet (a ``model.pt``) of the ``pointnet`` source; None: the shipped one."""
+    max_obstacles: int = 8
+    weights: Sequence[float] = geometry.DEFAULT_REWARD_WEIGHTS
+    safety_radius: float = 0.4
+    l1: float = 5.0
+    l2: float = 0.15
+    goal_tolerance: float | None = None
+    control_period: float = 0.3
+    physics_hz: float = 240.0
+    action_scale: float = 1.0
+    speed_range: tuple[float, float] = (0.3, 1.5)
+    lanes: Sequence[Lane] = field(default=DEFAULT_LANES)
+    flat_observation: bool = False
+    joint_limits: Sequence[tuple[float, float]] | None = None
+    """Six (lower, upper) joint position limits for both arms, within the URDF's (None:
+    the URDF's). Training narrows the shoulder lift to [-pi, 0.5]
+    (:data:`~mldenv.learning.config.TRAINING_JOINT_LIMITS`)."""
+
+    def __post_init__(self) -> None:
+        # Frozen, so hashable and safe to share: sequences given by callers become tuples.
+        object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
+        if self.joint_limits is not None:
+            limits = tuple((float(lo), float(hi)) for lo, hi in self.joint_limits)
+            if len(limits) != 6:
+                raise ValueError(f"joint_limits must hold 6 (lower, upper) pairs, got {limits}")
+            object.__setattr__(self, "joint_limits", limits)
+        object.__setattr__(self, "lanes", tuple(self.lanes))
+        if self.obstacle_source not in OBSTACLE_SOURCES:
+            raise ValueError(
+                f"obstacle_source must be one of {OBSTACLE_SOURCES}, got {self.obstacle_source!r}"
+            )
+        if not isinstance(self.camera, CameraConfig):
+            raise ValueError(f"camera must be a CameraConfig, got {type(self.camera).__name__}")
+        check_camera_backend(self.camera_backend)
+        if not isinstance(self.sensor_noise, SensorNoise):
+            raise ValueError(
+                f"sensor_noise must be a SensorNoise, got {type(self.sensor_noise).__name__}"
+            )
+        # Fails here, not at the first frame.
+        CloudConfig(num_points=self.cloud_points)
+        check_dbscan_parameters(self.dbscan_eps, self.dbscan_min_samples)
+        if self.people < 1:
+            raise ValueError(f"people must be >= 1 (use human=False for none), got {self.people}")
+        if self.max_obstacles < 1:
+            raise ValueError(f"max_obstacles must be >= 1, got {self.max_obstacles}")
+        if not 0 < self.action_scale <= 1:
+            raise ValueError(f"action_scale must be in (0, 1], got {self.action_scale}")
+        if self.substeps < 1:
+            raise ValueError("control_period * physics_hz must be at least one physics step")
+        if len(self.weights) != 4:
+            raise ValueError(f"weights must hold 4 values, got {self.weights}")
+        # The kernel validates the reward parameters; fail here rather than at a step.
+        geometry.piecewise_reward(
+            1.0, [np.inf] * 4, self.weights, self.safety_radius, self.l1, self.l2
+        )
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_period * self.physics_hz)
+
+    @property
+    def k_max(self) -> int:
+        return FLAT_SLOTS if self.flat_observation else self.max_obstacles
+
+    @property
+    def tolerance(self) -> float:
+        return self.l2 if self.goal_tolerance is None else self.goal_tolerance

@@ -1,0 +1,90 @@
+"""The task each arm is given: bring the item it holds to its own box. It owns the goal
+(the centre of the box's opening), the joint-space pose above the box that a scripted
+controller pursues, and what a step is worth: the paper's piecewise reward (Eq. 1, a Rust
+kernel) on the step's per-joint obstacle distances, success, and the step's ``info``.
+
+A new reward or success criterion touches this module only; the world that steps
+(:mod:`~mldenv.world.workspace`) hands it each arm's state after a step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv import geometry
+from mldenv.sim.cell import AGENTS, Cell
+from mldenv.sim.simulation import Simulation
+from mldenv.world.config import WorkspaceConfig
+from mldenv.world.observation import ArmState
+
+__all__ = ["PlaceTask", "pose_above_box"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def pose_above_box(sim: Simulation, cell: Cell, agent: str) -> FloatArray:
+    """(6,) joint angles that put ``agent``'s tool at its goal: PyBullet's inverse
+    kinematics from the arm's current pose, clipped to its limits."""
+    arm = cell.robots[agent]
+    ik = sim.client.calculateInverseKinematics(
+        arm.body, arm.distance_links[-1], cell.goal(agent).tolist(), maxNumIterations=100
+    )
+    target: FloatArray = np.clip(np.array(ik[:6]), arm.lower, arm.upper)
+    return target
+
+
+class PlaceTask:
+    """Both arms' place task in one cell.
+
+    Args:
+        sim: the simulation (for the inverse kinematics of the pose above each box).
+        cell: the cell whose arms and boxes the task is about.
+        config: the reward's parameters and the goal tolerance.
+    """
+
+    def __init__(self, sim: Simulation, cell: Cell, config: WorkspaceConfig) -> None:
+        self.sim = sim
+        self.cell = cell
+        self.config = config
+        self._targets: dict[str, FloatArray] = {}
+
+    def reset_arm(self, agent: str) -> None:
+        """A new episode of ``agent`` starts from its current pose: the pose above its box
+        is worked out from there, once."""
+        self._targets[agent] = pose_above_box(self.sim, self.cell, agent)
+
+    def goal(self, agent: str) -> FloatArray:
+        """(3,) world point the tool must reach."""
+        return self.cell.goal(agent)
+
+    def target_pose(self, agent: str) -> FloatArray:
+        """(6,) the pose above ``agent``'s box from the start of its episode."""
+        if agent not in self._targets:
+            raise RuntimeError(f"{agent} has no episode yet: reset the workspace first")
+        return self._targets[agent]
+
+    def reward_and_info(self, agent: str, state: ArmState) -> tuple[float, dict[str, Any]]:
+        """The paper's reward on ``state``'s distances, and the step's info."""
+        if agent not in AGENTS:
+            raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")
+        d_goal = float(np.linalg.norm(state.joints[3] - self.cell.goal(agent)))
+        cfg = self.config
+        reward, case = geometry.piecewise_reward_case(
+            d_goal,
+            state.features.joint_min_distances,
+            cfg.weights,
+            cfg.safety_radius,
+            cfg.l1,
+            cfg.l2,
+        )
+        return reward, {
+            "distance_to_goal": d_goal,
+            "person_distances": state.features.person_min_distances,
+            "mate_distances": state.features.mate_min_distances,
+            "collisions": state.collisions,
+            "reward_case": case.name.lower(),
+            "is_success": d_goal <= cfg.tolerance,
+        }

@@ -1,0 +1,246 @@
+"""The shared workspace as both environments see it: the cell, the walking people and the
+obstacle source, stepped with one velocity command per arm.
+
+:class:`Workspace` is the world that steps (the cell's bodies in PyBullet, the people on
+their walks, the physics and its contacts) and what each arm perceives of it after a step
+(:class:`~mldenv.world.observation.ArmState`); the task (goal, reward, success, info) is
+its :attr:`~Workspace.task` (:mod:`~mldenv.world.task`), so the one-arm Gymnasium env,
+the two-arm PettingZoo env and the trainer's lock-step world are thin shells around the
+same world.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from gymnasium import spaces
+
+from mldenv import geometry
+from mldenv.sensing.backends import make_camera
+from mldenv.sensing.camera import Camera
+from mldenv.sensing.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
+from mldenv.sensing.pointcloud import BodyClasses, CloudConfig, PointCloudSensor
+from mldenv.sim.cell import AGENTS, Cell, CellLayout
+from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
+from mldenv.sim.simulation import Simulation
+from mldenv.world.config import WorkspaceConfig
+from mldenv.world.observation import POINT_BOUND, ArmState, Obs, observation, observation_space
+from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
+from mldenv.world.task import PlaceTask
+
+__all__ = ["NO_CONTACTS", "Workspace"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The contact kinds of ``info["collisions"]``, none counted.
+NO_CONTACTS = {"arm_person": 0, "arm_arm": 0, "arm_table": 0}
+
+
+class Workspace:
+    """The simulated cell with its person, stepped by joint-velocity commands."""
+
+    def __init__(self, config: WorkspaceConfig, gui: bool = False) -> None:
+        self.config = config
+        self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
+        self.cell = Cell(self.sim, CellLayout())
+        if config.joint_limits is not None:
+            lower, upper = np.array(config.joint_limits).T
+            for robot in self.cell.robots.values():
+                robot.restrict_limits(lower, upper)
+        self.people = [Person(self.sim) for _ in range(config.people)]
+        # A person moves kinematically: touching the floor, the table, stands or boxes
+        # makes no force, and those contacts cost every physics step. Only the arms
+        # collide with people.
+        c = self.sim.client
+        static = [self.cell.floor, self.cell.table, *self.cell.stands, *self.cell.boxes.values()]
+        for person in self.people:
+            for body in static:
+                c.setCollisionFilterPair(person.body, body, -1, -1, 0)
+        self.sensor: PointCloudSensor | None = None
+        self._camera: Camera | None = None
+        self.obstacles: ObstacleSource
+        if config.obstacle_source == "privileged":
+            self.obstacles = PrivilegedObstacles(self.people)
+        else:
+            cloud = CloudConfig(num_points=config.cloud_points, noise=config.sensor_noise)
+            self.sensor = PointCloudSensor(self.camera, self.body_classes(), cloud)
+            self.obstacles = CameraObstacles(
+                self.sensor,
+                config.dbscan_eps,
+                config.dbscan_min_samples,
+                self._segmenter() if config.obstacle_source == "pointnet" else None,
+            )
+        self.walks: list[Walk] = []
+        self._walk_starts: list[float] = []
+        self.task = PlaceTask(self.sim, self.cell, config)
+        self._cloud: tuple[FloatArray, npt.NDArray[np.int64]] | None = None
+        self.t = 0.0
+        self.observation_space = observation_space(config, self.cell.robots["robot_1"])
+        self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+
+    @property
+    def camera(self) -> Camera:
+        """The overhead depth camera, made on first use (after the cell and the people are
+        loaded: the Rust camera reads the bodies once)."""
+        if self._camera is None:
+            self._camera = make_camera(self.sim, self.config.camera, self.config.camera_backend)
+        return self._camera
+
+    def _segmenter(self) -> Any:
+        # Imported here: torch is needed only by the PointNet source.
+        from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
+
+        path = self.config.segmenter
+        return Segmenter(shipped_segmenter() if path is None else path).labels
+
+    def body_classes(self, extra: Sequence[tuple[int, int]] = ()) -> BodyClasses:
+        """The cell's bodies as the five classes: the stands count as robot, the held
+        items (links of the arms) as item, the floor as nothing; ``extra`` adds
+        (body, class) pairs of bodies loaded beside the cell."""
+        cell = self.cell
+        bodies = [(cell.table, TABLE), *extra]
+        bodies += [(b, BOX) for b in cell.boxes.values()]
+        bodies += [(s, ROBOT) for s in cell.stands]
+        bodies += [(r.body, ROBOT) for r in cell.robots.values()]
+        bodies += [(p.body, HUMAN) for p in self.people]
+        links = [
+            (r.body, r.item_link, ITEM) for r in cell.robots.values() if r.item_link is not None
+        ]
+        return BodyClasses(bodies, links)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Seeded start poses, items in hand, new walks for the people."""
+        self.cell.reset(rng)
+        for arm in self.cell.robots.values():
+            arm.command_velocities(np.zeros(6))
+        self.t = 0.0
+        self._cloud = None
+        self.walks = [self._draw_walk(rng) for _ in self.people] if self.config.human else []
+        self._walk_starts = [0.0] * len(self.walks)
+        for i, person in enumerate(self.people):
+            if i < len(self.walks):
+                person.follow(self.walks[i], 0.0)
+            else:
+                person.place((0.0, 0.0), 0.0, present=False)
+        for agent in AGENTS:
+            self.task.reset_arm(agent)
+        if self.sensor is not None:
+            # Drawn last, so the privileged source's episodes are the same draws as ever.
+            self.sensor.seed(int(rng.integers(2**63)))
+
+    def reset_arm(self, agent: str, rng: np.random.Generator) -> None:
+        """A new start for one arm only (its pose drawn as at :meth:`reset`, its item back
+        in hand) while the other arm and the people carry on: how each arm's episodes run
+        on their own clock in a world that two learners share."""
+        self.cell.reset_arm(agent, rng)
+        self.cell.robots[agent].command_velocities(np.zeros(6))
+        self._cloud = None
+        self.task.reset_arm(agent)
+
+    def renew_walks(self, rng: np.random.Generator) -> None:
+        """Gives every person whose walk is over a new one starting now, so that people
+        keep coming in a world whose arms reset on their own (see :meth:`reset_arm`)."""
+        for i, walk in enumerate(self.walks):
+            if self.t - self._walk_starts[i] > walk.duration:
+                self.walks[i] = self._draw_walk(rng)
+                self._walk_starts[i] = self.t
+
+    def _draw_walk(self, rng: np.random.Generator) -> Walk:
+        if self.config.fixed_path:
+            return ORIGINAL_WALK
+        walk = Person.draw_walk(rng, self.config.lanes, self.config.speed_range)
+        return Walk(walk.lane, walk.speed, walk.pause, float(rng.uniform(0.0, 3.0)))
+
+    def velocities(self, agent: str, action: npt.ArrayLike) -> FloatArray:
+        """The joint velocities an action in [-1, 1]^6 commands (clipped there first);
+        raises on a wrong shape or a non-finite value."""
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (6,):
+            raise ValueError(f"action must have shape (6,), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a}")
+        arm = self.cell.robots[agent]
+        qdot: FloatArray = np.clip(a, -1.0, 1.0) * arm.max_velocity * self.config.action_scale
+        return qdot
+
+    def advance(self, qdots: dict[str, FloatArray]) -> dict[str, dict[str, int]]:
+        """Holds the velocities for one control period, moving the people every physics
+        step; returns per arm the contact points with penetration, by what they touch."""
+        c = self.sim.client
+        dt = 1.0 / self.sim.physics_hz
+        arms = {self.cell.robots[a].body: a for a in AGENTS}
+        kinds = {
+            agent: {
+                **{p.body: "arm_person" for p in self.people},
+                self.cell.mate(agent).body: "arm_arm",
+                self.cell.table: "arm_table",
+            }
+            for agent in AGENTS
+        }
+        collisions = {a: dict(NO_CONTACTS) for a in AGENTS}
+        # Velocity targets persist in PyBullet's motors: set once for the whole period.
+        for agent, qdot in qdots.items():
+            self.cell.robots[agent].command_velocities(qdot)
+        contacts = c.getContactPoints
+        for _ in range(self.config.substeps):
+            for person, walk, start in zip(
+                self.people, self.walks, self._walk_starts, strict=False
+            ):
+                person.follow(walk, self.t - start)
+            self.sim.step()
+            self.t += dt
+            # One query for every contact of the step; only points in contact count, as
+            # PyBullet also reports near misses.
+            for p in contacts():
+                if p[8] > 0.0:
+                    continue
+                for arm_body, other in ((p[1], p[2]), (p[2], p[1])):
+                    owner = arms.get(arm_body)
+                    key = kinds[owner].get(other) if owner is not None else None
+                    if owner is not None and key is not None:
+                        collisions[owner][key] += 1
+        # The action is held for the period, then zeroed, as in the original.
+        for arm in self.cell.robots.values():
+            arm.command_velocities(np.zeros(6))
+        self._cloud = None
+        return collisions
+
+    def _person_cloud(self) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+        """The people's surface points, built once per world state: both arms (and a
+        callable mate policy) read the same cloud; reset and advance invalidate it."""
+        if self._cloud is None:
+            self._cloud = self.obstacles.person_cloud()
+        return self._cloud
+
+    def state(self, agent: str, collisions: dict[str, int] | None = None) -> ArmState:
+        """The obstacle state of ``agent`` now, and its distances to the person and to the
+        mate separately."""
+        arm, mate = self.cell.robots[agent], self.cell.mate(agent)
+        cloud, labels = self._person_cloud()
+        links = self.obstacles.mate_links(mate)
+        joints = arm.distance_frame_positions()
+        base = geometry.pose_to_matrix(arm.base_position, arm.base_orientation)
+        cfg = self.config
+        pad = POINT_BOUND if cfg.flat_observation else 0.0
+        feats = geometry.obstacle_features(
+            joints, base, cloud, labels, links, cfg.k_max, cfg.weights, pad
+        )
+        return ArmState(feats, joints, collisions or dict(NO_CONTACTS))
+
+    def observation(self, agent: str, s: ArmState) -> Obs:
+        """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""
+        return observation(self.config, self.cell.robots[agent].joint_positions(), s)
+
+    def render(self) -> npt.NDArray[np.uint8]:
+        """A 320 x 240 RGB image of the cell from a fixed corner view."""
+        c = self.sim.client
+        view = c.computeViewMatrix([2.6, -2.6, 2.4], [0.0, 0.0, 0.6], [0.0, 0.0, 1.0])
+        proj = c.computeProjectionMatrixFOV(60.0, 4 / 3, 0.1, 10.0)
+        _, _, rgba, _, _ = c.getCameraImage(320, 240, view, proj, renderer=c.ER_TINY_RENDERER)
+        return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3].copy()
+
+    def close(self) -> None:
+        self.sim.close()

@@ -1,0 +1,84 @@
+"""The benchmark harness runs end to end and its ratios mean what the table says."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mldenv.bench import env as env_suite
+from mldenv.bench import timing
+from mldenv.bench.camera import run_camera
+from mldenv.bench.env import run_env
+from mldenv.bench.geometry import format_table, run_geometry
+from mldenv.bench.perception import run_perception
+from mldenv.bench.run import main
+
+
+def test_geometry_suite_runs_and_reports_ratios(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(timing, "SETTLE_S", 0.0)
+    rows = run_geometry([600], [0.2], repeat=1, budget=1.0)
+    cases = {r.case for r in rows}
+    assert cases == {"dbscan n=600 eps=0.2", "nearest 4 joints n=600", "transform n=600"}
+    for r in rows:
+        assert r.median_s > 0
+        assert r.ratio is not None
+        if r.contender == "mldenv":
+            assert r.ratio == 1.0
+    notes = {(r.case, r.contender): r.note for r in rows}
+    assert notes[("dbscan n=600 eps=0.2", "scikit-learn DBSCAN")] == "labels identical"
+    assert notes[("transform n=600", "NumPy points @ R.T + t")] == "agrees"
+    assert notes[("nearest 4 joints n=600", "SciPy cKDTree build + query")] == "indices identical"
+    table = format_table(rows)
+    assert table.count("\n") == len(rows) + 1
+
+
+def test_command_line_writes_the_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(timing, "SETTLE_S", 0.0)
+    out = tmp_path / "b.md"
+    argv = ["geometry", "--sizes", "300", "--eps", "0.2", "--repeat", "1", "--output", str(out)]
+    assert main(argv) == 0
+    text = out.read_text()
+    assert "python -m mldenv.bench geometry --sizes 300" in text
+    assert "| dbscan n=300 eps=0.2 | mldenv |" in text
+
+
+def test_camera_and_perception_suites_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(timing, "SETTLE_S", 0.0)
+    table = run_camera(frames=1, steps=3)
+    assert "| 160 x 120 |" in table and "| 640 x 480 |" in table
+    assert "| privileged | " in table and "| camera_labels, rust |" in table
+    table = run_perception(3, ["privileged", "camera_labels"], 256)
+    rows = [r for r in table.splitlines() if r.startswith("| camera_labels")]
+    assert len(rows) == 1 and rows[0].count("%") == 7
+
+
+def test_env_suite_alternates_and_counts_physics(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(timing, "SETTLE_S", 0.0)
+    monkeypatch.setattr(env_suite, "optional", lambda name: None)
+    table = run_env(steps=5)
+    rows = [r.split("|")[1:-1] for r in table.splitlines()[2:]]
+    assert [r[0].strip() for r in rows] == [
+        "mldenv/SharedWorkspace-v0 (privileged, person, idle mate)",
+        "mldenv.parallel_env (both arms)",
+    ]
+    for r in rows:
+        assert float(r[1]) > 0 and r[3].strip() == "n/a"
+        assert 0 < int(r[4].strip().rstrip("%")) < 100
+
+
+def test_env_runner_adds_up_blocks_and_forgets_the_warm_up() -> None:
+    import gymnasium as gym
+
+    env = gym.make("mldenv/SharedWorkspace-v0")
+    try:
+        runner = timing.EnvRunner(env, env.unwrapped.world.sim)
+        runner.warm_up(3)
+        assert (runner.steps, runner.wall, runner.physics[0]) == (0, 0.0, 0.0)
+        runner.run(2)
+        runner.run(2)
+        assert runner.steps == 4
+        # One timer around PyBullet's stepping however many blocks ran.
+        assert 0 < runner.physics[0] < runner.wall
+    finally:
+        env.close()

@@ -1,0 +1,115 @@
+"""The ``mldenv`` command line end to end on tiny budgets: train (config file + flags),
+resume, evaluate, plot, demo, reproduce."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mldenv.cli import main
+from mldenv.learning.curves import learning_curves
+
+TOML = """
+[train]
+n_steps = 32
+batch_size = 32
+n_epochs = 1
+episode_steps = 10
+tensorboard = false
+"""
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("cli")
+    (root / "tiny.toml").write_text(TOML)
+    run_dir = root / "run"
+    args = ["train", "--config", str(root / "tiny.toml"), "--run-dir", str(run_dir)]
+    assert main([*args, "--timesteps", "64", "--seed", "1", "--checkpoint-every", "32"]) == 0
+    return run_dir
+
+
+def test_train_writes_arms_config_and_log(run: Path) -> None:
+    config = json.loads((run / "config.json").read_text())
+    assert config["n_steps"] == 32 and config["seed"] == 1 and config["timesteps"] == 64
+    for agent in ("robot_1", "robot_2"):
+        assert (run / agent / "model.zip").is_file()
+        assert (run / agent / "vecnormalize.pkl").is_file()
+    assert (run / "episodes.csv").read_text().count("robot_1") == 6
+
+
+def test_train_refuses_to_overwrite_and_resumes(run: Path, tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match="--resume"):
+        main(["train", "--run-dir", str(run)])
+    copy = tmp_path / "copy"
+    import shutil
+
+    shutil.copytree(run, copy)
+    assert main(["train", "--run-dir", str(copy), "--resume", "--timesteps", "96"]) == 0
+    assert json.loads((copy / "config.json").read_text())["timesteps"] == 96
+    assert (copy / "episodes.csv").read_text().count("robot_1") == 9
+
+
+def test_evaluate_writes_json_and_a_table(
+    run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", "--run-dir", str(run), "--episodes", "2", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    for agent in ("robot_1", "robot_2"):
+        m = data["metrics"][agent]
+        assert m["episodes"] == 2 and 0 <= m["success_rate"] <= 1
+        assert m["arm_person_points"] >= 0 and m["time_in_spheres"] >= 0
+    assert len(data["episodes"]) == 4
+    assert "| success rate |" in capsys.readouterr().out
+
+
+def test_evaluate_fixed_controllers_without_person(tmp_path: Path) -> None:
+    out = tmp_path / "e.json"
+    args = ["evaluate", "--robot-1", "scripted", "--robot-2", "idle", "--no-human"]
+    assert main([*args, "--episodes", "1", "--json", str(out)]) == 0
+    metrics = json.loads(out.read_text())["metrics"]
+    assert metrics["robot_1"]["min_person_distance"] is None
+    assert metrics["robot_1"]["success_rate"] == 1.0, "the scripted arm reaches its box"
+
+
+def test_plot_and_curves(run: Path, tmp_path: Path) -> None:
+    png = tmp_path / "c.png"
+    assert main(["plot", str(run), "--output", str(png), "--bin", "20"]) == 0
+    with Image.open(png) as img:
+        assert img.size[0] > 100
+    curves = learning_curves({"x": [run]}, 20)["x"]["robot_1"]
+    assert curves["steps"].tolist() == [20, 40, 60]
+    # Bin 2 holds the episodes ending at steps 21..40 (two 10-step episodes).
+    rows = [r for r in (run / "episodes.csv").read_text().splitlines()[1:] if "robot_1" in r]
+    returns = [float(r.split(",")[3]) for r in rows]
+    np.testing.assert_allclose(curves["mean"][1], np.mean(returns[2:4]), rtol=1e-6)
+
+
+def test_demo_writes_a_gif(run: Path, tmp_path: Path) -> None:
+    gif = tmp_path / "demo.gif"
+    assert main(["demo", "--run-dir", str(run), "--output", str(gif), "--episodes", "1"]) == 0
+    with Image.open(gif) as img:
+        assert img.n_frames >= 2 and img.size == (320, 240)
+
+
+def test_reproduce_tiny(tmp_path: Path) -> None:
+    (tmp_path / "tiny.toml").write_text(TOML)
+    out = tmp_path / "results"
+    args = ["reproduce", "--config", str(tmp_path / "tiny.toml"), "--output", str(out)]
+    args += ["--seeds", "1", "--timesteps", "32", "--workers", "1", "--eval-episodes", "1"]
+    assert main([*args, "--conditions", "person"]) == 0
+    report = (out / "report.md").read_text()
+    assert "robot-2" in report and "Held-out evaluation" in report
+    assert (out / "curves.png").is_file() and (out / "curves.csv").is_file()
+    assert (out / "runs" / "person" / "seed0" / "evaluation.json").is_file()
+
+
+def test_bad_config_key_is_named(tmp_path: Path) -> None:
+    (tmp_path / "bad.toml").write_text("learning_rat = 0.1\n")
+    with pytest.raises(ValueError, match="learning_rat"):
+        main(["train", "--config", str(tmp_path / "bad.toml"), "--run-dir", str(tmp_path / "r")])
