@@ -4,16 +4,20 @@
 //! optional `python` feature adds the one binding module that maturin builds into
 //! `mldenv._core`.
 
+pub mod cell;
+pub mod collide;
 pub mod dbscan;
 pub mod deproject;
 pub mod error;
 pub mod features;
 pub mod frames;
+pub mod kinematics;
 pub mod nearest;
 pub mod render;
 pub mod reward;
 pub mod sampling;
 pub mod simd;
+pub mod walk;
 
 #[cfg(feature = "python")]
 mod bindings;

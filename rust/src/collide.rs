@@ -1,0 +1,590 @@
+//! The collision solids of the cell and the distances between them.
+//!
+//! A solid is a *core* (a segment, a point, a box or a convex hull) grown by a *margin*:
+//! a capsule is a segment grown by its radius, a ball a point grown by its radius. The gap
+//! between two solids is the distance between their cores less both margins, so it is
+//! negative when they overlap (a lower bound on the overlap's depth, not the depth).
+//! Segment and point cores are measured in closed form in f64; the others with parry3d's
+//! GJK, in parry3d's f32, on the pose of one solid relative to the other (coordinates of
+//! a few metres, so about a micrometre of rounding).
+
+use crate::error::{check_finite, GeometryError, Result};
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d::math::{Isometry as IsometryF32, Point as PointF32};
+use parry3d::query;
+use parry3d::shape::{Ball, ConvexPolyhedron, Cuboid, Segment, Shape};
+
+/// A collision solid in its own frame.
+#[derive(Debug, Clone)]
+pub enum Solid {
+    /// Hemispheres of `radius` capping a cylinder along the local z axis from
+    /// `-half_height` to `+half_height` (PyBullet's capsule).
+    Capsule { radius: f64, half_height: f64 },
+    /// A box of half extents `half`.
+    Cuboid { half: [f64; 3] },
+    /// A ball of `radius`.
+    Ball { radius: f64 },
+    /// The convex hull of points (how PyBullet collides a URDF cylinder: a prism of its
+    /// rim's vertices).
+    Convex { hull: ConvexPolyhedron, radius: f64 },
+}
+
+/// The core of a capsule or a ball, which the closed forms measure.
+enum Core {
+    Segment(Point3<f64>, Point3<f64>),
+    Point(Point3<f64>),
+}
+
+fn positive(arg: &'static str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(GeometryError::range(
+            arg,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
+impl Solid {
+    pub fn capsule(radius: f64, half_height: f64) -> Result<Self> {
+        Ok(Solid::Capsule {
+            radius: positive("radius", radius)?,
+            half_height: positive("half_height", half_height)?,
+        })
+    }
+
+    pub fn cuboid(half: [f64; 3]) -> Result<Self> {
+        for h in half {
+            positive("half_extents", h)?;
+        }
+        Ok(Solid::Cuboid { half })
+    }
+
+    pub fn ball(radius: f64) -> Result<Self> {
+        Ok(Solid::Ball {
+            radius: positive("radius", radius)?,
+        })
+    }
+
+    /// The convex hull of `points` (rows of `[x, y, z]`, at least 4 not in one plane).
+    pub fn convex(points: &[[f64; 3]]) -> Result<Self> {
+        check_finite("vertices", points.as_flattened())?;
+        if !spans_a_solid(points) {
+            return Err(GeometryError::range(
+                "vertices",
+                format!(
+                    "must span a solid (4 or more points not in one plane), got {} points",
+                    points.len()
+                ),
+            ));
+        }
+        let pts: Vec<PointF32<f32>> = points
+            .iter()
+            .map(|p| PointF32::new(p[0] as f32, p[1] as f32, p[2] as f32))
+            .collect();
+        let hull = ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| {
+            GeometryError::range(
+                "vertices",
+                format!(
+                    "must span a solid (4 or more points not in one plane), got {} points",
+                    points.len()
+                ),
+            )
+        })?;
+        let radius = points
+            .iter()
+            .map(|p| Vector3::from(*p).norm())
+            .fold(0.0, f64::max);
+        Ok(Solid::Convex { hull, radius })
+    }
+
+    /// The radius of a ball about the solid's origin that holds it.
+    pub fn bounding_radius(&self) -> f64 {
+        match self {
+            Solid::Capsule {
+                radius,
+                half_height,
+            } => radius + half_height,
+            Solid::Cuboid { half } => Vector3::from(*half).norm(),
+            Solid::Ball { radius } => *radius,
+            Solid::Convex { radius, .. } => *radius,
+        }
+    }
+
+    /// Half extents of the solid's box in its own frame.
+    pub fn half_extents(&self) -> [f64; 3] {
+        match self {
+            Solid::Capsule {
+                radius,
+                half_height,
+            } => [*radius, *radius, radius + half_height],
+            Solid::Cuboid { half } => *half,
+            Solid::Ball { radius } => [*radius; 3],
+            Solid::Convex { hull, .. } => {
+                let mut out = [0.0f64; 3];
+                for p in hull.points() {
+                    for (o, c) in out.iter_mut().zip(p.iter()) {
+                        *o = o.max(f64::from(c.abs()));
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    fn margin(&self) -> f64 {
+        match self {
+            Solid::Capsule { radius, .. } | Solid::Ball { radius } => *radius,
+            Solid::Cuboid { .. } | Solid::Convex { .. } => 0.0,
+        }
+    }
+}
+
+/// Whether `points` has 4 points not in one plane (up to a nanometre).
+fn spans_a_solid(points: &[[f64; 3]]) -> bool {
+    let v: Vec<Vector3<f64>> = points.iter().map(|p| Vector3::from(*p)).collect();
+    let Some(p0) = v.first() else {
+        return false;
+    };
+    let far = |key: &dyn Fn(&Vector3<f64>) -> f64| {
+        v.iter()
+            .map(|p| (key(p), *p))
+            .fold((0.0, *p0), |a, b| if b.0 > a.0 { b } else { a })
+    };
+    let (_, p1) = far(&|p| (p - p0).norm());
+    let axis = p1 - p0;
+    let (_, p2) = far(&|p| axis.cross(&(p - p0)).norm());
+    let normal = axis.cross(&(p2 - p0));
+    let n = normal.norm();
+    n > 0.0 && far(&|p| normal.dot(&(p - p0)).abs() / n).0 > 1e-9
+}
+
+/// A solid's shape for parry3d (the core only).
+enum ParryCore {
+    Segment(Segment),
+    Point(Ball),
+    Cuboid(Cuboid),
+}
+
+/// The axis-aligned box holding `solid` at `pose`: (min, max) corners.
+pub fn world_box(solid: &Solid, pose: &Isometry3<f64>) -> ([f64; 3], [f64; 3]) {
+    let half = solid.half_extents();
+    let r = pose.rotation.to_rotation_matrix();
+    let c = pose.translation.vector;
+    let mut lo = [0.0; 3];
+    let mut hi = [0.0; 3];
+    for i in 0..3 {
+        let extent: f64 = (0..3).map(|j| r[(i, j)].abs() * half[j]).sum();
+        lo[i] = c[i] - extent;
+        hi[i] = c[i] + extent;
+    }
+    (lo, hi)
+}
+
+/// Distance from point `p` to the box `(lo, hi)`; 0 inside.
+pub fn point_box_distance(p: &Vector3<f64>, lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
+    let mut sq = 0.0;
+    for i in 0..3 {
+        let d = (lo[i] - p[i]).max(p[i] - hi[i]).max(0.0);
+        sq += d * d;
+    }
+    sq.sqrt()
+}
+
+fn core_segment(half_height: f64, pose: &Isometry3<f64>) -> (Point3<f64>, Point3<f64>) {
+    (
+        pose * Point3::new(0.0, 0.0, -half_height),
+        pose * Point3::new(0.0, 0.0, half_height),
+    )
+}
+
+/// Closest points of segments `p0 q0` and `p1 q1` (Ericson, Real-Time Collision Detection
+/// 5.1.9): the squared distance between them.
+pub fn segment_segment_sq(
+    p0: &Point3<f64>,
+    q0: &Point3<f64>,
+    p1: &Point3<f64>,
+    q1: &Point3<f64>,
+) -> f64 {
+    let d1 = q0 - p0;
+    let d2 = q1 - p1;
+    let r = p0 - p1;
+    let a = d1.norm_squared();
+    let e = d2.norm_squared();
+    let f = d2.dot(&r);
+    const EPS: f64 = 1e-18;
+    let (s, t) = if a <= EPS && e <= EPS {
+        (0.0, 0.0)
+    } else if a <= EPS {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = d1.dot(&r);
+        if e <= EPS {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s = if denom > EPS * a * e {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t = (b * s + f) / e;
+            if t < 0.0 {
+                t = 0.0;
+                s = (-c / a).clamp(0.0, 1.0);
+            } else if t > 1.0 {
+                t = 1.0;
+                s = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            (s, t)
+        }
+    };
+    let c0 = p0 + d1 * s;
+    let c1 = p1 + d2 * t;
+    (c0 - c1).norm_squared()
+}
+
+/// Squared distance from `x` to the segment `p q`.
+pub fn point_segment_sq(x: &Point3<f64>, p: &Point3<f64>, q: &Point3<f64>) -> f64 {
+    let d = q - p;
+    let len = d.norm_squared();
+    let t = if len > 0.0 {
+        ((x - p).dot(&d) / len).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (x - (p + d * t)).norm_squared()
+}
+
+/// Squared distance from the segment `a + t d`, `t` in [0, 1], to the box of half extents
+/// `h` about the origin, exactly: the squared distance is a convex quadratic between the
+/// parameters where the segment crosses a face's plane, minimised piece by piece.
+pub fn segment_box_sq(a: &Vector3<f64>, d: &Vector3<f64>, h: &[f64; 3]) -> f64 {
+    let mut cuts = [0.0f64; 8];
+    let mut n = 0;
+    cuts[n] = 0.0;
+    n += 1;
+    cuts[n] = 1.0;
+    n += 1;
+    for i in 0..3 {
+        if d[i] != 0.0 {
+            for s in [-1.0, 1.0] {
+                let t = (s * h[i] - a[i]) / d[i];
+                if t > 0.0 && t < 1.0 {
+                    cuts[n] = t;
+                    n += 1;
+                }
+            }
+        }
+    }
+    let cuts = &mut cuts[..n];
+    cuts.sort_unstable_by(f64::total_cmp);
+    let at = |t: f64| -> f64 {
+        (0..3)
+            .map(|i| {
+                let x = a[i] + t * d[i];
+                let e = (x.abs() - h[i]).max(0.0);
+                e * e
+            })
+            .sum()
+    };
+    let mut best = at(0.0).min(at(1.0));
+    for w in cuts.windows(2) {
+        let (t0, t1) = (w[0], w[1]);
+        let mid = 0.5 * (t0 + t1);
+        // On this piece each axis lies below, inside or above its slab throughout.
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..3 {
+            let x = a[i] + mid * d[i];
+            let offset = if x > h[i] {
+                a[i] - h[i]
+            } else if x < -h[i] {
+                a[i] + h[i]
+            } else {
+                continue;
+            };
+            num += offset * d[i];
+            den += d[i] * d[i];
+        }
+        if den > 0.0 {
+            let t = (-num / den).clamp(t0, t1);
+            best = best.min(at(t));
+        }
+        best = best.min(at(t1));
+    }
+    best
+}
+
+fn closed_core(solid: &Solid, pose: &Isometry3<f64>) -> Option<Core> {
+    match solid {
+        Solid::Capsule { half_height, .. } => {
+            let (a, b) = core_segment(*half_height, pose);
+            Some(Core::Segment(a, b))
+        }
+        Solid::Ball { .. } => Some(Core::Point(Point3::from(pose.translation.vector))),
+        Solid::Cuboid { .. } | Solid::Convex { .. } => None,
+    }
+}
+
+fn parry_core(solid: &Solid) -> Option<ParryCore> {
+    match solid {
+        Solid::Capsule { half_height, .. } => Some(ParryCore::Segment(Segment::new(
+            PointF32::new(0.0, 0.0, -*half_height as f32),
+            PointF32::new(0.0, 0.0, *half_height as f32),
+        ))),
+        Solid::Ball { .. } => Some(ParryCore::Point(Ball::new(0.0))),
+        Solid::Cuboid { half } => Some(ParryCore::Cuboid(Cuboid::new(
+            [half[0] as f32, half[1] as f32, half[2] as f32].into(),
+        ))),
+        Solid::Convex { .. } => None,
+    }
+}
+
+fn as_shape<'a>(solid: &'a Solid, made: &'a Option<ParryCore>) -> &'a dyn Shape {
+    match (solid, made) {
+        (Solid::Convex { hull, .. }, _) => hull,
+        (_, Some(ParryCore::Segment(s))) => s,
+        (_, Some(ParryCore::Point(b))) => b,
+        (_, Some(ParryCore::Cuboid(c))) => c,
+        (_, None) => unreachable!("every solid but a hull has a parry core"),
+    }
+}
+
+fn to_f32(iso: &Isometry3<f64>) -> IsometryF32<f32> {
+    iso.cast::<f32>()
+}
+
+/// The gap between solid `a` at `pa` and solid `b` at `pb`, metres: negative when they
+/// overlap (see the module docstring).
+pub fn gap(a: &Solid, pa: &Isometry3<f64>, b: &Solid, pb: &Isometry3<f64>) -> f64 {
+    let margins = a.margin() + b.margin();
+    // A capsule or a ball against a box: in the box's frame, exactly.
+    for (round, pr, other, po) in [(a, pa, b, pb), (b, pb, a, pa)] {
+        if let (Solid::Cuboid { half }, Some(c)) = (other, closed_core(round, pr)) {
+            let inv = po.inverse();
+            let sq = match c {
+                Core::Segment(p, q) => {
+                    let (p, q) = (inv * p, inv * q);
+                    segment_box_sq(&p.coords, &(q - p), half)
+                }
+                Core::Point(x) => segment_box_sq(&(inv * x).coords, &Vector3::zeros(), half),
+            };
+            return sq.sqrt() - margins;
+        }
+    }
+    if let (Some(ca), Some(cb)) = (closed_core(a, pa), closed_core(b, pb)) {
+        let sq = match (&ca, &cb) {
+            (Core::Segment(p0, q0), Core::Segment(p1, q1)) => segment_segment_sq(p0, q0, p1, q1),
+            (Core::Segment(p, q), Core::Point(x)) | (Core::Point(x), Core::Segment(p, q)) => {
+                point_segment_sq(x, p, q)
+            }
+            (Core::Point(x), Core::Point(y)) => (x - y).norm_squared(),
+        };
+        return sq.sqrt() - margins;
+    }
+    let (ma, mb) = (parry_core(a), parry_core(b));
+    let rel = to_f32(&(pa.inverse() * pb));
+    let d = query::distance(
+        &IsometryF32::identity(),
+        as_shape(a, &ma),
+        &rel,
+        as_shape(b, &mb),
+    )
+    // Every pair of cores here is convex, which parry3d's dispatcher always handles.
+    .unwrap_or(0.0);
+    // parry3d's GJK stops once its bounds agree to about 1e-3 of the distance in f32, from
+    // above: shrunk by twice that, the gap is a lower bound, as stepping needs.
+    f64::from(d) * (1.0 - GJK_SLACK) - margins
+}
+
+/// The relative error allowed for parry3d's GJK distances (see [`gap`]).
+pub const GJK_SLACK: f64 = 2e-3;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::Lcg;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    fn pose(rng: &mut Lcg) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(
+                rng.range(-0.6, 0.6),
+                rng.range(-0.6, 0.6),
+                rng.range(-0.6, 0.6),
+            ),
+            UnitQuaternion::from_euler_angles(
+                rng.range(-3.0, 3.0),
+                rng.range(-1.5, 1.5),
+                rng.range(-3.0, 3.0),
+            ),
+        )
+    }
+
+    /// Points on the surface of a solid (a fine lattice of its boundary) in its frame.
+    fn surface(solid: &Solid) -> Vec<Point3<f64>> {
+        let mut out = Vec::new();
+        let n = 12;
+        match solid {
+            Solid::Capsule {
+                radius,
+                half_height,
+            } => {
+                for i in 0..=n {
+                    for j in 0..n {
+                        let phi = 2.0 * std::f64::consts::PI * j as f64 / n as f64;
+                        // Cylinder, then both caps.
+                        let z = -half_height + 2.0 * half_height * i as f64 / n as f64;
+                        out.push(Point3::new(radius * phi.cos(), radius * phi.sin(), z));
+                        let theta = std::f64::consts::FRAC_PI_2 * i as f64 / n as f64;
+                        for s in [-1.0, 1.0] {
+                            out.push(Point3::new(
+                                radius * theta.sin() * phi.cos(),
+                                radius * theta.sin() * phi.sin(),
+                                s * (half_height + radius * theta.cos()),
+                            ));
+                        }
+                    }
+                }
+            }
+            Solid::Cuboid { half } => {
+                for i in 0..=n {
+                    for j in 0..=n {
+                        let u = -1.0 + 2.0 * i as f64 / n as f64;
+                        let v = -1.0 + 2.0 * j as f64 / n as f64;
+                        for s in [-1.0, 1.0] {
+                            out.push(Point3::new(s * half[0], u * half[1], v * half[2]));
+                            out.push(Point3::new(u * half[0], s * half[1], v * half[2]));
+                            out.push(Point3::new(u * half[0], v * half[1], s * half[2]));
+                        }
+                    }
+                }
+            }
+            _ => unreachable!("the oracle samples capsules and boxes"),
+        }
+        out
+    }
+
+    /// The brute-force gap between two separated solids: the smallest distance between
+    /// their surface lattices (an overestimate by at most the lattice's spacing).
+    fn lattice_gap(a: &Solid, pa: &Isometry3<f64>, b: &Solid, pb: &Isometry3<f64>) -> f64 {
+        let sa: Vec<Point3<f64>> = surface(a).iter().map(|p| pa * p).collect();
+        let sb: Vec<Point3<f64>> = surface(b).iter().map(|p| pb * p).collect();
+        let mut best = f64::INFINITY;
+        for p in &sa {
+            for q in &sb {
+                best = best.min((p - q).norm());
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn gaps_match_a_surface_lattice_oracle() {
+        let mut rng = Lcg(11);
+        let solids = [
+            Solid::capsule(0.075, 0.3).unwrap(),
+            Solid::capsule(0.05, 0.06).unwrap(),
+            Solid::cuboid([0.3, 0.2, 0.02]).unwrap(),
+        ];
+        let mut checked = 0;
+        for _ in 0..120 {
+            let (i, j) = ((rng.unit() * 3.0) as usize, (rng.unit() * 3.0) as usize);
+            let (pa, pb) = (pose(&mut rng), pose(&mut rng));
+            let g = gap(&solids[i], &pa, &solids[j], &pb);
+            if g > 0.01 {
+                let want = lattice_gap(&solids[i], &pa, &solids[j], &pb);
+                // The lattice's spacing bounds how far above the gap its minimum lies.
+                assert!(
+                    g <= want + 1e-9 && want - g < 0.03,
+                    "{i} {j}: {g} vs {want}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 40);
+    }
+
+    #[test]
+    fn gaps_by_hand() {
+        let id = Isometry3::identity();
+        let at = |x: f64, y: f64, z: f64| Isometry3::translation(x, y, z);
+        let cap = Solid::capsule(0.1, 0.5).unwrap();
+        // Two parallel capsules 1 m apart: 0.8 m between their surfaces; crossed ones 0.3 m.
+        assert!((gap(&cap, &id, &cap, &at(1.0, 0.0, 0.0)) - 0.8).abs() < 1e-12);
+        let crossed = Isometry3::from_parts(
+            Translation3::new(0.5, 0.0, 0.0),
+            UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
+        );
+        assert!((gap(&cap, &id, &cap, &crossed) - 0.3).abs() < 1e-12);
+        // Overlapping: negative.
+        assert!(gap(&cap, &id, &cap, &at(0.1, 0.0, 0.0)) < 0.0);
+        // A ball above a box's top face.
+        let slab = Solid::cuboid([1.0, 1.0, 0.05]).unwrap();
+        let ball = Solid::ball(0.2).unwrap();
+        assert!((gap(&slab, &id, &ball, &at(0.3, -0.2, 0.5)) - 0.25).abs() < 1e-6);
+        // A capsule standing on the box's top face, 1 cm above it.
+        let standing = at(0.0, 0.0, 0.05 + 0.01 + 0.1 + 0.5);
+        assert!((gap(&cap, &standing, &slab, &id) - 0.01).abs() < 1e-6);
+        // A hull: the unit cube's corners, as a convex solid, 0.5 m from a ball.
+        let corners: Vec<[f64; 3]> = (0..8)
+            .map(|i| {
+                [
+                    if i & 1 == 0 { -0.5 } else { 0.5 },
+                    if i & 2 == 0 { -0.5 } else { 0.5 },
+                    if i & 4 == 0 { -0.5 } else { 0.5 },
+                ]
+            })
+            .collect();
+        let cube = Solid::convex(&corners).unwrap();
+        assert!((cube.bounding_radius() - 0.75f64.sqrt()).abs() < 1e-12);
+        // GJK's distance comes shrunk by its slack, never above the truth.
+        let g = gap(&cube, &id, &ball, &at(1.2, 0.0, 0.0));
+        assert!(
+            (0.5 - 0.7 * GJK_SLACK - 1e-6..=0.5 + 1e-6).contains(&g),
+            "{g}"
+        );
+        assert_eq!(cube.half_extents(), [0.5, 0.5, 0.5]);
+    }
+
+    #[test]
+    fn boxes_hold_their_solids() {
+        let mut rng = Lcg(5);
+        for solid in [
+            Solid::capsule(0.1, 0.4).unwrap(),
+            Solid::cuboid([0.3, 0.1, 0.05]).unwrap(),
+        ] {
+            for _ in 0..50 {
+                let p = pose(&mut rng);
+                let (lo, hi) = world_box(&solid, &p);
+                for x in surface(&solid) {
+                    let w = p * x;
+                    assert!((0..3).all(|i| w[i] >= lo[i] - 1e-12 && w[i] <= hi[i] + 1e-12));
+                    assert!((x.coords.norm()) <= solid.bounding_radius() + 1e-12);
+                }
+            }
+        }
+        let (lo, hi) = ([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]);
+        assert_eq!(
+            point_box_distance(&Vector3::new(0.5, 0.5, 0.5), &lo, &hi),
+            0.0
+        );
+        assert!((point_box_distance(&Vector3::new(2.0, 0.5, 3.0), &lo, &hi) - 5f64.sqrt()) < 1e-12);
+    }
+
+    #[test]
+    fn bad_solids_are_named() {
+        assert!(Solid::capsule(0.0, 1.0)
+            .unwrap_err()
+            .to_string()
+            .starts_with("radius"));
+        assert!(Solid::cuboid([1.0, f64::NAN, 1.0]).is_err());
+        let flat = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        assert!(Solid::convex(&flat)
+            .unwrap_err()
+            .to_string()
+            .starts_with("vertices"));
+    }
+}
