@@ -23,13 +23,18 @@ import numpy.typing as npt
 from mldenv import _core
 
 __all__ = [
+    "CONTACT_KINDS",
     "DEFAULT_LINK_SAMPLES",
     "DEFAULT_REWARD_WEIGHTS",
+    "STOP_GAP",
+    "ArmModel",
+    "KinematicCells",
     "ObstacleFeatures",
     "PinholeCamera",
     "PrimitiveKind",
     "RayScene",
     "RewardCase",
+    "Solid",
     "axis_frame",
     "dbscan",
     "deproject",
@@ -299,6 +304,176 @@ class RayScene:
             TypeError: ``camera`` is not a :class:`PinholeCamera`.
         """
         return self._scene.render(_native_camera(camera), poses)
+
+
+#: The kinds of obstacle :class:`KinematicCells` counts contacts with, in its order.
+CONTACT_KINDS = ("arm_table", "arm_fixture", "arm_arm", "arm_person")
+#: Gap, metres, at which a kinematic arm's own motion stops it, and within which two solids
+#: count as touching.
+STOP_GAP = 1e-3
+
+
+class Solid(NamedTuple):
+    """A collision solid in its own frame: ``"capsule"`` (params: radius, half height of
+    the cylinder along local z, -), ``"box"`` (half extents; ``margin`` rounds its edges
+    and corners inside them), ``"ball"`` (radius, -, -) or ``"convex"`` (the hull of
+    ``vertices`` (V, 3) grown by ``margin``; params unused). PyBullet keeps a box's
+    collision margin inside its extents and grows a hull by its margin."""
+
+    kind: str
+    params: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vertices: FloatArray | None = None
+    margin: float = 0.0
+
+
+class ArmModel(NamedTuple):
+    """A fixed-base arm in PyBullet's link order: link ``j`` is the child of joint ``j``.
+
+    Attributes:
+        base: (4, 4) the base's URDF frame in the world.
+        parents: (J,) each link's parent link, -1 for the base.
+        origins: (J, 4, 4) each joint's frame in its parent link's frame (URDF origins).
+        axes: (J, 3) each joint's axis in its frame; zero for a fixed joint.
+        actuated: (D,) the joint each joint angle turns.
+        lower, upper: (D,) joint limits, rad.
+        parts: ``(link, local (4, 4), solid)`` per collision solid, ``link`` -1 for the
+            base, ``local`` the solid's frame in the link's URDF frame.
+    """
+
+    base: FloatArray
+    parents: IntArray
+    origins: FloatArray
+    axes: FloatArray
+    actuated: IntArray
+    lower: FloatArray
+    upper: FloatArray
+    parts: Sequence[tuple[int, FloatArray, Solid]]
+
+
+def _solid_args(
+    s: Solid,
+) -> tuple[str, tuple[float, float, float], FloatArray | None, float]:
+    return s.kind, s.params, s.vertices, s.margin
+
+
+class KinematicCells:
+    """N cells of one model stepped without a physics engine, in Rust: two arms following
+    their commanded joint velocities exactly (held at their limits), people following
+    their walks, every contact found by conservative advancement, and an arm's protective
+    stop at :data:`STOP_GAP` from whatever its own motion would touch.
+
+    Args:
+        arms: the two arms (:class:`ArmModel`), with as many joint angles each.
+        fixtures: ``(table, pose (4, 4), solid)`` per solid fixed to the world; contacts
+            with ``table`` ones count as ``arm_table``, with the others as ``arm_fixture``.
+        body: ``(local (4, 4), solid)`` per solid of a person's body in its frame.
+        cells: N.
+        people: person slots per cell (:meth:`set_walk`).
+
+    Raises:
+        ValueError: a wrong shape, a NaN or inf, a non-positive dimension, a parent that
+            is not an earlier link, limits out of order, naming the argument and where.
+    """
+
+    __slots__ = ("_cells",)
+
+    def __init__(
+        self,
+        arms: Sequence[ArmModel],
+        fixtures: Sequence[tuple[bool, ArrayLike, Solid]],
+        body: Sequence[tuple[ArrayLike, Solid]],
+        cells: int = 1,
+        people: int = 0,
+    ) -> None:
+        arm_args = [
+            (
+                a.base,
+                a.parents,
+                a.origins,
+                a.axes,
+                a.actuated,
+                a.lower,
+                a.upper,
+                [(link, local, *_solid_args(solid)) for link, local, solid in a.parts],
+            )
+            for a in arms
+        ]
+        fixture_args = [(table, pose, *_solid_args(solid)) for table, pose, solid in fixtures]
+        body_args = [(local, *_solid_args(solid)) for local, solid in body]
+        self._cells = _core.KinematicCells(arm_args, fixture_args, body_args, cells, people)
+
+    def __len__(self) -> int:
+        """N, the number of cells."""
+        return len(self._cells)
+
+    @property
+    def dof(self) -> int:
+        """Joint angles per arm."""
+        return self._cells.dof
+
+    @property
+    def people(self) -> int:
+        """Person slots per cell."""
+        return self._cells.people
+
+    def set_angles(self, cell: int, arm: int, q: ArrayLike) -> None:
+        """Puts arm ``arm`` (0 or 1) of cell ``cell`` at angles ``q`` (D,), within its
+        limits."""
+        self._cells.set_angles(cell, arm, q)
+
+    def set_time(self, cell: int, t: float) -> None:
+        """Sets cell ``cell``'s world clock, seconds."""
+        self._cells.set_time(cell, t)
+
+    def set_walk(
+        self,
+        cell: int,
+        slot: int,
+        walk: tuple[tuple[float, float], tuple[float, float], float, float, float, float] | None,
+    ) -> None:
+        """Gives person ``slot`` of cell ``cell`` a walk ``(start, end, speed, pause,
+        delay, begins)`` on the world clock (as :class:`mldenv.sim.people.Walk` has it,
+        begun at world time ``begins``), or None for no one."""
+        self._cells.set_walk(cell, slot, walk)
+
+    def angles(self) -> FloatArray:
+        """(N, 2, D) joint angles."""
+        return self._cells.angles()
+
+    def times(self) -> FloatArray:
+        """(N,) world clocks."""
+        return self._cells.times()
+
+    def link_poses(self, arm: int) -> FloatArray:
+        """(N, J, 4, 4) world frames of arm ``arm``'s links (URDF frames)."""
+        return self._cells.link_poses(arm)
+
+    def link_positions(self, arm: int, links: ArrayLike) -> FloatArray:
+        """(N, L, 3) world positions of arm ``arm``'s links ``links`` (L,)."""
+        return self._cells.link_positions(arm, links)
+
+    def people_poses(self) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """(N, P, 4, 4) each person's body frame now and (N, P) whether they are in."""
+        return self._cells.people_poses()
+
+    def gaps(self) -> FloatArray:
+        """(N, 2, 4) gaps from each arm to each kind of :data:`CONTACT_KINDS` (infinite
+        where there is none), metres; negative where solids overlap."""
+        return self._cells.gaps()
+
+    def advance(
+        self, qdot: ArrayLike, duration: float, ticks: int
+    ) -> tuple[IntArray, FloatArray, IntArray]:
+        """Every cell on by ``duration`` seconds at joint velocities ``qdot`` (N, 2, D),
+        rad/s, on rayon's threads with the GIL released.
+
+        Returns:
+            ``(contacts (N, 2, 4), stop_time (N, 2), stop_kind (N, 2))``: ticks of the
+            ``ticks``-step grid each arm spent touching each kind of
+            :data:`CONTACT_KINDS`; when its protective stop engaged (seconds into the
+            period, NaN if it did not) and the kind that stopped it (-1 if none).
+        """
+        return self._cells.advance(qdot, duration, ticks)
 
 
 def render_depth(

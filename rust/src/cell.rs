@@ -611,12 +611,12 @@ mod tests {
         let wall = Fixture::new(
             false,
             Isometry3::translation(0.0, 0.0, wall_top / 2.0),
-            Solid::cuboid([0.005, 1.0, wall_top / 2.0]).unwrap(),
+            Solid::cuboid([0.005, 1.0, wall_top / 2.0], 0.0).unwrap(),
         );
         let table = Fixture::new(
             true,
             Isometry3::translation(-1.0, 1.2, 0.5),
-            Solid::cuboid([0.5, 0.5, 0.5]).unwrap(),
+            Solid::cuboid([0.5, 0.5, 0.5], 0.0).unwrap(),
         );
         Cell {
             arms: [arm(-1.0), arm(3.0)],

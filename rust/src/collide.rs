@@ -4,15 +4,12 @@
 //! a capsule is a segment grown by its radius, a ball a point grown by its radius. The gap
 //! between two solids is the distance between their cores less both margins, so it is
 //! negative when they overlap (a lower bound on the overlap's depth, not the depth).
-//! Segment and point cores are measured in closed form in f64; the others with parry3d's
-//! GJK, in parry3d's f32, on the pose of one solid relative to the other (coordinates of
-//! a few metres, so about a micrometre of rounding).
+//! Segment and point cores are measured in closed form against each other and against
+//! boxes, the rest (hulls, box against box) by GJK ([`crate::gjk`]), all in f64.
 
 use crate::error::{check_finite, GeometryError, Result};
+use crate::gjk::{self, Support};
 use nalgebra::{Isometry3, Point3, Vector3};
-use parry3d::math::{Isometry as IsometryF32, Point as PointF32};
-use parry3d::query;
-use parry3d::shape::{Ball, ConvexPolyhedron, Cuboid, Segment, Shape};
 
 /// A collision solid in its own frame.
 #[derive(Debug, Clone)]
@@ -20,19 +17,36 @@ pub enum Solid {
     /// Hemispheres of `radius` capping a cylinder along the local z axis from
     /// `-half_height` to `+half_height` (PyBullet's capsule).
     Capsule { radius: f64, half_height: f64 },
-    /// A box of half extents `half`.
-    Cuboid { half: [f64; 3] },
+    /// A box of half extents `half` grown by `margin` in every direction (its edges and
+    /// corners rounded with that radius).
+    Cuboid { half: [f64; 3], margin: f64 },
     /// A ball of `radius`.
     Ball { radius: f64 },
     /// The convex hull of points (how PyBullet collides a URDF cylinder: a prism of its
-    /// rim's vertices).
-    Convex { hull: ConvexPolyhedron, radius: f64 },
+    /// rim's vertices) grown by `margin`; `radius` bounds the points' distance from the
+    /// origin.
+    Convex {
+        vertices: Vec<Point3<f64>>,
+        radius: f64,
+        margin: f64,
+    },
 }
 
 /// The core of a capsule or a ball, which the closed forms measure.
 enum Core {
     Segment(Point3<f64>, Point3<f64>),
     Point(Point3<f64>),
+}
+
+fn non_negative(arg: &'static str, v: f64) -> Result<f64> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(GeometryError::range(
+            arg,
+            format!("must be finite and >= 0, got {v}"),
+        ))
+    }
 }
 
 fn positive(arg: &'static str, v: f64) -> Result<f64> {
@@ -54,11 +68,23 @@ impl Solid {
         })
     }
 
-    pub fn cuboid(half: [f64; 3]) -> Result<Self> {
+    /// A box of half extents `half` with its edges rounded with radius `margin`, kept
+    /// inside the extents: how PyBullet collides a box with a collision margin (its faces
+    /// stay where they are).
+    pub fn cuboid(half: [f64; 3], margin: f64) -> Result<Self> {
+        let margin = non_negative("margin", margin)?;
         for h in half {
-            positive("half_extents", h)?;
+            if positive("half_extents", h)? <= margin {
+                return Err(GeometryError::range(
+                    "half_extents",
+                    format!("must exceed the margin {margin}, got {h}"),
+                ));
+            }
         }
-        Ok(Solid::Cuboid { half })
+        Ok(Solid::Cuboid {
+            half: half.map(|h| h - margin),
+            margin,
+        })
     }
 
     pub fn ball(radius: f64) -> Result<Self> {
@@ -67,8 +93,10 @@ impl Solid {
         })
     }
 
-    /// The convex hull of `points` (rows of `[x, y, z]`, at least 4 not in one plane).
-    pub fn convex(points: &[[f64; 3]]) -> Result<Self> {
+    /// The convex hull of `points` (rows of `[x, y, z]`, at least 4 not in one plane)
+    /// grown by `margin`: how PyBullet collides a convex mesh with a collision margin.
+    pub fn convex(points: &[[f64; 3]], margin: f64) -> Result<Self> {
+        let margin = non_negative("margin", margin)?;
         check_finite("vertices", points.as_flattened())?;
         if !spans_a_solid(points) {
             return Err(GeometryError::range(
@@ -79,24 +107,16 @@ impl Solid {
                 ),
             ));
         }
-        let pts: Vec<PointF32<f32>> = points
-            .iter()
-            .map(|p| PointF32::new(p[0] as f32, p[1] as f32, p[2] as f32))
-            .collect();
-        let hull = ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| {
-            GeometryError::range(
-                "vertices",
-                format!(
-                    "must span a solid (4 or more points not in one plane), got {} points",
-                    points.len()
-                ),
-            )
-        })?;
+        let vertices = points.iter().map(|p| Point3::from(*p)).collect();
         let radius = points
             .iter()
             .map(|p| Vector3::from(*p).norm())
             .fold(0.0, f64::max);
-        Ok(Solid::Convex { hull, radius })
+        Ok(Solid::Convex {
+            vertices,
+            radius,
+            margin,
+        })
     }
 
     /// The radius of a ball about the solid's origin that holds it.
@@ -106,9 +126,9 @@ impl Solid {
                 radius,
                 half_height,
             } => radius + half_height,
-            Solid::Cuboid { half } => Vector3::from(*half).norm(),
+            Solid::Cuboid { half, margin } => Vector3::from(*half).norm() + margin,
             Solid::Ball { radius } => *radius,
-            Solid::Convex { radius, .. } => *radius,
+            Solid::Convex { radius, margin, .. } => radius + margin,
         }
     }
 
@@ -119,13 +139,15 @@ impl Solid {
                 radius,
                 half_height,
             } => [*radius, *radius, radius + half_height],
-            Solid::Cuboid { half } => *half,
+            Solid::Cuboid { half, margin } => half.map(|h| h + margin),
             Solid::Ball { radius } => [*radius; 3],
-            Solid::Convex { hull, .. } => {
-                let mut out = [0.0f64; 3];
-                for p in hull.points() {
+            Solid::Convex {
+                vertices, margin, ..
+            } => {
+                let mut out = [*margin; 3];
+                for p in vertices {
                     for (o, c) in out.iter_mut().zip(p.iter()) {
-                        *o = o.max(f64::from(c.abs()));
+                        *o = o.max(c.abs() + margin);
                     }
                 }
                 out
@@ -136,7 +158,7 @@ impl Solid {
     fn margin(&self) -> f64 {
         match self {
             Solid::Capsule { radius, .. } | Solid::Ball { radius } => *radius,
-            Solid::Cuboid { .. } | Solid::Convex { .. } => 0.0,
+            Solid::Cuboid { margin, .. } | Solid::Convex { margin, .. } => *margin,
         }
     }
 }
@@ -158,13 +180,6 @@ fn spans_a_solid(points: &[[f64; 3]]) -> bool {
     let normal = axis.cross(&(p2 - p0));
     let n = normal.norm();
     n > 0.0 && far(&|p| normal.dot(&(p - p0)).abs() / n).0 > 1e-9
-}
-
-/// A solid's shape for parry3d (the core only).
-enum ParryCore {
-    Segment(Segment),
-    Point(Ball),
-    Cuboid(Cuboid),
 }
 
 /// The axis-aligned box holding `solid` at `pose`: (min, max) corners.
@@ -328,32 +343,46 @@ fn closed_core(solid: &Solid, pose: &Isometry3<f64>) -> Option<Core> {
     }
 }
 
-fn parry_core(solid: &Solid) -> Option<ParryCore> {
-    match solid {
-        Solid::Capsule { half_height, .. } => Some(ParryCore::Segment(Segment::new(
-            PointF32::new(0.0, 0.0, -*half_height as f32),
-            PointF32::new(0.0, 0.0, *half_height as f32),
-        ))),
-        Solid::Ball { .. } => Some(ParryCore::Point(Ball::new(0.0))),
-        Solid::Cuboid { half } => Some(ParryCore::Cuboid(Cuboid::new(
-            [half[0] as f32, half[1] as f32, half[2] as f32].into(),
-        ))),
-        Solid::Convex { .. } => None,
-    }
+/// A solid's core placed in the world, as GJK reads it.
+struct Placed<'a> {
+    solid: &'a Solid,
+    pose: &'a Isometry3<f64>,
 }
 
-fn as_shape<'a>(solid: &'a Solid, made: &'a Option<ParryCore>) -> &'a dyn Shape {
-    match (solid, made) {
-        (Solid::Convex { hull, .. }, _) => hull,
-        (_, Some(ParryCore::Segment(s))) => s,
-        (_, Some(ParryCore::Point(b))) => b,
-        (_, Some(ParryCore::Cuboid(c))) => c,
-        (_, None) => unreachable!("every solid but a hull has a parry core"),
+impl Support for Placed<'_> {
+    fn support(&self, dir: &Vector3<f64>) -> Point3<f64> {
+        let d = self.pose.rotation.inverse() * dir;
+        let local = match self.solid {
+            Solid::Capsule { half_height, .. } => Point3::new(
+                0.0,
+                0.0,
+                if d.z >= 0.0 {
+                    *half_height
+                } else {
+                    -half_height
+                },
+            ),
+            Solid::Ball { .. } => Point3::origin(),
+            Solid::Cuboid { half, .. } => Point3::new(
+                half[0].copysign(d.x),
+                half[1].copysign(d.y),
+                half[2].copysign(d.z),
+            ),
+            Solid::Convex { vertices, .. } => {
+                let mut best = vertices[0];
+                let mut top = best.coords.dot(&d);
+                for v in &vertices[1..] {
+                    let s = v.coords.dot(&d);
+                    if s > top {
+                        top = s;
+                        best = *v;
+                    }
+                }
+                best
+            }
+        };
+        self.pose * local
     }
-}
-
-fn to_f32(iso: &Isometry3<f64>) -> IsometryF32<f32> {
-    iso.cast::<f32>()
 }
 
 /// The gap between solid `a` at `pa` and solid `b` at `pb`, metres: negative when they
@@ -362,7 +391,7 @@ pub fn gap(a: &Solid, pa: &Isometry3<f64>, b: &Solid, pb: &Isometry3<f64>) -> f6
     let margins = a.margin() + b.margin();
     // A capsule or a ball against a box: in the box's frame, exactly.
     for (round, pr, other, po) in [(a, pa, b, pb), (b, pb, a, pa)] {
-        if let (Solid::Cuboid { half }, Some(c)) = (other, closed_core(round, pr)) {
+        if let (Solid::Cuboid { half, .. }, Some(c)) = (other, closed_core(round, pr)) {
             let inv = po.inverse();
             let sq = match c {
                 Core::Segment(p, q) => {
@@ -384,23 +413,13 @@ pub fn gap(a: &Solid, pa: &Isometry3<f64>, b: &Solid, pb: &Isometry3<f64>) -> f6
         };
         return sq.sqrt() - margins;
     }
-    let (ma, mb) = (parry_core(a), parry_core(b));
-    let rel = to_f32(&(pa.inverse() * pb));
-    let d = query::distance(
-        &IsometryF32::identity(),
-        as_shape(a, &ma),
-        &rel,
-        as_shape(b, &mb),
-    )
-    // Every pair of cores here is convex, which parry3d's dispatcher always handles.
-    .unwrap_or(0.0);
-    // parry3d's GJK stops once its bounds agree to about 1e-3 of the distance in f32, from
-    // above: shrunk by twice that, the gap is a lower bound, as stepping needs.
-    f64::from(d) * (1.0 - GJK_SLACK) - margins
+    // GJK's lower bound: stepping must never take a gap for wider than it is.
+    let d = gjk::distance(
+        &Placed { solid: a, pose: pa },
+        &Placed { solid: b, pose: pb },
+    );
+    d.lower - margins
 }
-
-/// The relative error allowed for parry3d's GJK distances (see [`gap`]).
-pub const GJK_SLACK: f64 = 2e-3;
 
 #[cfg(test)]
 mod tests {
@@ -449,7 +468,8 @@ mod tests {
                     }
                 }
             }
-            Solid::Cuboid { half } => {
+            Solid::Cuboid { half, margin } => {
+                let half = half.map(|h| h + margin);
                 for i in 0..=n {
                     for j in 0..=n {
                         let u = -1.0 + 2.0 * i as f64 / n as f64;
@@ -487,7 +507,7 @@ mod tests {
         let solids = [
             Solid::capsule(0.075, 0.3).unwrap(),
             Solid::capsule(0.05, 0.06).unwrap(),
-            Solid::cuboid([0.3, 0.2, 0.02]).unwrap(),
+            Solid::cuboid([0.3, 0.2, 0.02], 0.0).unwrap(),
         ];
         let mut checked = 0;
         for _ in 0..120 {
@@ -522,7 +542,7 @@ mod tests {
         // Overlapping: negative.
         assert!(gap(&cap, &id, &cap, &at(0.1, 0.0, 0.0)) < 0.0);
         // A ball above a box's top face.
-        let slab = Solid::cuboid([1.0, 1.0, 0.05]).unwrap();
+        let slab = Solid::cuboid([1.0, 1.0, 0.05], 0.0).unwrap();
         let ball = Solid::ball(0.2).unwrap();
         assert!((gap(&slab, &id, &ball, &at(0.3, -0.2, 0.5)) - 0.25).abs() < 1e-6);
         // A capsule standing on the box's top face, 1 cm above it.
@@ -538,15 +558,26 @@ mod tests {
                 ]
             })
             .collect();
-        let cube = Solid::convex(&corners).unwrap();
+        let cube = Solid::convex(&corners, 0.0).unwrap();
         assert!((cube.bounding_radius() - 0.75f64.sqrt()).abs() < 1e-12);
-        // GJK's distance comes shrunk by its slack, never above the truth.
         let g = gap(&cube, &id, &ball, &at(1.2, 0.0, 0.0));
-        assert!(
-            (0.5 - 0.7 * GJK_SLACK - 1e-6..=0.5 + 1e-6).contains(&g),
-            "{g}"
-        );
+        assert!((g - 0.5).abs() < 1e-9, "{g}");
         assert_eq!(cube.half_extents(), [0.5, 0.5, 0.5]);
+        // Grown by a margin, the hull comes that much nearer.
+        let grown = Solid::convex(&corners, 0.001).unwrap();
+        let g2 = gap(&grown, &id, &ball, &at(1.2, 0.0, 0.0));
+        assert!((g - g2 - 0.001).abs() < 1e-6, "{g} {g2}");
+        // A box rounded inside its extents keeps its faces, and its corners recede: a ball
+        // 0.1 m out along the corner's diagonal is m (sqrt 3 - 1) farther.
+        let m = 0.001;
+        let rounded = Solid::cuboid([0.6, 0.4, 0.02], m).unwrap();
+        let face = gap(&rounded, &id, &ball, &at(0.0, 0.0, 0.3));
+        assert!((face - 0.08).abs() < 1e-12, "{face}");
+        let d = 0.1 / 3f64.sqrt();
+        let corner = gap(&rounded, &id, &ball, &at(0.6 + d, 0.4 + d, 0.02 + d));
+        let want = 0.1 + m * (3f64.sqrt() - 1.0) - 0.2;
+        assert!((corner - want).abs() < 1e-12, "{corner} vs {want}");
+        assert!(Solid::cuboid([0.001, 1.0, 1.0], 0.001).is_err());
     }
 
     #[test]
@@ -554,7 +585,7 @@ mod tests {
         let mut rng = Lcg(5);
         for solid in [
             Solid::capsule(0.1, 0.4).unwrap(),
-            Solid::cuboid([0.3, 0.1, 0.05]).unwrap(),
+            Solid::cuboid([0.3, 0.1, 0.05], 0.0).unwrap(),
         ] {
             for _ in 0..50 {
                 let p = pose(&mut rng);
@@ -580,9 +611,9 @@ mod tests {
             .unwrap_err()
             .to_string()
             .starts_with("radius"));
-        assert!(Solid::cuboid([1.0, f64::NAN, 1.0]).is_err());
+        assert!(Solid::cuboid([1.0, f64::NAN, 1.0], 0.0).is_err());
         let flat = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
-        assert!(Solid::convex(&flat)
+        assert!(Solid::convex(&flat, 0.0)
             .unwrap_err()
             .to_string()
             .starts_with("vertices"));

@@ -11,6 +11,7 @@ pub mod deproject;
 pub mod error;
 pub mod features;
 pub mod frames;
+pub mod gjk;
 pub mod kinematics;
 pub mod nearest;
 pub mod render;

@@ -105,7 +105,7 @@ def test_episode_is_truncated_at_40_steps(env: gym.Env) -> None:
         "reward_case",
         "is_success",
     }
-    assert set(info["collisions"]) == {"arm_person", "arm_arm", "arm_table"}
+    assert set(info["collisions"]) == {"arm_person", "arm_arm", "arm_table", "arm_fixture"}
 
 
 def test_reward_is_the_papers_on_the_step_distances(env: gym.Env) -> None:

@@ -37,7 +37,7 @@ def worlds() -> Iterator[dict[str, Workspace]]:
 def person_obstacle(world: Workspace) -> geometry.ObstacleFeatures:
     arm = world.cell.robots["robot_1"]
     base = geometry.pose_to_matrix(arm.base_position, arm.base_orientation)
-    cloud, labels = world.obstacles.person_cloud()
+    cloud, labels = world.obstacles.person_cloud(world.dynamics.people_poses())
     return geometry.obstacle_features(
         arm.distance_frame_positions(), base, cloud, labels, np.zeros((0, 1, 3)), 4
     )
@@ -132,7 +132,7 @@ def test_dbscan_parameters_reach_the_source() -> None:
         w.reset(np.random.default_rng(5))
         w.people[0].place(*PERSON_AT)
         # At 1 cm no pixel of a 160 x 120 frame has 5 neighbours: all noise, no obstacle.
-        cloud, _ = w.obstacles.person_cloud()
+        cloud, _ = w.obstacles.person_cloud(w.dynamics.people_poses())
         assert len(cloud) == 0
     finally:
         w.close()

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from mldenv.sim.cell import AGENTS
+from mldenv.world.physics import NO_CONTACTS
 
 __all__ = ["EPISODE_FIELDS", "EpisodeStats", "read_episodes", "truncate_log"]
 
@@ -23,9 +24,7 @@ EPISODE_FIELDS = [
     "success",
     "min_person_distance",
     "min_mate_distance",
-    "arm_person",
-    "arm_arm",
-    "arm_table",
+    *NO_CONTACTS,
     "time_in_spheres",
 ]
 
@@ -38,7 +37,7 @@ class EpisodeStats:
         self.ret, self.length, self.in_spheres = 0.0, 0, 0.0
         self.person, self.mate = np.inf, np.inf
         self.success = False
-        self.collisions = {"arm_person": 0, "arm_arm": 0, "arm_table": 0}
+        self.collisions = dict(NO_CONTACTS)
 
     def add(
         self, reward: float, info: dict[str, Any], terminated: bool, radius: float, period: float

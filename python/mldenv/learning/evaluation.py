@@ -27,11 +27,12 @@ from mldenv.records import json_ready
 from mldenv.sim.cell import AGENTS
 from mldenv.world.controllers import Controller, fixed_controller
 from mldenv.world.observation import Obs
+from mldenv.world.physics import NO_CONTACTS
 
 __all__ = ["EVAL_SEED", "Evaluation", "evaluate", "load_controllers"]
 
 EVAL_SEED = 10_000
-COLLISIONS = ("arm_person", "arm_arm", "arm_table")
+COLLISIONS = tuple(NO_CONTACTS)
 
 
 @dataclass

@@ -44,6 +44,7 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.geometry import PinholeCamera, RayScene
 from mldenv.sensing.camera import TINYRENDERER_PIXEL_OFFSET, CameraConfig, camera_to_world
+from mldenv.sim.shapes import BOX, CAPSULE, CYLINDER, PLANE, SPHERE, TYPE_NAMES, collision_shapes
 from mldenv.sim.simulation import Simulation
 
 __all__ = ["GEOMETRIES", "PIXEL_CENTRES", "TINYRENDERER_PIXEL_OFFSET", "RayCamera"]
@@ -54,16 +55,6 @@ GEOMETRIES = ("collision", "visual")
 #: Rays through pixel centres: what de-projection assumes.
 PIXEL_CENTRES = (0.5, 0.5)
 
-# PyBullet's shape types (pybullet.GEOM_*).
-_SPHERE, _BOX, _CYLINDER, _MESH, _PLANE, _CAPSULE = 2, 3, 4, 5, 6, 7
-_TYPE_NAMES = {
-    _SPHERE: "sphere",
-    _BOX: "box",
-    _CYLINDER: "cylinder",
-    _MESH: "mesh",
-    _PLANE: "plane",
-    _CAPSULE: "capsule",
-}
 #: Relative tolerance of a convex hull read as the cylinder PyBullet built it from.
 _HULL_TOL = 1e-3
 
@@ -161,15 +152,14 @@ class RayCamera:
         out: list[_Shape] = []
         if self.geometry == "collision":
             # The base pose PyBullet reports is the base's inertial frame too.
-            for link in range(-1, c.getNumJoints(body)):
-                for j, s in enumerate(c.getCollisionShapeData(body, link)):
-                    where = (body, name, link)
-                    local = geometry.pose_to_matrix(s[5], s[6])
-                    if s[2] == _MESH:
-                        kind, params = self._hull_cylinder(body, link, j, local, where)
-                    else:
-                        kind, params, local = _primitive(s[2], s[3], local, where)
-                    out.append(_Shape(kind, params, body, link, local))
+            for shape in collision_shapes(self.sim, body):
+                where = (body, name, shape.link)
+                local = shape.local
+                if shape.vertices is not None:
+                    kind, params = _hull_cylinder(shape.vertices, where)
+                else:
+                    kind, params, local = _primitive(shape.geometry, shape.dimensions, local, where)
+                out.append(_Shape(kind, params, body, shape.link, local))
             return out
         # The base's URDF frame is its inertial frame (the base pose) moved back by the
         # inertial offset.
@@ -181,7 +171,7 @@ class RayCamera:
             if link == -1:
                 local = base_from_com @ local
             dims = s[3]
-            if s[2] == _PLANE and not any(dims):
+            if s[2] == PLANE and not any(dims):
                 # A body without a visual shape is drawn from its collision shape, and a
                 # plane's normal is reported with that alone.
                 col = c.getCollisionShapeData(body, link)
@@ -189,30 +179,6 @@ class RayCamera:
             kind, params, local = _primitive(s[2], dims, local, (body, name, link))
             out.append(_Shape(kind, params, body, link, local))
         return out
-
-    def _hull_cylinder(
-        self, body: int, link: int, index: int, local: FloatArray, where: tuple[int, str, int]
-    ) -> tuple[geometry.PrimitiveKind, tuple[float, float, float]]:
-        """The cylinder whose 32-sided prism PyBullet collides for a URDF cylinder (its
-        vertices come in the link's frame), or ValueError for any other mesh."""
-        _, vertices = self.sim.client.getMeshData(body, link, collisionShapeIndex=index)
-        v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
-        if len(v) == 0:
-            raise ValueError(_unsupported(where, "a mesh"))
-        inverse = geometry.invert_transform(local)
-        v = geometry.transform_points(inverse, v)
-        radii = np.hypot(v[:, 0], v[:, 1])
-        r, h = float(radii.max()), float(np.abs(v[:, 2]).max())
-        # The prism: every vertex on the rim of one of the two caps.
-        if not (
-            len(v) >= 12
-            and r > 0
-            and h > 0
-            and np.allclose(radii, r, rtol=_HULL_TOL, atol=0)
-            and np.allclose(np.abs(v[:, 2]), h, rtol=_HULL_TOL, atol=0)
-        ):
-            raise ValueError(_unsupported(where, "a mesh that is not a cylinder's prism"))
-        return geometry.PrimitiveKind.CYLINDER, (r, h, 0.0)
 
     def capture(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
         """Depth along the optical axis in metres (H, W) and the segmentation mask (H, W),
@@ -233,6 +199,27 @@ class RayCamera:
         if self._pinhole.pixel_offset != self.pixel_offset:
             self._pinhole = self._pinhole.with_pixel_offset(self.pixel_offset)
         return self._scene.render(self._pinhole, poses)
+
+
+def _hull_cylinder(
+    v: FloatArray, where: tuple[int, str, int]
+) -> tuple[geometry.PrimitiveKind, tuple[float, float, float]]:
+    """The cylinder whose 32-sided prism PyBullet collides for a URDF cylinder (``v``: the
+    hull's vertices in the shape's frame), or ValueError for any other mesh."""
+    if len(v) == 0:
+        raise ValueError(_unsupported(where, "a mesh"))
+    radii = np.hypot(v[:, 0], v[:, 1])
+    r, h = float(radii.max()), float(np.abs(v[:, 2]).max())
+    # The prism: every vertex on the rim of one of the two caps.
+    if not (
+        len(v) >= 12
+        and r > 0
+        and h > 0
+        and np.allclose(radii, r, rtol=_HULL_TOL, atol=0)
+        and np.allclose(np.abs(v[:, 2]), h, rtol=_HULL_TOL, atol=0)
+    ):
+        raise ValueError(_unsupported(where, "a mesh that is not a cylinder's prism"))
+    return geometry.PrimitiveKind.CYLINDER, (r, h, 0.0)
 
 
 def _unsupported(where: tuple[int, str, int], what: str) -> str:
@@ -262,15 +249,15 @@ def _primitive(
     first and a plane's normal (the plane through the shape's origin)."""
     kinds = geometry.PrimitiveKind
     d = [float(x) for x in dims]
-    if shape_type == _BOX:
+    if shape_type == BOX:
         return kinds.BOX, (d[0] / 2, d[1] / 2, d[2] / 2), local
-    if shape_type == _SPHERE:
+    if shape_type == SPHERE:
         return kinds.SPHERE, (d[0], 0.0, 0.0), local
-    if shape_type == _CAPSULE:
+    if shape_type == CAPSULE:
         return kinds.CAPSULE, (d[1], d[0] / 2, 0.0), local
-    if shape_type == _CYLINDER:
+    if shape_type == CYLINDER:
         return kinds.CYLINDER, (d[1], d[0] / 2, 0.0), local
-    if shape_type == _PLANE:
+    if shape_type == PLANE:
         return kinds.PLANE, (0.0, 0.0, 0.0), local @ _z_to(d)
-    what = f"a {_TYPE_NAMES[shape_type]}" if shape_type in _TYPE_NAMES else f"type {shape_type}"
+    what = f"a {TYPE_NAMES[shape_type]}" if shape_type in TYPE_NAMES else f"type {shape_type}"
     raise ValueError(_unsupported(where, what))

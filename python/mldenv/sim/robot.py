@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from mldenv.sim.simulation import ASSETS, Simulation
 
-__all__ = ["DISTANCE_FRAMES", "JOINT_NAMES", "UR10"]
+__all__ = ["DISTANCE_FRAMES", "JOINT_NAMES", "UR10", "long_links"]
 
 #: The 6 actuated joints, base to tool.
 JOINT_NAMES = (
@@ -74,8 +74,10 @@ class UR10:
         held_item: str | None = None,
     ) -> None:
         self.sim = sim
+        #: The URDF the arm was loaded from (with its held item), for models built from it.
+        self.urdf = _urdf_holding(held_item)
         self.body = sim.load_urdf_text(
-            _urdf_holding(held_item),
+            self.urdf,
             basePosition=list(base_position),
             baseOrientation=list(base_orientation),
             useFixedBase=True,
@@ -165,5 +167,11 @@ class UR10:
     def long_links(self) -> FloatArray:
         """(2, 2, 3) start and end of the upper arm and the forearm, world frame: the two
         links the paper rebuilds as 100-point samples when this arm is the mate."""
-        shoulder, elbow, wrist = self.distance_frame_positions()[:3]
-        return np.array([[shoulder, elbow], [elbow, wrist]])
+        return long_links(self.distance_frame_positions())
+
+
+def long_links(frames: npt.ArrayLike) -> FloatArray:
+    """(2, 2, 3) the upper arm and the forearm as (start, end) pairs, from the (4, 3) world
+    positions of :data:`DISTANCE_FRAMES`."""
+    shoulder, elbow, wrist = np.asarray(frames, dtype=np.float64)[:3]
+    return np.array([[shoulder, elbow], [elbow, wrist]])

@@ -14,17 +14,24 @@ from mldenv.sensing.pointcloud import CloudConfig, SensorNoise
 from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.obstacles import check_dbscan_parameters
 
-__all__ = ["FLAT_SLOTS", "OBSTACLE_SOURCES", "WorkspaceConfig"]
+__all__ = ["DYNAMICS", "FLAT_SLOTS", "OBSTACLE_SOURCES", "WorkspaceConfig"]
 
 #: The original's flat observation: 7 obstacle slots of 4 points.
 FLAT_SLOTS = 7
 OBSTACLE_SOURCES = ("privileged", "camera_labels", "pointnet")
+#: How the cell steps: PyBullet's physics, or the exact kinematics in Rust.
+DYNAMICS = ("physics", "kinematic")
 
 
 @dataclass(frozen=True)
 class WorkspaceConfig:
     """Everything about the world that the environments expose as keyword arguments."""
 
+    dynamics: str = "physics"
+    """``"physics"`` (PyBullet steps the cell at ``physics_hz``) or ``"kinematic"`` (the
+    commanded velocities integrated exactly in Rust, contacts found by conservative
+    advancement, a protective stop before an arm's own motion touches anything;
+    :mod:`mldenv.world.kinematic`)."""
     human: bool = True
     people: int = 1
     """People walking in the cell when ``human`` is on, each on a walk of their own."""
@@ -70,6 +77,8 @@ class WorkspaceConfig:
                 raise ValueError(f"joint_limits must hold 6 (lower, upper) pairs, got {limits}")
             object.__setattr__(self, "joint_limits", limits)
         object.__setattr__(self, "lanes", tuple(self.lanes))
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
         if self.obstacle_source not in OBSTACLE_SOURCES:
             raise ValueError(
                 f"obstacle_source must be one of {OBSTACLE_SOURCES}, got {self.obstacle_source!r}"

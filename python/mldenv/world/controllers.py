@@ -25,7 +25,7 @@ def scripted_action(world: Workspace, agent: str) -> FloatArray:
     """The scripted controller's action for ``agent``: joint-space pursuit of the pose
     above its box computed at its episode's start, in [-1, 1]^6."""
     arm = world.cell.robots[agent]
-    gap = world.task.target_pose(agent) - arm.joint_positions()
+    gap = world.task.target_pose(agent) - world.joint_positions(agent)
     action: FloatArray = np.clip(2.0 * gap / arm.max_velocity, -1.0, 1.0)
     return action
 

@@ -28,8 +28,7 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.sensing.labels import HUMAN
 from mldenv.sensing.pointcloud import PointCloudSensor
-from mldenv.sim.people import BODY, Person
-from mldenv.sim.robot import UR10
+from mldenv.sim.people import BODY
 
 __all__ = [
     "CameraObstacles",
@@ -73,14 +72,18 @@ class ObstacleSource(ABC):
     """The mate's links, shared by every source; subclasses say where the people are."""
 
     samples_per_link: int
+    #: Whether the source reads PyBullet's bodies (through a camera), which must then be
+    #: where the world has them.
+    reads_bodies: bool = False
 
     @abstractmethod
-    def person_cloud(self) -> tuple[FloatArray, IntArray]:
-        """(N, 3) world points on the people and (N,) cluster labels, one per obstacle."""
+    def person_cloud(self, poses: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
+        """(N, 3) world points on the people and (N,) cluster labels, one per obstacle;
+        ``poses`` are the (4, 4) body frames of the people present."""
 
-    def mate_links(self, mate: UR10) -> FloatArray:
-        """(2, samples, 3) the mate's upper arm and forearm as sampled centre lines."""
-        links = mate.long_links()
+    def mate_links(self, links: FloatArray) -> FloatArray:
+        """(2, samples, 3) the mate's upper arm and forearm, (2, 2, 3) (start, end) pairs
+        in ``links``, as sampled centre lines."""
         return geometry.sample_links(links[:, 0], links[:, 1], self.samples_per_link)
 
 
@@ -88,17 +91,13 @@ class PrivilegedObstacles(ObstacleSource):
     """Exact obstacle geometry from the simulation.
 
     Args:
-        people: the people in the cell (absent ones contribute nothing).
         samples_per_link: points per mate link (the paper's 100).
         spacing: target spacing of the points on the people's surfaces, metres.
     """
 
-    def __init__(
-        self, people: Sequence[Person], samples_per_link: int = 100, spacing: float = 0.04
-    ) -> None:
+    def __init__(self, samples_per_link: int = 100, spacing: float = 0.04) -> None:
         if not spacing > 0:
             raise ValueError(f"spacing must be > 0, got {spacing}")
-        self.people = list(people)
         self.samples_per_link = samples_per_link
         # A person is one rigid body: its surface lattice is built once in the body's frame
         # and moved with one rigid transform per person and step.
@@ -111,15 +110,14 @@ class PrivilegedObstacles(ObstacleSource):
             )
         self._body_cloud = np.vstack(parts)
 
-    def person_cloud(self) -> tuple[FloatArray, IntArray]:
+    def person_cloud(self, poses: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
         """(N, 3) world points on the present people's body surfaces and (N,) labels, one
         cluster id per present person."""
-        present = [p for p in self.people if p.present]
-        if not present:
+        if not poses:
             return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-        clouds = [geometry.transform_points(p.pose_matrix(), self._body_cloud) for p in present]
+        clouds = [geometry.transform_points(pose, self._body_cloud) for pose in poses]
         n = len(self._body_cloud)
-        return np.vstack(clouds), np.repeat(np.arange(len(present), dtype=np.int64), n)
+        return np.vstack(clouds), np.repeat(np.arange(len(poses), dtype=np.int64), n)
 
 
 def check_dbscan_parameters(eps: float, min_samples: int) -> None:
@@ -157,7 +155,9 @@ class CameraObstacles(ObstacleSource):
         self.segmenter = segmenter
         self.samples_per_link = samples_per_link
 
-    def person_cloud(self) -> tuple[FloatArray, IntArray]:
+    reads_bodies = True
+
+    def person_cloud(self, poses: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
         cloud = self.sensor.capture()
         labels = cloud.labels if self.segmenter is None else self.segmenter(cloud.points)
         human = cloud.points[labels == HUMAN]

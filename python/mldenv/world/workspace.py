@@ -25,18 +25,18 @@ from mldenv.sensing.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
 from mldenv.sensing.pointcloud import BodyClasses, CloudConfig, PointCloudSensor
 from mldenv.sim.cell import AGENTS, Cell, CellLayout
 from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
+from mldenv.sim.robot import long_links
 from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
+from mldenv.world.kinematic import KinematicDynamics
 from mldenv.world.observation import POINT_BOUND, ArmState, Obs, observation, observation_space
 from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
+from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
 from mldenv.world.task import PlaceTask
 
-__all__ = ["NO_CONTACTS", "Workspace"]
+__all__ = ["Workspace"]
 
 FloatArray = npt.NDArray[np.float64]
-
-#: The contact kinds of ``info["collisions"]``, none counted.
-NO_CONTACTS = {"arm_person": 0, "arm_arm": 0, "arm_table": 0}
 
 
 class Workspace:
@@ -63,7 +63,7 @@ class Workspace:
         self._camera: Camera | None = None
         self.obstacles: ObstacleSource
         if config.obstacle_source == "privileged":
-            self.obstacles = PrivilegedObstacles(self.people)
+            self.obstacles = PrivilegedObstacles()
         else:
             cloud = CloudConfig(num_points=config.cloud_points, noise=config.sensor_noise)
             self.sensor = PointCloudSensor(self.camera, self.body_classes(), cloud)
@@ -76,6 +76,13 @@ class Workspace:
         self.walks: list[Walk] = []
         self._walk_starts: list[float] = []
         self.task = PlaceTask(self.sim, self.cell, config)
+        self.dynamics: PhysicsDynamics | KinematicDynamics
+        if config.dynamics == "kinematic":
+            self.dynamics = KinematicDynamics(
+                self.sim, self.cell, self.people, config.control_period, config.substeps
+            )
+        else:
+            self.dynamics = PhysicsDynamics(self.sim, self.cell, self.people, config.substeps)
         self._cloud: tuple[FloatArray, npt.NDArray[np.int64]] | None = None
         self.t = 0.0
         self.observation_space = observation_space(config, self.cell.robots["robot_1"])
@@ -127,6 +134,9 @@ class Workspace:
                 person.place((0.0, 0.0), 0.0, present=False)
         for agent in AGENTS:
             self.task.reset_arm(agent)
+        self.dynamics.arms_reset()
+        self.dynamics.set_time(self.t)
+        self.dynamics.walks_changed(self.walks, self._walk_starts)
         if self.sensor is not None:
             # Drawn last, so the privileged source's episodes are the same draws as ever.
             self.sensor.seed(int(rng.integers(2**63)))
@@ -135,18 +145,26 @@ class Workspace:
         """A new start for one arm only (its pose drawn as at :meth:`reset`, its item back
         in hand) while the other arm and the people carry on: how each arm's episodes run
         on their own clock in a world that two learners share."""
+        # PyBullet's other arm must be where the world has it: the kinematic mode takes
+        # both arms' poses from PyBullet next.
+        self.dynamics.sync()
         self.cell.reset_arm(agent, rng)
         self.cell.robots[agent].command_velocities(np.zeros(6))
         self._cloud = None
         self.task.reset_arm(agent)
+        self.dynamics.arms_reset()
 
     def renew_walks(self, rng: np.random.Generator) -> None:
         """Gives every person whose walk is over a new one starting now, so that people
         keep coming in a world whose arms reset on their own (see :meth:`reset_arm`)."""
+        renewed = False
         for i, walk in enumerate(self.walks):
             if self.t - self._walk_starts[i] > walk.duration:
                 self.walks[i] = self._draw_walk(rng)
                 self._walk_starts[i] = self.t
+                renewed = True
+        if renewed:
+            self.dynamics.walks_changed(self.walks, self._walk_starts)
 
     def _draw_walk(self, rng: np.random.Generator) -> Walk:
         if self.config.fixed_path:
@@ -167,61 +185,37 @@ class Workspace:
         return qdot
 
     def advance(self, qdots: dict[str, FloatArray]) -> dict[str, dict[str, int]]:
-        """Holds the velocities for one control period, moving the people every physics
-        step; returns per arm the contact points with penetration, by what they touch."""
-        c = self.sim.client
-        dt = 1.0 / self.sim.physics_hz
-        arms = {self.cell.robots[a].body: a for a in AGENTS}
-        kinds = {
-            agent: {
-                **{p.body: "arm_person" for p in self.people},
-                self.cell.mate(agent).body: "arm_arm",
-                self.cell.table: "arm_table",
-            }
-            for agent in AGENTS
-        }
-        collisions = {a: dict(NO_CONTACTS) for a in AGENTS}
-        # Velocity targets persist in PyBullet's motors: set once for the whole period.
-        for agent, qdot in qdots.items():
-            self.cell.robots[agent].command_velocities(qdot)
-        contacts = c.getContactPoints
-        for _ in range(self.config.substeps):
-            for person, walk, start in zip(
-                self.people, self.walks, self._walk_starts, strict=False
-            ):
-                person.follow(walk, self.t - start)
-            self.sim.step()
-            self.t += dt
-            # One query for every contact of the step; only points in contact count, as
-            # PyBullet also reports near misses.
-            for p in contacts():
-                if p[8] > 0.0:
-                    continue
-                for arm_body, other in ((p[1], p[2]), (p[2], p[1])):
-                    owner = arms.get(arm_body)
-                    key = kinds[owner].get(other) if owner is not None else None
-                    if owner is not None and key is not None:
-                        collisions[owner][key] += 1
-        # The action is held for the period, then zeroed, as in the original.
-        for arm in self.cell.robots.values():
-            arm.command_velocities(np.zeros(6))
+        """Holds the velocities for one control period (by the config's dynamics), the
+        people moving on their walks; returns per arm its contacts, by what they touch."""
+        collisions, self.t = self.dynamics.advance(qdots, self.walks, self._walk_starts, self.t)
         self._cloud = None
         return collisions
+
+    def joint_positions(self, agent: str) -> FloatArray:
+        """(6,) ``agent``'s joint angles now, rad."""
+        return self.dynamics.joint_positions(agent)
+
+    def distance_frames(self, agent: str) -> FloatArray:
+        """(4, 3) world positions of ``agent``'s distance frames now (the tool last)."""
+        return self.dynamics.distance_frames(agent)
 
     def _person_cloud(self) -> tuple[FloatArray, npt.NDArray[np.int64]]:
         """The people's surface points, built once per world state: both arms (and a
         callable mate policy) read the same cloud; reset and advance invalidate it."""
         if self._cloud is None:
-            self._cloud = self.obstacles.person_cloud()
+            if self.obstacles.reads_bodies:
+                self.dynamics.sync()
+            self._cloud = self.obstacles.person_cloud(self.dynamics.people_poses())
         return self._cloud
 
     def state(self, agent: str, collisions: dict[str, int] | None = None) -> ArmState:
         """The obstacle state of ``agent`` now, and its distances to the person and to the
         mate separately."""
-        arm, mate = self.cell.robots[agent], self.cell.mate(agent)
+        arm = self.cell.robots[agent]
         cloud, labels = self._person_cloud()
-        links = self.obstacles.mate_links(mate)
-        joints = arm.distance_frame_positions()
+        mate = "robot_2" if agent == "robot_1" else "robot_1"
+        links = self.obstacles.mate_links(long_links(self.distance_frames(mate)))
+        joints = self.distance_frames(agent)
         base = geometry.pose_to_matrix(arm.base_position, arm.base_orientation)
         cfg = self.config
         pad = POINT_BOUND if cfg.flat_observation else 0.0
@@ -232,10 +226,11 @@ class Workspace:
 
     def observation(self, agent: str, s: ArmState) -> Obs:
         """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""
-        return observation(self.config, self.cell.robots[agent].joint_positions(), s)
+        return observation(self.config, self.joint_positions(agent), s)
 
     def render(self) -> npt.NDArray[np.uint8]:
         """A 320 x 240 RGB image of the cell from a fixed corner view."""
+        self.dynamics.sync()
         c = self.sim.client
         view = c.computeViewMatrix([2.6, -2.6, 2.4], [0.0, 0.0, 0.6], [0.0, 0.0, 1.0])
         proj = c.computeProjectionMatrixFOV(60.0, 4 / 3, 0.1, 10.0)

@@ -1,6 +1,8 @@
 //! The binding layer: converts and validates Python arguments, runs the pure kernels with
 //! the GIL released, and hands results to NumPy without copying them.
 
+mod kinematic;
+
 use crate::error::GeometryError;
 use crate::features::{self, FeatureInput, FeatureParams, ObstacleFeatures};
 use crate::render::{self, Primitive, Shape};
@@ -1126,6 +1128,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(render_depth, m)?)?;
     m.add_class::<PinholeCamera>()?;
     m.add_class::<RayScene>()?;
+    m.add_class::<kinematic::KinematicCells>()?;
     m.add_function(wrap_pyfunction!(sample_link, m)?)?;
     m.add_function(wrap_pyfunction!(sample_links, m)?)?;
     m.add_function(wrap_pyfunction!(nearest_points, m)?)?;

@@ -1,0 +1,112 @@
+"""The physics mode's dynamics: PyBullet steps the cell.
+
+Each control period holds the arms' velocity commands in PyBullet's motors for
+``substeps`` physics steps, placing the people on their walks before every step, and
+counts the contact points with penetration of every step by what the arm touches. The
+bodies' state lives in PyBullet, so reading it is reading PyBullet.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv.sim.cell import AGENTS, Cell
+from mldenv.sim.people import Person, Walk
+from mldenv.sim.simulation import Simulation
+
+__all__ = ["NO_CONTACTS", "PhysicsDynamics"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The contact kinds of ``info["collisions"]``, none counted: what an arm touched (the
+#: table; the floor, the stands and the boxes; the other arm; a person).
+NO_CONTACTS = {"arm_table": 0, "arm_fixture": 0, "arm_arm": 0, "arm_person": 0}
+
+
+class PhysicsDynamics:
+    """Steps ``cell`` and ``people`` in ``sim`` with PyBullet (see the module docstring).
+
+    Args:
+        substeps: physics steps per control period.
+    """
+
+    name = "physics"
+
+    def __init__(
+        self, sim: Simulation, cell: Cell, people: Sequence[Person], substeps: int
+    ) -> None:
+        self.sim, self.cell, self.people, self.substeps = sim, cell, list(people), substeps
+        self._arms = {cell.robots[a].body: a for a in AGENTS}
+        fixtures = [cell.floor, *cell.stands, *cell.boxes.values()]
+        self._kinds = {
+            agent: {
+                **{p.body: "arm_person" for p in self.people},
+                cell.mate(agent).body: "arm_arm",
+                cell.table: "arm_table",
+                **dict.fromkeys(fixtures, "arm_fixture"),
+            }
+            for agent in AGENTS
+        }
+
+    def arms_reset(self) -> None:
+        """The arms were put at new poses in PyBullet: its state is the state."""
+
+    def walks_changed(self, walks: Sequence[Walk], starts: Sequence[float]) -> None:
+        """The people follow their walks step by step in :meth:`advance`."""
+
+    def set_time(self, t: float) -> None:
+        """The world's clock is the workspace's: the people follow it in :meth:`advance`."""
+
+    def sync(self) -> None:
+        """PyBullet holds the state already."""
+
+    def advance(
+        self,
+        qdots: dict[str, FloatArray],
+        walks: Sequence[Walk],
+        starts: Sequence[float],
+        t: float,
+    ) -> tuple[dict[str, dict[str, int]], float]:
+        """Holds the velocities for one control period from world time ``t``, moving the
+        people every physics step; returns per arm the contact points with penetration, by
+        kind, and the world time after the period."""
+        c = self.sim.client
+        dt = 1.0 / self.sim.physics_hz
+        collisions = {a: dict(NO_CONTACTS) for a in AGENTS}
+        # Velocity targets persist in PyBullet's motors: set once for the whole period.
+        for agent, qdot in qdots.items():
+            self.cell.robots[agent].command_velocities(qdot)
+        contacts = c.getContactPoints
+        arms, kinds = self._arms, self._kinds
+        for _ in range(self.substeps):
+            for person, walk, start in zip(self.people, walks, starts, strict=False):
+                person.follow(walk, t - start)
+            self.sim.step()
+            t += dt
+            # One query for every contact of the step; only points in contact count, as
+            # PyBullet also reports near misses.
+            for p in contacts():
+                if p[8] > 0.0:
+                    continue
+                for arm_body, other in ((p[1], p[2]), (p[2], p[1])):
+                    owner = arms.get(arm_body)
+                    key = kinds[owner].get(other) if owner is not None else None
+                    if owner is not None and key is not None:
+                        collisions[owner][key] += 1
+        # The action is held for the period, then zeroed, as in the original.
+        for arm in self.cell.robots.values():
+            arm.command_velocities(np.zeros(6))
+        return collisions, t
+
+    def joint_positions(self, agent: str) -> FloatArray:
+        return self.cell.robots[agent].joint_positions()
+
+    def distance_frames(self, agent: str) -> FloatArray:
+        return self.cell.robots[agent].distance_frame_positions()
+
+    def people_poses(self) -> list[FloatArray]:
+        """(4, 4) body frames of the people present."""
+        return [p.pose_matrix() for p in self.people if p.present]
