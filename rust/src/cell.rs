@@ -6,15 +6,22 @@
 //! of evaluation the gap from each arm to each kind of obstacle (the table, the other
 //! fixtures, the other arm, the people) is measured, and no gap can close faster than the
 //! bound on the speeds involved (for an arm, the sum over its joints of the joint speed
-//! times the farthest reach of any solid that joint moves, whatever the pose; for a
-//! person, the walking speed), so the next evaluation waits until a gap could have closed
-//! to [`STOP_GAP`] / 2. No contact is skipped, however fast or thin anything is, and an arm
+//! times how far the solid reaches from that joint's axis; for a person, the walking
+//! speed), so the next evaluation waits until a gap could have closed to [`STOP_GAP`] / 2.
+//! A solid's reach from an axis is measured at each evaluation, and grows by no more
+//! than the joints after that one move the solid in the meantime (their speeds times the
+//! solid's farthest reach from them in any pose), so the bound on how far a gap closes
+//! in `h` seconds is `a h + b h^2 / 2`. No contact is skipped, however fast or thin anything is, and an arm
 //! whose own motion would close a gap below [`STOP_GAP`] stops there for the rest of the
-//! period, as a real controller's protective stop would. Contacts are counted on the
+//! period, as a real controller's protective stop would. The speed bounds are kept per
+//! solid (the shoulder's solid moves with the pan joint alone, at a fraction of the
+//! tool's speed), so a solid that sits near a fixture but barely moves costs few
+//! evaluations; and a pair is measured exactly only where its bounding volumes cannot
+//! already rule out a contact before the period ends. Contacts are counted on the
 //! physics mode's grid of steps (`ticks` per period): at each tick, per kind, whether some
 //! gap is within [`STOP_GAP`].
 
-use crate::collide::{gap, point_box_distance, world_box, Solid};
+use crate::collide::{box_lower_bound, gap, point_box_distance, world_box, Solid};
 use crate::error::{GeometryError, Result};
 use crate::kinematics::Chain;
 use crate::walk::Walk;
@@ -70,8 +77,11 @@ pub struct Part {
 pub struct Arm {
     pub chain: Chain,
     pub parts: Vec<Part>,
-    /// Per joint angle, the farthest any solid it moves reaches from its axis, in any pose.
-    reach: Vec<f64>,
+    /// Per joint angle and solid, how far the solid reaches from the joint's axis in any
+    /// pose (0 for a solid the joint does not move).
+    reach: Vec<Vec<f64>>,
+    /// Per pair of joint angles (i, k), whether angle k's joint hangs from angle i's.
+    after: Vec<Vec<bool>>,
 }
 
 impl Arm {
@@ -95,27 +105,38 @@ impl Arm {
                 let j = chain.actuated(i);
                 parts
                     .iter()
-                    .filter_map(|p| {
-                        let l = p.link?;
-                        if !chain.moves_with(l, j) {
-                            return None;
-                        }
+                    .map(|p| {
+                        let Some(l) = p.link.filter(|&l| chain.moves_with(l, j)) else {
+                            return 0.0;
+                        };
                         // From the joint's origin along the chain to the solid's centre.
                         let mut length = p.local.translation.vector.norm();
                         let mut at = l;
                         while at != j {
                             length += joints[at].origin.translation.vector.norm();
-                            at = joints[at].parent?;
+                            match joints[at].parent {
+                                Some(up) => at = up,
+                                None => break,
+                            }
                         }
-                        Some(length + p.solid.bounding_radius())
+                        length + p.solid.bounding_radius()
                     })
-                    .fold(0.0, f64::max)
+                    .collect()
+            })
+            .collect();
+        let dof = chain.dof();
+        let after = (0..dof)
+            .map(|i| {
+                (0..dof)
+                    .map(|k| k != i && chain.moves_with(chain.actuated(k), chain.actuated(i)))
+                    .collect()
             })
             .collect();
         Ok(Self {
             chain,
             parts,
             reach,
+            after,
         })
     }
 
@@ -128,9 +149,64 @@ impl Arm {
         }));
     }
 
-    /// A bound on the speed of any point of the arm at joint velocities `qdot`.
-    fn speed(&self, qdot: &[f64]) -> f64 {
-        qdot.iter().zip(&self.reach).map(|(v, r)| v.abs() * r).sum()
+    /// Per solid, the bound on how far any of its points moves in `h` seconds from the
+    /// pose of link frames `frames` (and solid poses `poses`) at joint velocities `qdot`:
+    /// `a h + b h^2 / 2` (see the module docstring).
+    fn rates(
+        &self,
+        frames: &[Isometry3<f64>],
+        poses: &[Isometry3<f64>],
+        qdot: &[f64],
+        drift: &[f64],
+        out: &mut Vec<Rate>,
+    ) {
+        out.clear();
+        out.resize(self.parts.len(), Rate::ZERO);
+        if qdot.iter().all(|&v| v == 0.0) {
+            return;
+        }
+        let joints = self.chain.joints();
+        for (i, v) in qdot.iter().enumerate() {
+            if *v == 0.0 {
+                continue;
+            }
+            let j = self.chain.actuated(i);
+            let origin = frames[j].translation.vector;
+            let axis = frames[j].rotation * joints[j].axis.map_or(Vector3::z(), |a| a.into_inner());
+            for (p, (part, pose)) in self.parts.iter().zip(poses).enumerate() {
+                if self.reach[i][p] == 0.0 {
+                    continue;
+                }
+                let d = pose.translation.vector - origin;
+                let across = (d - axis * d.dot(&axis)).norm() + part.solid.bounding_radius();
+                out[p].a += v.abs() * across.min(self.reach[i][p]);
+            }
+        }
+        for (o, b) in out.iter_mut().zip(drift) {
+            o.b = *b;
+        }
+    }
+
+    /// Per solid, how fast the joints at velocities `qdot` can change its reach from the
+    /// axes before them: the `b` of [`Arm::rates`] (pose-free, so worked out once a
+    /// period).
+    fn drift(&self, qdot: &[f64]) -> Vec<f64> {
+        (0..self.parts.len())
+            .map(|p| {
+                qdot.iter()
+                    .enumerate()
+                    .map(|(i, v)| {
+                        let after: f64 = qdot
+                            .iter()
+                            .enumerate()
+                            .filter(|&(k, _)| self.after[i][k])
+                            .map(|(k, w)| w.abs() * self.reach[k][p])
+                            .sum();
+                        v.abs() * after
+                    })
+                    .sum()
+            })
+            .collect()
     }
 }
 
@@ -141,6 +217,9 @@ pub struct Cell {
     pub arms: [Arm; 2],
     pub fixtures: Vec<Fixture>,
     pub body: Vec<(Isometry3<f64>, Solid)>,
+    /// Runs of consecutive fixtures whose boxes touch (a table and its legs, a box's walls)
+    /// with the box holding each run: a far run is one pair.
+    groups: Vec<(std::ops::Range<usize>, [f64; 3], [f64; 3])>,
 }
 
 /// What changes: the joint angles, the clock, and each person's walk (None: no one).
@@ -166,15 +245,123 @@ pub struct ArmReport {
 /// is none.
 pub type Gaps = [[f64; 4]; 2];
 
+/// A bound on how far a gap closes in `h` seconds: `a h + b h^2 / 2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Rate {
+    a: f64,
+    b: f64,
+}
+
+impl Rate {
+    const ZERO: Rate = Rate { a: 0.0, b: 0.0 };
+
+    fn plus(self, other: Rate) -> Rate {
+        Rate {
+            a: self.a + other.a,
+            b: self.b + other.b,
+        }
+    }
+
+    fn moving(&self) -> bool {
+        self.a > 0.0 || self.b > 0.0
+    }
+
+    fn closes(&self, h: f64) -> f64 {
+        self.a * h + 0.5 * self.b * h * h
+    }
+
+    /// The time it takes to close `d` metres (infinite if never).
+    fn time_to(&self, d: f64) -> f64 {
+        if d <= 0.0 {
+            return 0.0;
+        }
+        if self.moving() {
+            // The root of a h + b h^2 / 2 = d, in the form that loses nothing when b is
+            // small.
+            2.0 * d / (self.a + (self.a * self.a + 2.0 * self.b * d).sqrt())
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// What an arm's solid may touch.
+#[derive(Debug, Clone, Copy)]
+enum Target {
+    Fixture(usize),
+    /// A solid of the other arm.
+    Mate(usize),
+    /// Every solid of the other arm (while it is far).
+    MateAll,
+    /// A solid of a person, as the scene lists them.
+    Person(usize),
+    /// Every solid of person `j` (while they are far).
+    PersonAll(usize),
+    /// Every fixture of group `g` (while they are far).
+    Fixtures(usize),
+}
+
+/// One solid of arm `a` (its `p`-th) against something of kind `k`, with a lower bound on
+/// their gap (made exact where it matters).
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    a: usize,
+    p: usize,
+    k: usize,
+    target: Target,
+    lb: f64,
+}
+
 /// Every pose of a moment: arm solids in the world, people's solids in the world.
 #[derive(Default)]
 struct Scene {
     frames: [Vec<Isometry3<f64>>; 2],
     parts: [Vec<Isometry3<f64>>; 2],
     people: Vec<Isometry3<f64>>,
+    /// A ball holding each arm's solids, and one per person.
+    arm_balls: [(Vector3<f64>, f64); 2],
+    person_balls: Vec<(Vector3<f64>, f64)>,
+}
+
+/// A ball (centre, radius) holding balls `(c, r)`: centred on their centres' mean.
+fn ball_around(balls: impl Iterator<Item = (Vector3<f64>, f64)> + Clone) -> (Vector3<f64>, f64) {
+    let (sum, n) = balls
+        .clone()
+        .fold((Vector3::zeros(), 0usize), |(s, n), (c, _)| (s + c, n + 1));
+    let centre = if n > 0 { sum / n as f64 } else { sum };
+    let radius = balls
+        .map(|(c, r)| (c - centre).norm() + r)
+        .fold(0.0, f64::max);
+    (centre, radius)
 }
 
 impl Cell {
+    pub fn new(arms: [Arm; 2], fixtures: Vec<Fixture>, body: Vec<(Isometry3<f64>, Solid)>) -> Self {
+        let mut groups: Vec<(std::ops::Range<usize>, [f64; 3], [f64; 3])> = Vec::new();
+        for (i, f) in fixtures.iter().enumerate() {
+            let joins = groups.last().is_some_and(|(_, lo, hi)| {
+                (0..3).all(|d| f.lo[d] <= hi[d] + 1e-9 && f.hi[d] >= lo[d] - 1e-9)
+                    && fixtures[i - 1].table == f.table
+            });
+            match groups.last_mut() {
+                Some((run, lo, hi)) if joins => {
+                    run.end = i + 1;
+                    for d in 0..3 {
+                        lo[d] = lo[d].min(f.lo[d]);
+                        hi[d] = hi[d].max(f.hi[d]);
+                    }
+                }
+                _ => groups.push((i..i + 1, f.lo, f.hi)),
+            }
+        }
+        Self {
+            arms,
+            fixtures,
+            body,
+            groups,
+        }
+    }
+
     /// Fails unless `state` fits the cell: angles within limits, one walk slot per person.
     pub fn check(&self, state: &State) -> Result<()> {
         for (a, arm) in self.arms.iter().enumerate() {
@@ -215,48 +402,160 @@ impl Cell {
 
     fn place_arms(&self, q: [&[f64]; 2], s: &mut Scene) {
         let places = s.frames.iter_mut().zip(s.parts.iter_mut());
-        for ((arm, q), (frames, parts)) in self.arms.iter().zip(q).zip(places) {
+        for (a, ((arm, q), (frames, parts))) in self.arms.iter().zip(q).zip(places).enumerate() {
             arm.chain.link_frames(q, frames);
             arm.place(frames, parts);
+            let balls = arm
+                .parts
+                .iter()
+                .zip(parts.iter())
+                .map(|(p, pose)| (pose.translation.vector, p.solid.bounding_radius()));
+            s.arm_balls[a] = ball_around(balls);
         }
     }
 
     fn scene(&self, q: [&[f64]; 2], walks: &[Option<Walk>], t: f64, s: &mut Scene) {
         self.place_arms(q, s);
         self.people_at(walks, t, &mut s.people);
+        let n = self.body.len().max(1);
+        s.person_balls =
+            s.people
+                .chunks(n)
+                .map(|poses| {
+                    ball_around(poses.iter().zip(&self.body).map(|(pose, (_, solid))| {
+                        (pose.translation.vector, solid.bounding_radius())
+                    }))
+                })
+                .collect();
     }
 
-    /// The gaps of arm `a` in scene `s`: exact for every pair whose bounding volumes do
-    /// not already put it beyond the smallest gap found.
-    fn arm_gaps(&self, a: usize, s: &Scene) -> [f64; 4] {
-        let arm = &self.arms[a];
-        let mut best = [f64::INFINITY; 4];
+    /// Every pair of one of arm `a`'s solids and something it may touch in scene `s`,
+    /// with a lower bound on its gap (the gap itself between capsules and balls, cheap in
+    /// closed form), appended to `out`.
+    fn pairs(&self, a: usize, s: &Scene, out: &mut Vec<Pair>) {
         let other = 1 - a;
         let n_body = self.body.len().max(1);
-        for (part, pose) in arm.parts.iter().zip(&s.parts[a]) {
+        for (p, (part, pose)) in self.arms[a].parts.iter().zip(&s.parts[a]).enumerate() {
             let c = pose.translation.vector;
             let r = part.solid.bounding_radius();
+            let mut near = |k: usize, target: Target, lb: f64| {
+                out.push(Pair {
+                    a,
+                    p,
+                    k,
+                    target,
+                    lb,
+                });
+            };
+            let ball_gap = |(centre, radius): (Vector3<f64>, f64)| (c - centre).norm() - r - radius;
+            // A far arm or person is one pair; near, one pair per solid of theirs.
+            let whole = ball_gap(s.arm_balls[other]);
+            if whole > NEAR_GROUP {
+                near(ARM, Target::MateAll, whole);
+            } else {
+                for (i, (q, qpose)) in self.arms[other]
+                    .parts
+                    .iter()
+                    .zip(&s.parts[other])
+                    .enumerate()
+                {
+                    let lb = (c - qpose.translation.vector).norm() - r - q.solid.bounding_radius();
+                    near(ARM, Target::Mate(i), lb);
+                }
+            }
+            for (j, ball) in s.person_balls.iter().enumerate() {
+                let whole = ball_gap(*ball);
+                if whole > NEAR_GROUP {
+                    near(PERSON, Target::PersonAll(j), whole);
+                    continue;
+                }
+                for i in j * n_body..((j + 1) * n_body).min(s.people.len()) {
+                    let ppose = &s.people[i];
+                    let solid = &self.body[i % n_body].1;
+                    let lb = (c - ppose.translation.vector).norm() - r - solid.bounding_radius();
+                    near(PERSON, Target::Person(i), lb);
+                }
+            }
             // The base sits on its stand: only the moving solids meet the fixtures.
             if part.link.is_some() {
-                for f in &self.fixtures {
-                    let k = if f.table { TABLE } else { FIXTURE };
-                    if point_box_distance(&c, &f.lo, &f.hi) - r < best[k] {
-                        best[k] = best[k].min(gap(&part.solid, pose, &f.solid, &f.pose));
+                for (g, (run, lo, hi)) in self.groups.iter().enumerate() {
+                    let whole = point_box_distance(&c, lo, hi) - r;
+                    if whole > NEAR_GROUP && run.len() > 1 {
+                        let table = self.fixtures[run.start].table;
+                        near(
+                            if table { TABLE } else { FIXTURE },
+                            Target::Fixtures(g),
+                            whole,
+                        );
+                        continue;
+                    }
+                    for i in run.clone() {
+                        let f = &self.fixtures[i];
+                        let k = if f.table { TABLE } else { FIXTURE };
+                        near(
+                            k,
+                            Target::Fixture(i),
+                            fixture_bound(&part.solid, pose, c, r, f),
+                        );
                     }
                 }
             }
-            for (q, qpose) in self.arms[other].parts.iter().zip(&s.parts[other]) {
-                let lb = (c - qpose.translation.vector).norm() - r - q.solid.bounding_radius();
-                if lb < best[ARM] {
-                    best[ARM] = best[ARM].min(gap(&part.solid, pose, &q.solid, qpose));
-                }
+        }
+    }
+
+    /// The exact gap of `pair` in scene `s`.
+    fn exact(&self, pair: &Pair, s: &Scene) -> f64 {
+        let part = &self.arms[pair.a].parts[pair.p].solid;
+        let pose = &s.parts[pair.a][pair.p];
+        match pair.target {
+            Target::Fixture(i) => {
+                let f = &self.fixtures[i];
+                gap(part, pose, &f.solid, &f.pose)
             }
-            for (i, ppose) in s.people.iter().enumerate() {
-                let solid = &self.body[i % n_body].1;
-                let lb = (c - ppose.translation.vector).norm() - r - solid.bounding_radius();
-                if lb < best[PERSON] {
-                    best[PERSON] = best[PERSON].min(gap(&part.solid, pose, solid, ppose));
-                }
+            Target::Mate(i) => {
+                let b = 1 - pair.a;
+                gap(part, pose, &self.arms[b].parts[i].solid, &s.parts[b][i])
+            }
+            Target::Fixtures(g) => self.groups[g]
+                .0
+                .clone()
+                .map(|i| {
+                    let f = &self.fixtures[i];
+                    gap(part, pose, &f.solid, &f.pose)
+                })
+                .fold(f64::INFINITY, f64::min),
+            Target::MateAll => {
+                let b = 1 - pair.a;
+                self.arms[b]
+                    .parts
+                    .iter()
+                    .zip(&s.parts[b])
+                    .map(|(q, qpose)| gap(part, pose, &q.solid, qpose))
+                    .fold(f64::INFINITY, f64::min)
+            }
+            Target::Person(i) => {
+                let solid = &self.body[i % self.body.len().max(1)].1;
+                gap(part, pose, solid, &s.people[i])
+            }
+            Target::PersonAll(j) => {
+                let n = self.body.len().max(1);
+                s.people[j * n..((j + 1) * n).min(s.people.len())]
+                    .iter()
+                    .zip(&self.body)
+                    .map(|(ppose, (_, solid))| gap(part, pose, solid, ppose))
+                    .fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+
+    /// The exact gaps of arm `a` in scene `s`, per kind.
+    fn arm_gaps(&self, a: usize, s: &Scene) -> [f64; 4] {
+        let mut pairs = Vec::new();
+        self.pairs(a, s, &mut pairs);
+        let mut best = [f64::INFINITY; 4];
+        for pair in &pairs {
+            if pair.lb < best[pair.k] {
+                best[pair.k] = best[pair.k].min(self.exact(pair, s));
             }
         }
         best
@@ -363,6 +662,43 @@ impl Motion {
     }
 }
 
+/// Beyond this gap between a solid's bounding ball and the ball holding the other arm (or
+/// a person), metres, they are one pair; nearer, a pair per solid of theirs.
+const NEAR_GROUP: f64 = 0.3;
+
+/// Beyond this bounding-ball gap to a fixture's box, metres, the ball's bound is kept;
+/// nearer, the solid's own (for a capsule, its segment's distance to the box), which is
+/// tighter and costs more.
+const NEAR_FIXTURE: f64 = 0.1;
+
+/// A lower bound on the gap from `solid` at `pose` (bounding ball of centre `c` and
+/// radius `r`) to fixture `f`.
+fn fixture_bound(
+    solid: &Solid,
+    pose: &Isometry3<f64>,
+    c: Vector3<f64>,
+    r: f64,
+    f: &Fixture,
+) -> f64 {
+    let ball = point_box_distance(&c, &f.lo, &f.hi) - r;
+    if ball > NEAR_FIXTURE {
+        ball
+    } else {
+        box_lower_bound(solid, pose, &f.lo, &f.hi).max(ball)
+    }
+}
+
+/// The smallest gap of each kind over an arm's solids.
+fn kind_minima(parts: &[[f64; 4]]) -> [f64; 4] {
+    let mut out = [f64::INFINITY; 4];
+    for g in parts {
+        for (o, v) in out.iter_mut().zip(g) {
+            *o = o.min(*v);
+        }
+    }
+    out
+}
+
 struct Stepper<'a> {
     cell: &'a Cell,
     state: &'a mut State,
@@ -370,15 +706,32 @@ struct Stepper<'a> {
     reports: [ArmReport; 2],
     scene: Scene,
     q: [Vec<f64>; 2],
-    /// Gaps and the rates at which they may close, at the last evaluation.
-    gaps: Gaps,
-    rates: Gaps,
+    /// Per arm and solid, the gaps at the last evaluation and how fast they may close
+    /// from then on.
+    gaps: [Vec<[f64; 4]>; 2],
+    rates: [Vec<[Rate; 4]>; 2],
+    /// Per arm and solid, how fast it may move, and the pose-free part of that.
+    speeds: [Vec<Rate>; 2],
+    drift: [Vec<f64>; 2],
+    /// Per arm and kind, the time after the last evaluation at which a gap could first
+    /// be within [`STOP_GAP`], and whether one is and stays there (nothing near it moves).
+    touch_after: [[f64; 4]; 2],
+    resting: [[bool; 4]; 2],
+    /// The period's fastest walking speed among those present, and when people appear.
+    walking: f64,
+    appearances: Vec<f64>,
+    pairs: Vec<Pair>,
+    /// Pairs that may close within the period, by how soon (by their bounds).
+    queue: Vec<(f64, usize)>,
+    /// The time of the last evaluation, and of the next one.
     at: f64,
+    next: f64,
 }
 
 impl<'a> Stepper<'a> {
     fn new(cell: &'a Cell, state: &'a mut State, qdot: [&[f64]; 2]) -> Self {
         let motion = [0, 1].map(|a| Motion::new(&cell.arms[a].chain, &state.q[a], qdot[a]));
+        let drift = [0, 1].map(|a| cell.arms[a].drift(qdot[a]));
         Self {
             cell,
             state,
@@ -386,50 +739,82 @@ impl<'a> Stepper<'a> {
             reports: Default::default(),
             scene: Scene::default(),
             q: [Vec::new(), Vec::new()],
-            gaps: [[f64::INFINITY; 4]; 2],
-            rates: [[0.0; 4]; 2],
+            gaps: [Vec::new(), Vec::new()],
+            rates: [Vec::new(), Vec::new()],
+            speeds: [Vec::new(), Vec::new()],
+            drift,
+            touch_after: [[f64::INFINITY; 4]; 2],
+            resting: [[false; 4]; 2],
+            walking: 0.0,
+            appearances: Vec::new(),
+            pairs: Vec::new(),
+            queue: Vec::new(),
             at: 0.0,
+            next: 0.0,
         }
     }
 
-    fn person_speed(&self, t: f64, until: f64) -> f64 {
-        let t0 = self.state.t + t;
-        let t1 = self.state.t + until;
-        self.state
-            .walks
-            .iter()
-            .flatten()
-            .filter(|w| {
-                let (appear, leave) = w.presence();
-                appear <= t1 && leave >= t0
-            })
-            .map(|w| w.speed)
-            .fold(0.0, f64::max)
+    /// The people's walking speed bound and appearance times over a period of
+    /// `duration`.
+    fn walks(&mut self, duration: f64) {
+        let (t0, t1) = (self.state.t, self.state.t + duration);
+        self.walking = 0.0;
+        self.appearances.clear();
+        for w in self.state.walks.iter().flatten() {
+            let (appear, leave) = w.presence();
+            if appear <= t1 && leave >= t0 {
+                self.walking = self.walking.max(w.speed);
+            }
+            if appear > t0 && appear <= t1 {
+                self.appearances.push(appear - t0);
+            }
+        }
     }
 
     /// The next time after `t` (seconds into the period) at which someone appears.
     fn next_appearance(&self, t: f64) -> f64 {
-        let now = self.state.t + t;
-        self.state
-            .walks
+        self.appearances
             .iter()
-            .flatten()
-            .map(|w| w.presence().0)
-            .filter(|&appear| appear > now)
+            .copied()
+            .filter(|&a| a > t)
             .fold(f64::INFINITY, f64::min)
-            - self.state.t
     }
 
-    fn arm_speeds(&self, t: f64) -> [f64; 2] {
-        [0, 1].map(|a| {
-            let mut v = vec![0.0; self.motion[a].qdot.len()];
+    /// How fast each solid and each gap may change from time `t` on, from the scene at
+    /// `t`.
+    fn update_rates(&mut self, t: f64) {
+        let mut v = Vec::new();
+        for a in 0..2 {
+            v.resize(self.motion[a].qdot.len(), 0.0);
             self.motion[a].velocities(t, &mut v);
-            self.cell.arms[a].speed(&v)
-        })
+            let mut speeds = std::mem::take(&mut self.speeds[a]);
+            self.cell.arms[a].rates(
+                &self.scene.frames[a],
+                &self.scene.parts[a],
+                &v,
+                &self.drift[a],
+                &mut speeds,
+            );
+            self.speeds[a] = speeds;
+        }
+        let person = Rate {
+            a: self.walking,
+            b: 0.0,
+        };
+        for a in 0..2 {
+            let mate = self.speeds[1 - a].iter().fold(Rate::ZERO, |m, r| Rate {
+                a: m.a.max(r.a),
+                b: m.b.max(r.b),
+            });
+            self.rates[a] = self.speeds[a]
+                .iter()
+                .map(|&r| [r, r, r.plus(mate), r.plus(person)])
+                .collect();
+        }
     }
 
-    /// Measures every gap at time `t` and the rates at which they may close from then on
-    /// (speeds bounded up to `until`).
+    /// Measures the gaps at time `t` (exactly wherever a contact before `until` is not
+    /// already ruled out) and the rates at which they may close from then on.
     fn evaluate(&mut self, t: f64, until: f64) {
         let cell = self.cell;
         for a in 0..2 {
@@ -443,24 +828,76 @@ impl<'a> Stepper<'a> {
             self.state.t + t,
             &mut self.scene,
         );
+        self.update_rates(t);
+        self.pairs.clear();
         for a in 0..2 {
-            self.gaps[a] = cell.arm_gaps(a, &self.scene);
+            cell.pairs(a, &self.scene, &mut self.pairs);
+        }
+        // How soon each pair could close to half the stop gap, by its lower bound; pairs
+        // are measured exactly from the soonest on, until the soonest exact one comes no
+        // later than every pair still bounded (and always where they may touch now).
+        // Pairs that cannot close before the period ends keep their bound.
+        let rates = &self.rates;
+        let soon = |g: f64, q: &Pair| rates[q.a][q.p][q.k].time_to(g - STOP_GAP / 2.0);
+        let left = until - t;
+        let mut first = f64::INFINITY;
+        self.queue.clear();
+        for (i, q) in self.pairs.iter_mut().enumerate() {
+            if q.lb <= STOP_GAP {
+                q.lb = cell.exact(q, &self.scene);
+                first = first.min(soon(q.lb, q));
+            } else if rates[q.a][q.p][q.k].closes(left) > q.lb - STOP_GAP / 2.0 {
+                let bound = soon(q.lb, q);
+                if bound < left {
+                    self.queue.push((bound, i));
+                }
+            }
+        }
+        self.queue.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+        for &(bound, i) in &self.queue {
+            if bound >= first {
+                break;
+            }
+            let q = &mut self.pairs[i];
+            q.lb = cell.exact(q, &self.scene);
+            first = first.min(soon(q.lb, q));
+        }
+        for a in 0..2 {
+            self.gaps[a].clear();
+            self.gaps[a].resize(cell.arms[a].parts.len(), [f64::INFINITY; 4]);
+        }
+        for q in &self.pairs {
+            let g = &mut self.gaps[q.a][q.p][q.k];
+            *g = g.min(q.lb);
         }
         self.at = t;
-        self.update_rates(t, until);
+        self.touch_times();
     }
 
-    fn update_rates(&mut self, t: f64, until: f64) {
-        let v = self.arm_speeds(t);
-        let vp = self.person_speed(t, until);
+    /// When each kind's gaps could first be within [`STOP_GAP`], which are and stay, and
+    /// when to evaluate next.
+    fn touch_times(&mut self) {
+        self.next = (self.at + self.horizon()).min(self.next_appearance(self.at));
         for a in 0..2 {
-            self.rates[a] = [v[a], v[a], v[a] + v[1 - a], v[a] + vp];
+            self.touch_after[a] = [f64::INFINITY; 4];
+            self.resting[a] = [false; 4];
+            for (g, r) in self.gaps[a].iter().zip(&self.rates[a]) {
+                for k in 0..4 {
+                    if r[k].moving() {
+                        let t = r[k].time_to(g[k] - STOP_GAP);
+                        self.touch_after[a][k] = self.touch_after[a][k].min(t);
+                    } else if g[k] <= STOP_GAP {
+                        self.resting[a][k] = true;
+                    }
+                }
+            }
         }
     }
 
     /// Whether arm `a`'s own motion from time `t` closes its gap of kind `k`.
-    fn closing(&mut self, a: usize, k: usize, t: f64, speed: f64) -> bool {
+    fn closing(&self, a: usize, k: usize, t: f64, gap: f64) -> bool {
         let cell = self.cell;
+        let speed = self.speeds[a].iter().fold(0.0f64, |m, r| m.max(r.a));
         let dt = STOP_GAP / (2.0 * speed);
         let mut q = Vec::new();
         self.motion[a].angles(&cell.arms[a].chain, t + dt, &mut q);
@@ -474,19 +911,20 @@ impl<'a> Stepper<'a> {
             [&self.q[0], &q]
         };
         cell.place_arms(qs, &mut probe);
-        cell.arm_gaps(a, &probe)[k] < self.gaps[a][k]
+        cell.arm_gaps(a, &probe)[k] < gap
     }
 
     /// Stops every moving arm whose own motion closes a gap within [`STOP_GAP`].
-    fn protect(&mut self, t: f64, until: f64) {
-        let speeds = self.arm_speeds(t);
+    fn protect(&mut self, t: f64) {
         let mut changed = false;
-        for (a, &speed) in speeds.iter().enumerate() {
-            if self.motion[a].stopped.is_some() || speed == 0.0 {
+        for a in 0..2 {
+            let moving = self.speeds[a].iter().any(|r| r.a > 0.0);
+            if self.motion[a].stopped.is_some() || !moving {
                 continue;
             }
-            for k in 0..4 {
-                if self.gaps[a][k] <= STOP_GAP && self.closing(a, k, t, speed) {
+            let minima = kind_minima(&self.gaps[a]);
+            for (k, &g) in minima.iter().enumerate() {
+                if g <= STOP_GAP && self.closing(a, k, t, g) {
                     self.motion[a].stopped = Some(t);
                     self.reports[a].stopped = Some((t, k));
                     changed = true;
@@ -495,7 +933,8 @@ impl<'a> Stepper<'a> {
             }
         }
         if changed {
-            self.update_rates(t, until);
+            self.update_rates(t);
+            self.touch_times();
         }
     }
 
@@ -504,49 +943,51 @@ impl<'a> Stepper<'a> {
     fn horizon(&self) -> f64 {
         let mut h = f64::INFINITY;
         for a in 0..2 {
-            for k in 0..4 {
-                let (g, v) = (self.gaps[a][k], self.rates[a][k]);
-                if v > 0.0 && g.is_finite() {
-                    h = h.min(((g - STOP_GAP / 2.0) / v).max(STOP_GAP / (4.0 * v)));
+            for (g, r) in self.gaps[a].iter().zip(&self.rates[a]) {
+                for k in 0..4 {
+                    if r[k].moving() && g[k].is_finite() {
+                        let step = r[k]
+                            .time_to(g[k] - STOP_GAP / 2.0)
+                            .max(r[k].time_to(STOP_GAP / 4.0));
+                        h = h.min(step);
+                    }
                 }
             }
         }
         h
     }
 
+    /// Whether some gap could be within [`STOP_GAP`] at time `tk`.
+    fn may_touch(&self, tk: f64) -> bool {
+        let dt = tk - self.at;
+        self.touch_after.iter().flatten().any(|&t| t <= dt)
+    }
+
     fn run(mut self, duration: f64, ticks: usize) -> [ArmReport; 2] {
         let dt = duration / ticks as f64;
+        self.walks(duration);
         self.evaluate(0.0, duration);
-        self.protect(0.0, duration);
+        self.protect(0.0);
         for tick in 1..=ticks {
             let tk = if tick == ticks {
                 duration
             } else {
                 tick as f64 * dt
             };
-            loop {
-                let next = (self.at + self.horizon()).min(self.next_appearance(self.at));
-                if next >= tk {
-                    break;
-                }
-                self.evaluate(next, duration);
-                self.protect(next, duration);
+            while self.next < tk {
+                let t = self.next;
+                self.evaluate(t, duration);
+                self.protect(t);
             }
-            let maybe = (0..2).any(|a| {
-                (0..4).any(|k| {
-                    self.rates[a][k] > 0.0
-                        && self.gaps[a][k] - self.rates[a][k] * (tk - self.at) <= STOP_GAP
-                })
-            });
-            if maybe || self.next_appearance(self.at) <= tk {
+            if self.may_touch(tk) || self.next_appearance(self.at) <= tk {
                 self.evaluate(tk, duration);
-                self.protect(tk, duration);
+                self.protect(tk);
             }
             for a in 0..2 {
                 for k in 0..4 {
-                    // Measured at this tick, or unchanged since the last evaluation.
-                    let touching =
-                        self.gaps[a][k] <= STOP_GAP && (self.at == tk || self.rates[a][k] == 0.0);
+                    // Measured at this tick, or resting since the last evaluation.
+                    let touching = self.resting[a][k]
+                        || (self.at == tk && self.gaps[a].iter().any(|g| g[k] <= STOP_GAP));
                     if touching {
                         self.reports[a].contacts[k] += 1;
                     }
@@ -618,14 +1059,14 @@ mod tests {
             Isometry3::translation(-1.0, 1.2, 0.5),
             Solid::cuboid([0.5, 0.5, 0.5], 0.0).unwrap(),
         );
-        Cell {
-            arms: [arm(-1.0), arm(3.0)],
-            fixtures: vec![wall, table],
-            body: vec![(
+        Cell::new(
+            [arm(-1.0), arm(3.0)],
+            vec![wall, table],
+            vec![(
                 Isometry3::translation(0.0, 0.0, 0.9),
                 Solid::capsule(0.2, 0.7).unwrap(),
             )],
-        }
+        )
     }
 
     fn state(q0: [f64; 2], q1: [f64; 2]) -> State {

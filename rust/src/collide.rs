@@ -26,7 +26,7 @@ pub enum Solid {
     /// rim's vertices) grown by `margin`; `radius` bounds the points' distance from the
     /// origin.
     Convex {
-        vertices: Vec<Point3<f64>>,
+        hull: Hull,
         radius: f64,
         margin: f64,
     },
@@ -107,13 +107,13 @@ impl Solid {
                 ),
             ));
         }
-        let vertices = points.iter().map(|p| Point3::from(*p)).collect();
+        let hull = Hull::new(points);
         let radius = points
             .iter()
             .map(|p| Vector3::from(*p).norm())
             .fold(0.0, f64::max);
         Ok(Solid::Convex {
-            vertices,
+            hull,
             radius,
             margin,
         })
@@ -141,11 +141,9 @@ impl Solid {
             } => [*radius, *radius, radius + half_height],
             Solid::Cuboid { half, margin } => half.map(|h| h + margin),
             Solid::Ball { radius } => [*radius; 3],
-            Solid::Convex {
-                vertices, margin, ..
-            } => {
+            Solid::Convex { hull, margin, .. } => {
                 let mut out = [*margin; 3];
-                for p in vertices {
+                for p in &hull.vertices {
                     for (o, c) in out.iter_mut().zip(p.iter()) {
                         *o = o.max(c.abs() + margin);
                     }
@@ -160,6 +158,109 @@ impl Solid {
             Solid::Capsule { radius, .. } | Solid::Ball { radius } => *radius,
             Solid::Cuboid { margin, .. } | Solid::Convex { margin, .. } => *margin,
         }
+    }
+}
+
+/// A convex hull's vertices, with a support mapping that is quick for a prism along z
+/// (two caps of one convex polygon: the hull PyBullet builds for a URDF cylinder).
+#[derive(Debug, Clone)]
+pub struct Hull {
+    vertices: Vec<Point3<f64>>,
+    prism: Option<Prism>,
+}
+
+/// A prism's rim in angular order, the angle of each rim vertex, and the caps' heights.
+#[derive(Debug, Clone)]
+struct Prism {
+    rim: Vec<[f64; 2]>,
+    angles: Vec<f64>,
+    z: [f64; 2],
+}
+
+impl Hull {
+    fn new(points: &[[f64; 3]]) -> Self {
+        Self {
+            vertices: points.iter().map(|p| Point3::from(*p)).collect(),
+            prism: Prism::detect(points),
+        }
+    }
+
+    /// The vertex farthest along `d`: by a search over the rim's angles and a climb to the
+    /// best neighbour for a prism (its rim is convex: the dot product rises and falls once
+    /// around it), by a scan of every vertex otherwise.
+    fn support(&self, d: &Vector3<f64>) -> Point3<f64> {
+        if let Some(p) = &self.prism {
+            let n = p.rim.len();
+            let dot = |i: usize| p.rim[i][0] * d.x + p.rim[i][1] * d.y;
+            let angle = d.y.atan2(d.x);
+            let mut i = p.angles.partition_point(|&a| a < angle) % n;
+            loop {
+                let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
+                if dot(next) > dot(i) {
+                    i = next;
+                } else if dot(prev) > dot(i) {
+                    i = prev;
+                } else {
+                    break;
+                }
+            }
+            let z = if d.z >= 0.0 { p.z[1] } else { p.z[0] };
+            return Point3::new(p.rim[i][0], p.rim[i][1], z);
+        }
+        let mut best = self.vertices[0];
+        let mut top = best.coords.dot(d);
+        for v in &self.vertices[1..] {
+            let s = v.coords.dot(d);
+            if s > top {
+                top = s;
+                best = *v;
+            }
+        }
+        best
+    }
+}
+
+impl Prism {
+    /// The prism `points` are, if they are one: every point at one of two heights, the
+    /// same strictly convex polygon at both (to 1e-12 m).
+    fn detect(points: &[[f64; 3]]) -> Option<Self> {
+        const TOL: f64 = 1e-12;
+        let lo = points.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+        let hi = points
+            .iter()
+            .map(|p| p[2])
+            .fold(f64::NEG_INFINITY, f64::max);
+        let cap = |z: f64| -> Vec<[f64; 2]> {
+            let mut c: Vec<[f64; 2]> = points
+                .iter()
+                .filter(|p| (p[2] - z).abs() <= TOL)
+                .map(|p| [p[0], p[1]])
+                .collect();
+            c.sort_by(|a, b| a[1].atan2(a[0]).total_cmp(&b[1].atan2(b[0])));
+            c
+        };
+        let (bottom, top) = (cap(lo), cap(hi));
+        let same = bottom.len() == top.len()
+            && bottom.len() >= 3
+            && bottom.len() + top.len() == points.len()
+            && bottom
+                .iter()
+                .zip(&top)
+                .all(|(a, b)| (a[0] - b[0]).abs() <= TOL && (a[1] - b[1]).abs() <= TOL);
+        if !same || hi - lo <= TOL {
+            return None;
+        }
+        let n = top.len();
+        let convex = (0..n).all(|i| {
+            let (a, b, c) = (top[i], top[(i + 1) % n], top[(i + 2) % n]);
+            (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0]) > 0.0
+        });
+        let angles = top.iter().map(|p| p[1].atan2(p[0])).collect();
+        convex.then_some(Prism {
+            rim: top,
+            angles,
+            z: [lo, hi],
+        })
     }
 }
 
@@ -368,20 +469,34 @@ impl Support for Placed<'_> {
                 half[1].copysign(d.y),
                 half[2].copysign(d.z),
             ),
-            Solid::Convex { vertices, .. } => {
-                let mut best = vertices[0];
-                let mut top = best.coords.dot(&d);
-                for v in &vertices[1..] {
-                    let s = v.coords.dot(&d);
-                    if s > top {
-                        top = s;
-                        best = *v;
-                    }
-                }
-                best
-            }
+            Solid::Convex { hull, .. } => hull.support(&d),
         };
         self.pose * local
+    }
+}
+
+/// A lower bound on the gap between `solid` at `pose` and anything inside the
+/// axis-aligned box `(lo, hi)`: for a capsule or a ball the distance from its core to the
+/// box less its radius, for the others their bounding ball's.
+pub fn box_lower_bound(solid: &Solid, pose: &Isometry3<f64>, lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
+    let centre = Vector3::new(
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        0.5 * (lo[2] + hi[2]),
+    );
+    let half = [
+        0.5 * (hi[0] - lo[0]),
+        0.5 * (hi[1] - lo[1]),
+        0.5 * (hi[2] - lo[2]),
+    ];
+    match closed_core(solid, pose) {
+        Some(Core::Segment(p, q)) => {
+            segment_box_sq(&(p.coords - centre), &(q - p), &half).sqrt() - solid.margin()
+        }
+        Some(Core::Point(x)) => {
+            segment_box_sq(&(x.coords - centre), &Vector3::zeros(), &half).sqrt() - solid.margin()
+        }
+        None => point_box_distance(&pose.translation.vector, lo, hi) - solid.bounding_radius(),
     }
 }
 
@@ -603,6 +718,38 @@ mod tests {
             0.0
         );
         assert!((point_box_distance(&Vector3::new(2.0, 0.5, 3.0), &lo, &hi) - 5f64.sqrt()) < 1e-12);
+    }
+
+    #[test]
+    fn a_prisms_quick_support_is_the_scan_of_its_vertices() {
+        let mut rng = Lcg(4);
+        let mut points = Vec::new();
+        // PyBullet's kind of prism: 32 rim vertices, slightly off a circle, at two heights.
+        for i in 0..32 {
+            let a = 2.0 * std::f64::consts::PI * i as f64 / 32.0;
+            let r = 0.2 * (1.0 - 2e-4 * rng.unit());
+            for z in [-0.375, 0.375] {
+                points.push([r * a.cos(), r * a.sin(), z]);
+            }
+        }
+        let hull = Hull::new(&points);
+        assert!(hull.prism.is_some());
+        let scan = Hull {
+            vertices: hull.vertices.clone(),
+            prism: None,
+        };
+        for _ in 0..2000 {
+            let d = Vector3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            );
+            let (a, b) = (hull.support(&d), scan.support(&d));
+            assert!((a.coords.dot(&d) - b.coords.dot(&d)).abs() < 1e-15, "{d:?}");
+        }
+        // Not a prism: caps of different polygons.
+        points[0][0] *= 0.5;
+        assert!(Hull::new(&points).prism.is_none());
     }
 
     #[test]

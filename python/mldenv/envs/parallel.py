@@ -33,10 +33,10 @@ class SharedWorkspaceParallelEnv(ParallelEnv):  # type: ignore[misc]  # untyped 
         max_episode_steps: steps after which every agent is truncated.
         render_mode: ``"rgb_array"`` or ``"human"``.
         **world: the world's options, named and meaning as in
-            :class:`~mldenv.envs.shared_workspace.SharedWorkspaceEnv` (``human``, ``people``,
-            ``fixed_path``, ``max_obstacles``, the reward parameters, ``control_period``,
-            ``physics_hz``, ``action_scale``, ``speed_range``, ``lanes``,
-            ``flat_observation``, ...).
+            :class:`~mldenv.envs.shared_workspace.SharedWorkspaceEnv` (``dynamics``,
+            ``human``, ``people``, ``fixed_path``, ``max_obstacles``, the reward
+            parameters, ``control_period``, ``physics_hz``, ``action_scale``,
+            ``speed_range``, ``lanes``, ``flat_observation``, ...).
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012  (PettingZoo's idiom)

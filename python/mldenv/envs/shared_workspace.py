@@ -51,6 +51,10 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
 
     Args:
         agent: the learning arm, ``"robot_1"`` (near the person) or ``"robot_2"``.
+        dynamics: ``"physics"`` (PyBullet steps the cell, the default) or ``"kinematic"``
+            (the commanded velocities integrated exactly in Rust, every contact found, a
+            protective stop 1 mm before an arm's own motion touches anything; about 20
+            times faster; :mod:`mldenv.world.kinematic`).
         human: whether people walk in the cell.
         people: how many (each on a walk of its own, one obstacle cluster each).
         fixed_path: the original's walk (one lane at 0.9 m/s) in every episode.
@@ -87,6 +91,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
     def __init__(
         self,
         agent: str = "robot_1",
+        dynamics: str = "physics",
         human: bool = True,
         people: int = 1,
         fixed_path: bool = False,
@@ -120,6 +125,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         config = WorkspaceConfig(
+            dynamics=dynamics,
             human=human,
             people=people,
             fixed_path=fixed_path,

@@ -188,6 +188,8 @@ class RayCamera:
         Raises:
             RuntimeError: bodies were added or removed since the camera was built.
         """
+        # The methods are bound once; the bodies must be up to date all the same.
+        self.sim.refresh()
         if self._num_bodies() != self._n_bodies:
             raise RuntimeError(
                 "bodies were added or removed since this RayCamera was built; build a new one"

@@ -19,7 +19,7 @@ import shutil
 import sys
 import tempfile
 import weakref
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -104,13 +104,30 @@ class Simulation:
         # simulation is collected unclosed (weakref.finalize runs once, without warnings).
         self._scratch = Path(tempfile.mkdtemp(prefix="mldenv-"))
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._scratch, True)
+        self._update: Callable[[], None] | None = None
 
     @property
     def client(self) -> BulletClient:
-        """The PyBullet client; raises once the simulation is closed."""
+        """The PyBullet client, its bodies up to date (:meth:`mark_stale`); raises once the
+        simulation is closed."""
         if self._client is None:
             raise RuntimeError("the simulation is closed")
+        if self._update is not None:
+            self.refresh()
         return self._client
+
+    def mark_stale(self, update: Callable[[], None]) -> None:
+        """Says that PyBullet's bodies are not where the world has them, and that
+        ``update`` puts them there: the next read through :attr:`client` (or
+        :meth:`refresh`) calls it first. How the kinematic mode keeps PyBullet's bodies
+        up to date only when something reads them."""
+        self._update = update
+
+    def refresh(self) -> None:
+        """Brings PyBullet's bodies up to date, if they are stale."""
+        update, self._update = self._update, None
+        if update is not None:
+            update()
 
     def load_urdf(self, relative: str, **kwargs: Any) -> int:
         """Loads ``ASSETS / relative`` and returns its body id."""

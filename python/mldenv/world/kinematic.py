@@ -10,9 +10,10 @@ the people on their walks, conservative advancement so that no contact is skippe
 however fast anything moves, and a protective stop 1 mm before whatever an arm's own
 motion would touch (:mod:`mldenv.geometry` documents the kernel).
 
-PyBullet's bodies are not moved while the cell steps; :meth:`KinematicDynamics.sync`
-puts them where the kinematic state has them, for whatever reads PyBullet (a camera, a
-render, the inverse kinematics of a scripted target).
+PyBullet's bodies are not moved while the cell steps: the simulation is marked stale
+(:meth:`mldenv.sim.simulation.Simulation.mark_stale`), and whatever reads PyBullet next
+through it (a camera, a render, the inverse kinematics of a scripted target, a user's own
+query) first puts the bodies where the kinematic state has them.
 """
 
 from __future__ import annotations
@@ -189,7 +190,6 @@ class KinematicDynamics:
         self._links = np.array(cell.robots["robot_1"].distance_links, dtype=np.int64)
         self._angles = self.kernel.angles()
         self._frames: list[FloatArray] | None = None
-        self._synced = False
 
     # -- the one-cell face the workspace uses -----------------------------------------------
 
@@ -198,7 +198,6 @@ class KinematicDynamics:
         for a, agent in enumerate(AGENTS):
             self.kernel.set_angles(cell, a, self.cell.robots[agent].joint_positions())
         self._changed()
-        self._synced = True
 
     def walks_changed(self, walks: Sequence[Walk], starts: Sequence[float], cell: int = 0) -> None:
         """The people's walks (begun at world times ``starts``); slots without a walk hold
@@ -206,23 +205,23 @@ class KinematicDynamics:
         for slot in range(len(self.people)):
             w = walk_tuple(walks[slot], starts[slot]) if slot < len(walks) else None
             self.kernel.set_walk(cell, slot, w)
-        self._synced = False
+        self.sim.mark_stale(self._update_bodies)
 
     def set_time(self, t: float, cell: int = 0) -> None:
         self.kernel.set_time(cell, t)
-        self._synced = False
+        self.sim.mark_stale(self._update_bodies)
 
     def sync(self) -> None:
-        """Puts PyBullet's arms and people where cell 0 has them."""
-        if self._synced:
-            return
+        """Puts PyBullet's arms and people where cell 0 has them, if they are not."""
+        self.sim.refresh()
+
+    def _update_bodies(self) -> None:
         for a, agent in enumerate(AGENTS):
             self.cell.robots[agent].reset(self._angles[0, a])
         poses, present = self.kernel.people_poses()
         for person, pose, here in zip(self.people, poses[0], present[0], strict=True):
             heading = math.atan2(pose[1, 0], pose[0, 0])
             person.place((pose[0, 3], pose[1, 3]), heading, bool(here))
-        self._synced = True
 
     def advance(
         self,
@@ -264,7 +263,7 @@ class KinematicDynamics:
         kernel's contacts, stop times and stop kinds."""
         out = self.kernel.advance(qdot, self.period, self.substeps)
         self._changed()
-        self._synced = False
+        self.sim.mark_stale(self._update_bodies)
         return out
 
     def _changed(self) -> None:

@@ -269,11 +269,7 @@ impl KinematicCells {
             .ok_or_else(|| value_error(format!("cells must be >= 1, got {cells}")))?;
         let people = usize::try_from(people)
             .map_err(|_| value_error(format!("people must be >= 0, got {people}")))?;
-        let cell = Cell {
-            arms,
-            fixtures: fx,
-            body: parts,
-        };
+        let cell = Cell::new(arms, fx, parts);
         // Every cell starts at zero angles clipped into the limits, at t = 0, no one in.
         let start: [Vec<f64>; 2] = [0, 1].map(|a| {
             let chain = &cell.arms[a].chain;
