@@ -15,6 +15,7 @@ from mldenv.learning.curves import learning_curves
 
 TOML = """
 [train]
+cells = 2
 n_steps = 32
 batch_size = 32
 n_epochs = 1
@@ -51,7 +52,8 @@ def test_train_refuses_to_overwrite_and_resumes(run: Path, tmp_path: Path) -> No
     shutil.copytree(run, copy)
     assert main(["train", "--run-dir", str(copy), "--resume", "--timesteps", "96"]) == 0
     assert json.loads((copy / "config.json").read_text())["timesteps"] == 96
-    assert (copy / "episodes.csv").read_text().count("robot_1") == 9
+    # 16 more steps of each of the 2 cells, from fresh episodes: one more each.
+    assert (copy / "episodes.csv").read_text().count("robot_1") == 8
 
 
 def test_evaluate_writes_json_and_a_table(

@@ -13,11 +13,12 @@ import pytest
 from mldenv.learning.arms import ArmPolicy
 from mldenv.learning.config import TrainConfig
 from mldenv.learning.episodes import read_episodes
-from mldenv.learning.lockstep import AgentVecEnv, SharedWorld
+from mldenv.learning.lockstep import AgentVecEnv, SharedWorld, row
 from mldenv.learning.trainer import Trainer
 from mldenv.world.config import WorkspaceConfig
 
 TINY: dict[str, Any] = {
+    "cells": 2,
     "timesteps": 64,
     "n_steps": 32,
     "batch_size": 32,
@@ -32,36 +33,44 @@ def _trainer(tmp: Path, **kw: Any) -> Trainer:
     return Trainer(TrainConfig(**{**TINY, **kw}), tmp)
 
 
-def test_shared_world_restarts_one_arm_and_keeps_the_other() -> None:
-    world = SharedWorld(WorkspaceConfig(), episode_steps=3, seed=0)
+WORLDS = [("physics", 1), ("kinematic", 3)]
+
+
+@pytest.mark.parametrize(("dynamics", "cells"), WORLDS)
+def test_shared_world_restarts_one_arm_and_keeps_the_other(dynamics: str, cells: int) -> None:
+    world = SharedWorld(WorkspaceConfig(dynamics=dynamics), episode_steps=3, seed=0, cells=cells)
+    still = {a: np.zeros((cells, 6)) for a in ("robot_1", "robot_2")}
     try:
         world.reset()
-        world.steps["robot_1"] = 1  # robot_1 started its episode one step earlier
+        world.steps[0, 0] = 1  # robot_1 of cell 0 started its episode one step earlier
         for _ in range(2):
-            out = world.step({"robot_1": np.zeros(6), "robot_2": np.zeros(6)})
-        assert out["robot_1"].truncated and not out["robot_2"].truncated
-        assert "terminal_observation" in out["robot_1"].info
-        assert world.steps == {"robot_1": 0, "robot_2": 2}
-        out = world.step({"robot_1": np.zeros(6), "robot_2": np.zeros(6)})
-        assert out["robot_2"].truncated and world.steps == {"robot_1": 1, "robot_2": 0}
+            out = world.step(still)
+        assert out["robot_1"].truncated[0] and not out["robot_2"].truncated.any()
+        assert not out["robot_1"].truncated[1:].any()
+        assert "terminal_observation" in out["robot_1"].infos[0]
+        assert world.steps[0].tolist() == [0, 2] and (world.steps[1:] == 2).all()
+        out = world.step(still)
+        assert out["robot_2"].truncated.all() and world.steps[0].tolist() == [1, 0]
     finally:
         world.close()
 
 
-def test_agent_view_speaks_sb3() -> None:
-    world = SharedWorld(WorkspaceConfig(), episode_steps=2, seed=0)
+@pytest.mark.parametrize(("dynamics", "cells"), WORLDS)
+def test_agent_view_speaks_sb3(dynamics: str, cells: int) -> None:
+    world = SharedWorld(WorkspaceConfig(dynamics=dynamics), episode_steps=2, seed=0, cells=cells)
+    still = {a: np.zeros((cells, 6)) for a in ("robot_1", "robot_2")}
     try:
         world.reset()
         view = AgentVecEnv(world, "robot_1")
         first = view.reset()
-        assert first["obstacle_points"].shape == (1, 8, 4, 3)
+        assert first["obstacle_points"].shape == (cells, 8, 4, 3)
         with pytest.raises(RuntimeError, match="not stepped"):
             view.step_wait()
         infos: list[dict[str, Any]] = []
         for _ in range(2):
-            view.outcome = world.step({"robot_1": np.zeros(6), "robot_2": np.zeros(6)})["robot_1"]
+            view.outcome = world.step(still)["robot_1"]
             _, rewards, dones, infos = view.step_wait()
-        assert dones.tolist() == [True] and rewards.shape == (1,)
+        assert dones.tolist() == [True] * cells and rewards.shape == (cells,)
         assert infos[0]["TimeLimit.truncated"] and infos[0]["episode"]["l"] == 2
         assert "terminal_observation" in infos[0]
     finally:
@@ -78,7 +87,7 @@ def test_short_run_end_to_end_and_save_load(tmp_path: Path, policy: str) -> None
             "robot_2": 64,
         }
         out = t.save()
-        obs = t.shared.obs["robot_1"]
+        obs = row(t.shared.obs["robot_1"], 0)
         batch = {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
         norm = t.envs["robot_1"].normalize_obs(batch)  # type: ignore[attr-defined]
         expected, _ = t.models["robot_1"].predict(norm, deterministic=True)
@@ -231,7 +240,7 @@ def test_a_new_run_starts_a_new_log(tmp_path: Path) -> None:
 def test_camera_source_trains_and_is_remembered_for_evaluation(tmp_path: Path) -> None:
     from mldenv.learning.arms import trained_world
 
-    t = _trainer(tmp_path, obstacle_source="camera_labels")
+    t = _trainer(tmp_path, obstacle_source="camera_labels", cells=1)
     try:
         assert t.shared.world.config.obstacle_source == "camera_labels"
         t.train()

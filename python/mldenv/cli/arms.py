@@ -17,7 +17,13 @@ ARM_HELP = (
 )
 
 
-def _add_world(p: argparse.ArgumentParser) -> None:
+def _add_world(p: argparse.ArgumentParser, dynamics_default: str) -> None:
+    p.add_argument(
+        "--dynamics",
+        choices=["physics", "kinematic"],
+        help=f"how the cell steps: PyBullet's physics, or the exact kinematics in Rust "
+        f"({dynamics_default})",
+    )
     p.add_argument(
         "--human",
         action=argparse.BooleanOptionalAction,
@@ -78,6 +84,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                     "obstacle_source",
                     "n_steps",
                     "checkpoint_every",
+                    "dynamics",
+                    "cells",
                 ],
             )
         )
@@ -118,7 +126,7 @@ def _world(args: argparse.Namespace) -> dict[str, Any]:
         w["human"] = args.human
     if args.speed_range:
         w["speed_range"] = tuple(args.speed_range)
-    for name in ("action_scale", "physics_hz", "obstacle_source"):
+    for name in ("action_scale", "physics_hz", "obstacle_source", "dynamics"):
         if getattr(args, name) is not None:
             w[name] = getattr(args, name)
     return w
@@ -202,7 +210,12 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         type=int,
         help="steps between checkpoints (5120; 0: none)",
     )
-    _add_world(p)
+    p.add_argument(
+        "--cells",
+        type=int,
+        help="copies of the cell learned in at once (kinematic mode: 8; physics: 1)",
+    )
+    _add_world(p, "kinematic")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="success, return, distances, collisions over N episodes")
@@ -212,7 +225,7 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=10_000, help="first episode's seed")
     p.add_argument("--json", help="write the metrics and episodes as JSON here")
-    _add_world(p)
+    _add_world(p, "physics")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("plot", help="per-episode return curves of training runs (PNG)")
@@ -254,5 +267,5 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--output", default="demo.gif")
     p.add_argument("--seed", type=int, default=10_000)
     p.add_argument("--episodes", type=int, default=2)
-    _add_world(p)
+    _add_world(p, "physics")
     p.set_defaults(func=cmd_demo)

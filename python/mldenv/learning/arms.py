@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import pickle
+from collections.abc import Callable
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -22,11 +23,24 @@ from stable_baselines3.common.vec_env import VecNormalize
 from mldenv.learning.config import WORLD_KEYS, TrainConfig
 from mldenv.learning.lockstep import batch_of_one
 from mldenv.sim.cell import AGENTS
-from mldenv.world.controllers import FIXED_CONTROLLERS, Controller, fixed_controller
+from mldenv.world.controllers import (
+    FIXED_CONTROLLERS,
+    Controller,
+    fixed_controller,
+    scripted_action,
+)
 from mldenv.world.observation import Obs
 from mldenv.world.workspace import Workspace
 
-__all__ = ["ALGORITHMS", "ArmPolicy", "controller", "load_model", "shipped_arm", "trained_world"]
+__all__ = [
+    "ALGORITHMS",
+    "ArmPolicy",
+    "batch_controller",
+    "controller",
+    "load_model",
+    "shipped_arm",
+    "trained_world",
+]
 
 
 #: The algorithm a saved arm was trained with, by the name in its ``arm.json``.
@@ -77,14 +91,21 @@ class ArmPolicy:
         self._start = np.ones(1, dtype=bool)
 
     def __call__(self, obs: Obs, deterministic: bool = True) -> npt.NDArray[np.float32]:
-        batch = batch_of_one(obs)
+        return self.act_batch(batch_of_one(obs), deterministic).reshape(6)
+
+    def act_batch(self, batch: Any, deterministic: bool = True) -> npt.NDArray[np.float32]:
+        """(B, 6) actions from a batch of B observations (a recurrent policy keeps one
+        memory per row, from the last :meth:`reset` on)."""
         if self.normalizer is not None:
             batch = self.normalizer.normalize_obs(batch)
+        rows = len(next(iter(batch.values())) if isinstance(batch, dict) else batch)
+        if len(self._start) != rows:
+            self._state, self._start = None, np.ones(rows, dtype=bool)
         action, self._state = self.model.predict(
             batch, self._state, self._start, deterministic=deterministic
         )
-        self._start = np.zeros(1, dtype=bool)
-        return np.asarray(action, np.float32).reshape(6)
+        self._start = np.zeros(rows, dtype=bool)
+        return np.asarray(action, np.float32).reshape(rows, 6)
 
 
 def trained_world(*arms: str) -> dict[str, Any]:
@@ -108,6 +129,26 @@ def controller(name: str, world: Workspace, seed: int) -> Controller:
         return fixed_controller(name, world, seed)
     policy = ArmPolicy.load(name)
     return lambda agent, obs: policy(obs)
+
+
+#: A controller for every cell at once: (cells, 6) actions from an arm's name and its
+#: cells' observations.
+BatchController = Callable[[str, Any], npt.ArrayLike]
+
+
+def batch_controller(name: str, world: Workspace, cells: int, seed: int) -> BatchController:
+    """:func:`controller` for ``cells`` cells of ``world`` at once."""
+    if name == "idle":
+        return lambda agent, obs: np.zeros((cells, 6))
+    if name == "random":
+        rng = np.random.default_rng(seed)
+        return lambda agent, obs: rng.uniform(-1.0, 1.0, (cells, 6))
+    if name == "scripted":
+        return lambda agent, obs: np.stack([scripted_action(world, agent, c) for c in range(cells)])
+    if name in FIXED_CONTROLLERS:
+        raise ValueError(f"no batched form of the {name!r} controller")
+    policy = ArmPolicy.load(name)
+    return lambda agent, obs: policy.act_batch(obs)
 
 
 def shipped_arm(agent: str) -> Path:

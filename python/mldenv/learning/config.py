@@ -61,6 +61,14 @@ class TrainConfig(Options):
     policy: str = "lstm"
     """``lstm`` (the paper's obstacle encoder), or the baselines on the flat 90-vector:
     ``mlp`` (PPO) and ``recurrent`` (RecurrentPPO, an LSTM over time)."""
+    dynamics: str = "kinematic"
+    """How the cell steps while the arms learn: ``kinematic`` (in Rust, about 20 times
+    faster; arms trained so transfer to the physics within a few points) or ``physics``
+    (PyBullet, as the paper)."""
+    cells: int | None = None
+    """Independent copies of the cell the arms learn in at once, their actions one batched
+    forward per step (the kinematic mode, the privileged source); None: 8 for the
+    kinematic mode with the privileged source, 1 otherwise."""
     human: bool = True
     people: int = 1
     fixed_path: bool = False
@@ -129,6 +137,23 @@ class TrainConfig(Options):
                 raise ValueError(f"{name} must be a finite number in {interval}, got {value}")
         _check_sequence("pi", self.pi)
         _check_sequence("vf", self.vf)
+        if self.cells is not None and self.cells < 1:
+            raise ValueError(f"cells must be >= 1 or None, got {self.cells}")
+        if self.n_cells > 1 and self.dynamics != "kinematic":
+            raise ValueError(
+                f"cells must be 1 with dynamics={self.dynamics!r}: the physics mode steps one "
+                f"cell per PyBullet simulation, got {self.cells}"
+            )
+        if self.n_cells > 1 and self.obstacle_source != "privileged":
+            raise ValueError(
+                f"cells must be 1 with obstacle_source={self.obstacle_source!r}: a camera "
+                f"renders one cell's PyBullet bodies, got {self.n_cells}"
+            )
+        if self.n_steps % self.n_cells:
+            raise ValueError(
+                f"n_steps must be a multiple of cells ({self.n_cells}): each cell fills an "
+                f"equal share of a rollout, got {self.n_steps}"
+            )
         if self.checkpoint_every < 0:
             raise ValueError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
         self.world_config()
@@ -139,11 +164,20 @@ class TrainConfig(Options):
         return self.policy != "lstm"
 
     @property
+    def n_cells(self) -> int:
+        """The cells the arms learn in: :attr:`cells`, or its default for the dynamics."""
+        if self.cells is not None:
+            return self.cells
+        batched = self.dynamics == "kinematic" and self.obstacle_source == "privileged"
+        return 8 if batched else 1
+
+    @property
     def learners(self) -> list[str]:
         return [a for a in AGENTS if getattr(self, a) == "learn"]
 
     def world_config(self) -> WorkspaceConfig:
         return WorkspaceConfig(
+            dynamics=self.dynamics,
             human=self.human,
             people=self.people,
             fixed_path=self.fixed_path,

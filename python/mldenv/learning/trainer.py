@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import torch
 from sb3_contrib import RecurrentPPO
 from stable_baselines3 import PPO
@@ -40,7 +41,7 @@ from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat, con
 from stable_baselines3.common.utils import obs_as_tensor, set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from mldenv.learning.arms import controller, load_model
+from mldenv.learning.arms import batch_controller, load_model
 from mldenv.learning.config import TrainConfig
 from mldenv.learning.episodes import EPISODE_FIELDS, EpisodeStats, truncate_log
 from mldenv.learning.lockstep import AgentVecEnv, SharedWorld, Step
@@ -72,7 +73,7 @@ class Trainer:
             (self.run_dir / "episodes.csv").unlink(missing_ok=True)
         torch.set_num_threads(cfg.torch_threads)
         set_random_seed(cfg.seed)
-        self.shared = SharedWorld(cfg.world_config(), cfg.episode_steps, cfg.seed)
+        self.shared = SharedWorld(cfg.world_config(), cfg.episode_steps, cfg.seed, cfg.n_cells)
         self.shared.reset()
         self.views = {a: AgentVecEnv(self.shared, a) for a in cfg.learners}
         self.envs: dict[str, VecEnv] = {}
@@ -89,20 +90,21 @@ class Trainer:
                 else _restored(checkpoint / agent, env)
             )
         self.fixed = {
-            a: controller(getattr(cfg, a), self.shared.world, cfg.seed + 7)
+            a: batch_controller(getattr(cfg, a), self.shared.world, cfg.n_cells, cfg.seed + 7)
             for a in AGENTS
             if a not in self.models
         }
         self._loggers(None)
         self._started = False
         self.episodes = dict.fromkeys(AGENTS, 0)
-        self._episode_stats = {a: EpisodeStats() for a in AGENTS}
+        self._episode_stats = {(a, c): EpisodeStats() for a in AGENTS for c in range(cfg.n_cells)}
         (self.run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
 
     def _model(self, env: VecEnv, seed: int) -> PPO | RecurrentPPO:
         cfg = self.config
         common: dict[str, Any] = {
-            "n_steps": cfg.n_steps,
+            # SB3 counts a rollout's steps per env: one env per cell.
+            "n_steps": cfg.n_steps // cfg.n_cells,
             "batch_size": cfg.batch_size,
             "n_epochs": cfg.n_epochs,
             "learning_rate": cfg.learning_rate,
@@ -181,11 +183,12 @@ class Trainer:
         for model in self.models.values():
             model.policy.set_training_mode(False)
             model.rollout_buffer.reset()
-        for _ in range(self.config.n_steps):
+        cells = self.config.n_cells
+        for _ in range(self.config.n_steps // cells):
             actions: dict[str, Any] = {}
             acted = {a: _act(m) for a, m in self.models.items()}
             for agent, (raw, _, _, _) in acted.items():
-                actions[agent] = np.clip(raw, -1.0, 1.0)[0]
+                actions[agent] = np.clip(raw, -1.0, 1.0)
             for agent, control in self.fixed.items():
                 actions[agent] = control(agent, self.shared.obs[agent])
             outcome = self.shared.step(actions)
@@ -195,14 +198,16 @@ class Trainer:
                 raw, values, log_probs, state = acted[agent]
                 self.views[agent].outcome = outcome[agent]
                 env = self.envs[agent]
-                env.step_async(actions[agent][None])
+                env.step_async(actions[agent])
                 new_obs, rewards, dones, infos = env.step_wait()
-                model.num_timesteps += 1
+                model.num_timesteps += cells
                 model._update_info_buffer(infos, dones)
-                if dones[0] and infos[0].get("TimeLimit.truncated", False):
-                    # Bootstrap a time-limit end with the value of its last observation.
-                    terminal = model.policy.obs_to_tensor(infos[0]["terminal_observation"])[0]
-                    rewards[0] += model.gamma * _value(model, terminal, state, False)
+                for c in np.flatnonzero(dones):
+                    if infos[c].get("TimeLimit.truncated", False):
+                        # Bootstrap a time-limit end with the value of its last observation.
+                        obs = infos[c]["terminal_observation"]
+                        terminal = model.policy.obs_to_tensor(obs)[0]
+                        rewards[c] += model.gamma * _value(model, terminal, state, int(c))
                 if isinstance(model, RecurrentPPO):
                     # sb3-contrib types its buffer as SB3's base class; it is a recurrent one.
                     recurrent_buffer: Any = model.rollout_buffer
@@ -231,19 +236,24 @@ class Trainer:
             obs = obs_as_tensor(model._last_obs, model.device)  # type: ignore[arg-type]
             dones = np.asarray(model._last_episode_starts)
             state = getattr(model, "_last_lstm_states", None)
-            last = torch.tensor([[_value(model, obs, state, bool(dones[0]))]])
+            last = _values(model, obs, state, dones)
             model.rollout_buffer.compute_returns_and_advantage(last_values=last, dones=dones)
 
     def _log_step(self, agent: str, s: Step, writer: csv.DictWriter[str]) -> None:
-        stats = self._episode_stats[agent]
         world = self.shared.world.config
-        stats.add(s.reward, s.info, s.terminated, world.safety_radius, world.control_period)
-        if s.terminated or s.truncated:
-            self.episodes[agent] += 1
-            model = self.models.get(agent)
-            row = stats.row(agent, self.episodes[agent], model.num_timesteps + 1 if model else 0)
-            writer.writerow(row)
-            self._episode_stats[agent] = EpisodeStats()
+        model = self.models.get(agent)
+        for c, info in enumerate(s.infos):
+            stats = self._episode_stats[(agent, c)]
+            terminated = bool(s.terminated[c])
+            stats.add(
+                float(s.reward[c]), info, terminated, world.safety_radius, world.control_period
+            )
+            if terminated or s.truncated[c]:
+                self.episodes[agent] += 1
+                # The learner's step this episode ended at (cells count one step each).
+                steps = model.num_timesteps + c + 1 if model else 0
+                writer.writerow(stats.row(agent, self.episodes[agent], steps))
+                self._episode_stats[(agent, c)] = EpisodeStats()
 
     # -- saving, checkpoints, resume --------------------------------------------------
 
@@ -273,7 +283,7 @@ class Trainer:
             "ep_info": {a: list(m.ep_info_buffer or []) for a, m in self.models.items()},
             "ep_success": {a: list(m.ep_success_buffer or []) for a, m in self.models.items()},
             "episodes": self.episodes,
-            "world_rng": self.shared.rng.bit_generator.state,
+            "world_rngs": [rng.bit_generator.state for rng in self.shared.rngs],
             "torch_rng": torch.get_rng_state(),
             # SB3 shuffles minibatches with NumPy's global generator.
             "numpy_rng": np.random.get_state(),  # noqa: NPY002
@@ -306,7 +316,8 @@ class Trainer:
             model.num_timesteps = state["timesteps"][agent]
             model._n_updates = state["n_updates"][agent]
         self.episodes = state["episodes"]
-        self.shared.rng.bit_generator.state = state["world_rng"]
+        for rng, saved in zip(self.shared.rngs, state["world_rngs"], strict=True):
+            rng.bit_generator.state = saved
         torch.set_rng_state(state["torch_rng"])
         np.random.set_state(state["numpy_rng"])  # noqa: NPY002
         truncate_log(run / "episodes.csv", state["episodes"])
@@ -349,17 +360,34 @@ def _act(model: PPO | RecurrentPPO) -> tuple[np.ndarray, torch.Tensor, torch.Ten
     return a.cpu().numpy(), v, lp, None
 
 
-def _value(model: PPO | RecurrentPPO, obs: Any, state: Any, episode_start: bool) -> float:
-    """The critic's value of ``obs`` (a tensor batch of one), after ``state`` for
+def _value(model: PPO | RecurrentPPO, obs: Any, state: Any, env: int) -> float:
+    """The critic's value of ``obs`` (a tensor batch of one) of env ``env``, after its
+    ``state`` for RecurrentPPO (the episode goes on: it is not a start)."""
+    with torch.no_grad():
+        if isinstance(model, RecurrentPPO):
+            vf = (
+                state.vf[0][:, env : env + 1].contiguous(),
+                state.vf[1][:, env : env + 1].contiguous(),
+            )
+            # sb3-contrib types its policy as SB3's base class; it is a recurrent one.
+            recurrent_policy: Any = model.policy
+            return float(recurrent_policy.predict_values(obs, vf, torch.zeros(1))[0])
+        return float(model.policy.predict_values(obs)[0])
+
+
+def _values(
+    model: PPO | RecurrentPPO, obs: Any, state: Any, starts: npt.NDArray[np.bool_]
+) -> torch.Tensor:
+    """The critic's values (envs, 1) of a batch of observations, after ``state`` for
     RecurrentPPO."""
     with torch.no_grad():
         if isinstance(model, RecurrentPPO):
-            vf = (state.vf[0][:, :1].contiguous(), state.vf[1][:, :1].contiguous())
-            start = torch.tensor([float(episode_start)])
-            # sb3-contrib types its policy as SB3's base class; it is a recurrent one.
             recurrent_policy: Any = model.policy
-            return float(recurrent_policy.predict_values(obs, vf, start)[0])
-        return float(model.policy.predict_values(obs)[0])
+            first = torch.tensor(starts, dtype=torch.float32)
+            values: torch.Tensor = recurrent_policy.predict_values(obs, state.vf, first)
+            return values
+        out: torch.Tensor = model.policy.predict_values(obs)
+        return out
 
 
 def _progress(enabled: bool, total: int, initial: int) -> Callable[[int | None], None]:

@@ -21,11 +21,11 @@ Controller = Callable[[str, Obs], npt.ArrayLike]
 FIXED_CONTROLLERS = ("idle", "scripted", "random")
 
 
-def scripted_action(world: Workspace, agent: str) -> FloatArray:
+def scripted_action(world: Workspace, agent: str, cell: int = 0) -> FloatArray:
     """The scripted controller's action for ``agent``: joint-space pursuit of the pose
     above its box computed at its episode's start, in [-1, 1]^6."""
     arm = world.cell.robots[agent]
-    gap = world.task.target_pose(agent) - world.joint_positions(agent)
+    gap = world.task.target_pose(agent, cell) - world.joint_positions(agent, cell)
     action: FloatArray = np.clip(2.0 * gap / arm.max_velocity, -1.0, 1.0)
     return action
 

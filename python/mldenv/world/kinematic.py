@@ -193,11 +193,14 @@ class KinematicDynamics:
 
     # -- the one-cell face the workspace uses -----------------------------------------------
 
-    def arms_reset(self, cell: int = 0) -> None:
-        """The arms were put at new poses in PyBullet (a reset): the kernel takes them."""
-        for a, agent in enumerate(AGENTS):
-            self.kernel.set_angles(cell, a, self.cell.robots[agent].joint_positions())
+    def arms_reset(self, cell: int = 0, agents: Sequence[str] = AGENTS) -> None:
+        """``agents`` were put at new poses in PyBullet (a reset of ``cell``): the kernel
+        takes them, and PyBullet shows cell 0 again when it is next read."""
+        for agent in agents:
+            q = self.cell.robots[agent].joint_positions()
+            self.kernel.set_angles(cell, AGENTS.index(agent), q)
         self._changed()
+        self.sim.mark_stale(self._update_bodies)
 
     def walks_changed(self, walks: Sequence[Walk], starts: Sequence[float], cell: int = 0) -> None:
         """The people's walks (begun at world times ``starts``); slots without a walk hold

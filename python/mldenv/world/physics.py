@@ -51,13 +51,13 @@ class PhysicsDynamics:
             for agent in AGENTS
         }
 
-    def arms_reset(self) -> None:
+    def arms_reset(self, cell: int = 0, agents: Sequence[str] = AGENTS) -> None:
         """The arms were put at new poses in PyBullet: its state is the state."""
 
-    def walks_changed(self, walks: Sequence[Walk], starts: Sequence[float]) -> None:
+    def walks_changed(self, walks: Sequence[Walk], starts: Sequence[float], cell: int = 0) -> None:
         """The people follow their walks step by step in :meth:`advance`."""
 
-    def set_time(self, t: float) -> None:
+    def set_time(self, t: float, cell: int = 0) -> None:
         """The world's clock is the workspace's: the people follow it in :meth:`advance`."""
 
     def sync(self) -> None:
@@ -101,12 +101,12 @@ class PhysicsDynamics:
             arm.command_velocities(np.zeros(6))
         return collisions, t
 
-    def joint_positions(self, agent: str) -> FloatArray:
+    def joint_positions(self, agent: str, cell: int = 0) -> FloatArray:
         return self.cell.robots[agent].joint_positions()
 
-    def distance_frames(self, agent: str) -> FloatArray:
+    def distance_frames(self, agent: str, cell: int = 0) -> FloatArray:
         return self.cell.robots[agent].distance_frame_positions()
 
-    def people_poses(self) -> list[FloatArray]:
+    def people_poses(self, cell: int = 0) -> list[FloatArray]:
         """(4, 4) body frames of the people present."""
         return [p.pose_matrix() for p in self.people if p.present]

@@ -49,22 +49,22 @@ class PlaceTask:
         self.sim = sim
         self.cell = cell
         self.config = config
-        self._targets: dict[str, FloatArray] = {}
+        self._targets: dict[tuple[str, int], FloatArray] = {}
 
-    def reset_arm(self, agent: str) -> None:
-        """A new episode of ``agent`` starts from its current pose: the pose above its box
-        is worked out from there, once."""
-        self._targets[agent] = pose_above_box(self.sim, self.cell, agent)
+    def reset_arm(self, agent: str, cell: int = 0) -> None:
+        """A new episode of ``agent`` (in copy ``cell`` of the cell) starts from its pose
+        in the simulation now: the pose above its box is worked out from there, once."""
+        self._targets[(agent, cell)] = pose_above_box(self.sim, self.cell, agent)
 
     def goal(self, agent: str) -> FloatArray:
         """(3,) world point the tool must reach."""
         return self.cell.goal(agent)
 
-    def target_pose(self, agent: str) -> FloatArray:
+    def target_pose(self, agent: str, cell: int = 0) -> FloatArray:
         """(6,) the pose above ``agent``'s box from the start of its episode."""
-        if agent not in self._targets:
+        if (agent, cell) not in self._targets:
             raise RuntimeError(f"{agent} has no episode yet: reset the workspace first")
-        return self._targets[agent]
+        return self._targets[(agent, cell)]
 
     def reward_and_info(self, agent: str, state: ArmState) -> tuple[float, dict[str, Any]]:
         """The paper's reward on ``state``'s distances, and the step's info."""

@@ -40,10 +40,31 @@ FloatArray = npt.NDArray[np.float64]
 
 
 class Workspace:
-    """The simulated cell with its person, stepped by joint-velocity commands."""
+    """The simulated cell with its person, stepped by joint-velocity commands.
 
-    def __init__(self, config: WorkspaceConfig, gui: bool = False) -> None:
+    Args:
+        config: the world's options.
+        gui: open PyBullet's GUI.
+        cells: independent copies of the cell, stepped together in one call
+            (:meth:`advance_all`; the kinematic mode with the privileged source only): the
+            episode methods take the copy's index, and the one-cell ones read cell 0.
+    """
+
+    def __init__(self, config: WorkspaceConfig, gui: bool = False, cells: int = 1) -> None:
+        if cells < 1:
+            raise ValueError(f"cells must be >= 1, got {cells}")
+        if cells > 1 and config.dynamics != "kinematic":
+            raise ValueError(
+                "cells > 1 needs dynamics='kinematic': the physics mode steps one cell per "
+                "PyBullet simulation"
+            )
+        if cells > 1 and config.obstacle_source != "privileged":
+            raise ValueError(
+                "cells > 1 serves the privileged obstacle source only: a camera renders "
+                "one cell's PyBullet bodies (use one cell per env for the camera sources)"
+            )
         self.config = config
+        self.cells = cells
         self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
         self.cell = Cell(self.sim, CellLayout())
         if config.joint_limits is not None:
@@ -73,18 +94,19 @@ class Workspace:
                 config.dbscan_min_samples,
                 self._segmenter() if config.obstacle_source == "pointnet" else None,
             )
-        self.walks: list[Walk] = []
-        self._walk_starts: list[float] = []
+        # Per cell: the people's walks, when each began, the clock, the people's cloud.
+        self._walks: list[list[Walk]] = [[] for _ in range(cells)]
+        self._starts: list[list[float]] = [[] for _ in range(cells)]
+        self._t = [0.0] * cells
+        self._clouds: list[tuple[FloatArray, npt.NDArray[np.int64]] | None] = [None] * cells
         self.task = PlaceTask(self.sim, self.cell, config)
         self.dynamics: PhysicsDynamics | KinematicDynamics
         if config.dynamics == "kinematic":
             self.dynamics = KinematicDynamics(
-                self.sim, self.cell, self.people, config.control_period, config.substeps
+                self.sim, self.cell, self.people, config.control_period, config.substeps, cells
             )
         else:
             self.dynamics = PhysicsDynamics(self.sim, self.cell, self.people, config.substeps)
-        self._cloud: tuple[FloatArray, npt.NDArray[np.int64]] | None = None
-        self.t = 0.0
         self.observation_space = observation_space(config, self.cell.robots["robot_1"])
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
 
@@ -118,53 +140,63 @@ class Workspace:
         ]
         return BodyClasses(bodies, links)
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """Seeded start poses, items in hand, new walks for the people."""
+    @property
+    def walks(self) -> list[Walk]:
+        """Cell 0's walks."""
+        return self._walks[0]
+
+    @property
+    def t(self) -> float:
+        """Cell 0's clock, seconds since its reset."""
+        return self._t[0]
+
+    def reset(self, rng: np.random.Generator, cell: int = 0) -> None:
+        """Seeded start poses, items in hand, new walks for the people (of ``cell``)."""
+        self.dynamics.sync()
         self.cell.reset(rng)
         for arm in self.cell.robots.values():
             arm.command_velocities(np.zeros(6))
-        self.t = 0.0
-        self._cloud = None
-        self.walks = [self._draw_walk(rng) for _ in self.people] if self.config.human else []
-        self._walk_starts = [0.0] * len(self.walks)
+        self._t[cell] = 0.0
+        self._clouds[cell] = None
+        walks = [self._draw_walk(rng) for _ in self.people] if self.config.human else []
+        self._walks[cell], self._starts[cell] = walks, [0.0] * len(walks)
         for i, person in enumerate(self.people):
-            if i < len(self.walks):
-                person.follow(self.walks[i], 0.0)
+            if i < len(walks):
+                person.follow(walks[i], 0.0)
             else:
                 person.place((0.0, 0.0), 0.0, present=False)
         for agent in AGENTS:
-            self.task.reset_arm(agent)
-        self.dynamics.arms_reset()
-        self.dynamics.set_time(self.t)
-        self.dynamics.walks_changed(self.walks, self._walk_starts)
+            self.task.reset_arm(agent, cell)
+        self.dynamics.arms_reset(cell)
+        self.dynamics.set_time(0.0, cell)
+        self.dynamics.walks_changed(walks, self._starts[cell], cell)
         if self.sensor is not None:
             # Drawn last, so the privileged source's episodes are the same draws as ever.
             self.sensor.seed(int(rng.integers(2**63)))
 
-    def reset_arm(self, agent: str, rng: np.random.Generator) -> None:
+    def reset_arm(self, agent: str, rng: np.random.Generator, cell: int = 0) -> None:
         """A new start for one arm only (its pose drawn as at :meth:`reset`, its item back
         in hand) while the other arm and the people carry on: how each arm's episodes run
         on their own clock in a world that two learners share."""
-        # PyBullet's other arm must be where the world has it: the kinematic mode takes
-        # both arms' poses from PyBullet next.
         self.dynamics.sync()
         self.cell.reset_arm(agent, rng)
         self.cell.robots[agent].command_velocities(np.zeros(6))
-        self._cloud = None
-        self.task.reset_arm(agent)
-        self.dynamics.arms_reset()
+        self._clouds[cell] = None
+        self.task.reset_arm(agent, cell)
+        self.dynamics.arms_reset(cell, (agent,))
 
-    def renew_walks(self, rng: np.random.Generator) -> None:
+    def renew_walks(self, rng: np.random.Generator, cell: int = 0) -> None:
         """Gives every person whose walk is over a new one starting now, so that people
         keep coming in a world whose arms reset on their own (see :meth:`reset_arm`)."""
         renewed = False
-        for i, walk in enumerate(self.walks):
-            if self.t - self._walk_starts[i] > walk.duration:
-                self.walks[i] = self._draw_walk(rng)
-                self._walk_starts[i] = self.t
+        walks, starts, t = self._walks[cell], self._starts[cell], self._t[cell]
+        for i, walk in enumerate(walks):
+            if t - starts[i] > walk.duration:
+                walks[i] = self._draw_walk(rng)
+                starts[i] = t
                 renewed = True
         if renewed:
-            self.dynamics.walks_changed(self.walks, self._walk_starts)
+            self.dynamics.walks_changed(walks, starts, cell)
 
     def _draw_walk(self, rng: np.random.Generator) -> Walk:
         if self.config.fixed_path:
@@ -185,37 +217,57 @@ class Workspace:
         return qdot
 
     def advance(self, qdots: dict[str, FloatArray]) -> dict[str, dict[str, int]]:
-        """Holds the velocities for one control period (by the config's dynamics), the
-        people moving on their walks; returns per arm its contacts, by what they touch."""
-        collisions, self.t = self.dynamics.advance(qdots, self.walks, self._walk_starts, self.t)
-        self._cloud = None
+        """Holds the velocities for one control period of cell 0 (by the config's
+        dynamics), the people moving on their walks; returns per arm its contacts, by what
+        they touch."""
+        collisions, self._t[0] = self.dynamics.advance(
+            qdots, self._walks[0], self._starts[0], self._t[0]
+        )
+        self._clouds[0] = None
         return collisions
 
-    def joint_positions(self, agent: str) -> FloatArray:
+    def advance_all(self, qdot: FloatArray) -> npt.NDArray[np.int64]:
+        """One control period of every cell at joint velocities ``qdot`` (cells, 2, 6),
+        rad/s (the kinematic mode): the ticks each arm spent touching each kind of
+        :data:`mldenv.geometry.CONTACT_KINDS`, (cells, 2, 4)."""
+        if not isinstance(self.dynamics, KinematicDynamics):
+            raise RuntimeError("advance_all needs dynamics='kinematic'")
+        contacts, _, _ = self.dynamics.advance_all(qdot)
+        for c in range(self.cells):
+            self._t[c] += self.config.control_period
+            self._clouds[c] = None
+        return contacts
+
+    def joint_positions(self, agent: str, cell: int = 0) -> FloatArray:
         """(6,) ``agent``'s joint angles now, rad."""
-        return self.dynamics.joint_positions(agent)
+        return self.dynamics.joint_positions(agent, cell)
 
-    def distance_frames(self, agent: str) -> FloatArray:
+    def distance_frames(self, agent: str, cell: int = 0) -> FloatArray:
         """(4, 3) world positions of ``agent``'s distance frames now (the tool last)."""
-        return self.dynamics.distance_frames(agent)
+        return self.dynamics.distance_frames(agent, cell)
 
-    def _person_cloud(self) -> tuple[FloatArray, npt.NDArray[np.int64]]:
-        """The people's surface points, built once per world state: both arms (and a
-        callable mate policy) read the same cloud; reset and advance invalidate it."""
-        if self._cloud is None:
+    def person_cloud(self, cell: int = 0) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+        """The people's surface points and cluster labels, built once per world state:
+        both arms (and a callable mate policy) read the same cloud; reset and advance
+        invalidate it."""
+        cloud = self._clouds[cell]
+        if cloud is None:
             if self.obstacles.reads_bodies:
                 self.dynamics.sync()
-            self._cloud = self.obstacles.person_cloud(self.dynamics.people_poses())
-        return self._cloud
+            cloud = self.obstacles.person_cloud(self.dynamics.people_poses(cell))
+            self._clouds[cell] = cloud
+        return cloud
 
-    def state(self, agent: str, collisions: dict[str, int] | None = None) -> ArmState:
+    def state(
+        self, agent: str, collisions: dict[str, int] | None = None, cell: int = 0
+    ) -> ArmState:
         """The obstacle state of ``agent`` now, and its distances to the person and to the
         mate separately."""
         arm = self.cell.robots[agent]
-        cloud, labels = self._person_cloud()
+        cloud, labels = self.person_cloud(cell)
         mate = "robot_2" if agent == "robot_1" else "robot_1"
-        links = self.obstacles.mate_links(long_links(self.distance_frames(mate)))
-        joints = self.distance_frames(agent)
+        links = self.obstacles.mate_links(long_links(self.distance_frames(mate, cell)))
+        joints = self.distance_frames(agent, cell)
         base = geometry.pose_to_matrix(arm.base_position, arm.base_orientation)
         cfg = self.config
         pad = POINT_BOUND if cfg.flat_observation else 0.0
@@ -224,9 +276,9 @@ class Workspace:
         )
         return ArmState(feats, joints, collisions or dict(NO_CONTACTS))
 
-    def observation(self, agent: str, s: ArmState) -> Obs:
+    def observation(self, agent: str, s: ArmState, cell: int = 0) -> Obs:
         """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""
-        return observation(self.config, self.joint_positions(agent), s)
+        return observation(self.config, self.joint_positions(agent, cell), s)
 
     def render(self) -> npt.NDArray[np.uint8]:
         """A 320 x 240 RGB image of the cell from a fixed corner view."""
