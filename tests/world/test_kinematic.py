@@ -57,7 +57,7 @@ def pybullet_gaps(world: Workspace, agent: str) -> list[float]:
     cell = world.cell
     fixtures = [cell.floor, *cell.stands, *cell.boxes.values()]
     out = []
-    for bodies, per_link in (([cell.table], True), (fixtures, True)):
+    for bodies in ([cell.table], fixtures):
         best = np.inf
         for b in bodies:
             for link in links:
@@ -123,7 +123,8 @@ def test_contacts_and_gaps_agree_with_pybullet(world: Workspace) -> None:
     while cases < 10_000:
         if cases % 3 == 0:
             # A near contact: a gap placed within 1 mm either side of touching.
-            if not boundary(world, rng, int(rng.choice([TABLE, FIXTURE])), rng.uniform(-1e-3, 1e-3)):
+            kind = int(rng.choice([TABLE, FIXTURE]))
+            if not boundary(world, rng, kind, rng.uniform(-1e-3, 1e-3)):
                 continue
             near += 1
         else:
@@ -167,10 +168,12 @@ def test_free_motion_is_the_exact_integral_and_people_walk_as_in_python(
         kernel.set_angles(0, 1, world.cell.robots["robot_2"].joint_positions())
         contacts, when, kind = kernel.advance(np.stack([v, np.zeros(6)])[None], 0.3, 72)
         assert (contacts == 0).all() and np.isnan(when).all() and (kind == -1).all()
-        np.testing.assert_array_equal(kernel.angles()[0, 0], np.clip(q0 + v * 0.3, arm.lower, arm.upper))
+        want = np.clip(q0 + v * 0.3, arm.lower, arm.upper)
+        np.testing.assert_array_equal(kernel.angles()[0, 0], want)
     # The walk of the Python side, term for term.
     for i in range(50):
-        walk = Walk(DEFAULT_LANES[i % 3], rng.uniform(0.3, 1.5), rng.uniform(1, 3), rng.uniform(0, 3))
+        lane = DEFAULT_LANES[i % 3]
+        walk = Walk(lane, rng.uniform(0.3, 1.5), rng.uniform(1, 3), rng.uniform(0, 3))
         begins = rng.uniform(0, 10)
         kernel.set_walk(0, 0, walk_tuple(walk, begins))
         t = begins + rng.uniform(0, walk.duration)
