@@ -73,8 +73,12 @@ class ObstacleLSTMExtractor(BaseFeaturesExtractor):
         # output after the last valid step depends on the valid steps alone.
         order = torch.sort((~valid).to(torch.int8), dim=1, stable=True).indices
         steps = torch.gather(steps, 1, order.unsqueeze(2).expand_as(steps))
-        out, _ = self.lstm(steps)
         lengths = valid.sum(dim=1)
+        # Past the longest row's last obstacle every row holds padding, which no output
+        # read below depends on: the LSTM stops there (most slots are padding: a mate's
+        # two links and a person or two fill 2 to 4 of the 8).
+        longest = max(int(lengths.max()), 1)
+        out, _ = self.lstm(steps[:, :longest])
         last = out[torch.arange(out.shape[0], device=out.device), (lengths - 1).clamp(min=0)]
         embedding = torch.where((lengths > 0).unsqueeze(1), last, torch.zeros_like(last))
         return torch.cat([embedding, observations["joint_positions"]], dim=1)

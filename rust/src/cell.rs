@@ -938,14 +938,17 @@ impl<'a> Stepper<'a> {
         }
     }
 
-    /// How long from the last evaluation until some gap could close to half the stop gap
-    /// (a separating gap already below that is given a quarter of it).
+    /// How long from the last evaluation until some gap could close to half the stop gap.
+    /// Gaps already within [`STOP_GAP`] (touching, or a person walked into an arm) are
+    /// looked at on the ticks, where contacts are counted and a closing arm stops: between
+    /// ticks they could only make an arm already touching go deeper, by at most its
+    /// speed times a tick.
     fn horizon(&self) -> f64 {
         let mut h = f64::INFINITY;
         for a in 0..2 {
             for (g, r) in self.gaps[a].iter().zip(&self.rates[a]) {
                 for k in 0..4 {
-                    if r[k].moving() && g[k].is_finite() {
+                    if r[k].moving() && g[k].is_finite() && g[k] > STOP_GAP {
                         let step = r[k]
                             .time_to(g[k] - STOP_GAP / 2.0)
                             .max(r[k].time_to(STOP_GAP / 4.0));

@@ -213,7 +213,7 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--cells",
         type=int,
-        help="copies of the cell learned in at once (kinematic mode: 8; physics: 1)",
+        help="copies of the cell learned in at once (kinematic mode: 16; physics: 1)",
     )
     _add_world(p, "kinematic")
     p.set_defaults(func=cmd_train)

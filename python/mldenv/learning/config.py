@@ -67,8 +67,11 @@ class TrainConfig(Options):
     (PyBullet, as the paper)."""
     cells: int | None = None
     """Independent copies of the cell the arms learn in at once, their actions one batched
-    forward per step (the kinematic mode, the privileged source); None: 8 for the
-    kinematic mode with the privileged source, 1 otherwise."""
+    forward per step (the kinematic mode, the privileged source); None: 16 for the
+    kinematic mode with the privileged source (each fills 32 steps of a 512-step
+    rollout), 1 otherwise. Training steps per second per arm on 2 cores, one run
+    (``/tmp``-style script, 2,048 steps): physics 125; kinematic with 8 cells 547, 16
+    cells 632, 32 cells 665."""
     human: bool = True
     people: int = 1
     fixed_path: bool = False
@@ -169,7 +172,7 @@ class TrainConfig(Options):
         if self.cells is not None:
             return self.cells
         batched = self.dynamics == "kinematic" and self.obstacle_source == "privileged"
-        return 8 if batched else 1
+        return 16 if batched else 1
 
     @property
     def learners(self) -> list[str]:
