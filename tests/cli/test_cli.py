@@ -99,7 +99,7 @@ def test_demo_writes_a_gif(run: Path, tmp_path: Path) -> None:
         assert img.n_frames >= 2 and img.size == (320, 240)
 
 
-def test_reproduce_tiny(tmp_path: Path) -> None:
+def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "tiny.toml").write_text(TOML)
     out = tmp_path / "results"
     args = ["reproduce", "--config", str(tmp_path / "tiny.toml"), "--output", str(out)]
@@ -107,8 +107,17 @@ def test_reproduce_tiny(tmp_path: Path) -> None:
     assert main([*args, "--conditions", "person"]) == 0
     report = (out / "report.md").read_text()
     assert "robot-2" in report and "Held-out evaluation" in report
+    assert "### Physics mode" in report and "### Kinematic mode" in report
+    assert "## Transfer: learned in the kinematic mode" in report
     assert (out / "curves.png").is_file() and (out / "curves.csv").is_file()
-    assert (out / "runs" / "person" / "seed0" / "evaluation.json").is_file()
+    run = out / "runs" / "person" / "seed0"
+    result = json.loads((run / "evaluation.json").read_text())
+    assert set(result["evaluations"]) == {"physics", "kinematic"}
+    assert json.loads((run / "config.json").read_text())["dynamics"] == "kinematic"
+    assert json.loads((run / "progress.json").read_text())["phase"] == "done"
+    # Not a terminal: the progress goes to stderr as plain lines, the last one at 100%.
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("reproduce:")]
+    assert lines and "100% 32/32 steps" in lines[-1] and "person/0 done" in lines[-1]
 
 
 def test_bad_config_key_is_named(tmp_path: Path) -> None:

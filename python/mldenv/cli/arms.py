@@ -175,9 +175,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         conditions=tuple(args.conditions),
         obstacle_source=args.obstacle_source,
+        dynamics=args.dynamics or base.pop("dynamics", "kinematic"),
+        eval_dynamics=tuple(args.eval_dynamics),
         train=base,
     )
-    report = reproduce(exp, progress=sys.stderr.isatty())
+    report = reproduce(exp, progress=not args.quiet)
     print(report.read_text())
     return 0
 
@@ -241,7 +243,24 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--timesteps", type=int, default=56_000, help="steps per arm (the paper's)")
     p.add_argument("--budget", type=int, help="a longer run: steps per arm, overrides --timesteps")
     p.add_argument("--workers", type=int, default=2, help="runs trained at once (processes)")
-    p.add_argument("--eval-episodes", dest="eval_episodes", type=int, default=30)
+    p.add_argument("--eval-episodes", dest="eval_episodes", type=int, default=50)
+    p.add_argument(
+        "--dynamics",
+        choices=["physics", "kinematic"],
+        help="how the cell steps while the arms learn (default: the config's, else "
+        "kinematic: in Rust)",
+    )
+    p.add_argument(
+        "--eval-dynamics",
+        dest="eval_dynamics",
+        nargs="+",
+        default=["physics", "kinematic"],
+        choices=["physics", "kinematic"],
+        help="the modes the trained arms are evaluated in (both by default)",
+    )
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress line (it goes to stderr otherwise)"
+    )
     p.add_argument(
         "--conditions", nargs="+", default=["person", "no_person"], choices=["person", "no_person"]
     )

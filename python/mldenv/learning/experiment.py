@@ -4,12 +4,19 @@ person in the cell and without (the original's ablation), over several seeds.
 Writes into the output directory:
 
 - ``runs/<condition>/seed<k>/``: each training run (see
-  :class:`~mldenv.learning.trainer.Trainer`)
-  and its ``evaluation.json`` (held-out episodes with the person, both arms moving);
+  :class:`~mldenv.learning.trainer.Trainer`; the arms learn in ``dynamics``, the
+  kinematic mode by default) and its ``evaluation.json`` (held-out episodes with the
+  person, both arms moving, in each of ``eval_dynamics``: the physics and the kinematic
+  mode by default, so the report shows how the arms transfer);
 - ``curves.png`` and ``curves.csv``: per-episode return of robot-1 and robot-2 against
   training steps, mean and spread over seeds, per condition;
 - ``evaluation.md`` and ``report.md``: the evaluation table and what the numbers say,
-  including whether robot-2 (far from the person) learns faster than robot-1.
+  including whether robot-2 (far from the person) learns faster than robot-1, and each
+  seed's success in the kinematic mode against the physics.
+
+While it runs, one line shows the steps of all runs with the time left and each run's
+steps and recent success (:class:`~mldenv.learning.progress.Monitor`): redrawn in place on
+a terminal, a plain line every 30 s when the output goes to a file.
 
 A killed ``reproduce`` started again with the same output goes on: finished runs are kept,
 runs with a checkpoint resume from it.
@@ -18,8 +25,9 @@ runs with a checkpoint resume from it.
 from __future__ import annotations
 
 import json
+import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -34,12 +42,14 @@ from mldenv.learning.curves import (
     steps_to_learn,
     write_curves_csv,
 )
+from mldenv.learning.progress import Monitor, write_progress
 from mldenv.records import json_ready
 from mldenv.sim.cell import AGENTS
 
 __all__ = ["ExperimentConfig", "evaluation_table", "reproduce"]
 
 CONDITIONS = {"person": {"human": True}, "no_person": {"human": False}}
+DYNAMICS = ("physics", "kinematic")
 
 
 @dataclass
@@ -48,8 +58,13 @@ class ExperimentConfig:
     seeds: int = 3
     timesteps: int = 56_000
     workers: int = 2
-    eval_episodes: int = 30
+    eval_episodes: int = 50
     conditions: tuple[str, ...] = ("person", "no_person")
+    dynamics: str = "kinematic"
+    """How the cell steps while the arms learn (:attr:`TrainConfig.dynamics
+    <mldenv.learning.config.TrainConfig.dynamics>`)."""
+    eval_dynamics: tuple[str, ...] = DYNAMICS
+    """The modes every run's arms are evaluated in (the same held-out episodes in each)."""
     obstacle_source: str = "privileged"
     train: dict[str, Any] = field(default_factory=dict)
     """Training options shared by every run (:class:`~mldenv.learning.config.TrainConfig`)."""
@@ -64,10 +79,19 @@ class ExperimentConfig:
             raise ValueError(
                 f"conditions must be among {sorted(CONDITIONS)}, got {self.conditions}"
             )
+        self.eval_dynamics = tuple(self.eval_dynamics)
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
+        if not self.eval_dynamics or set(self.eval_dynamics) - set(DYNAMICS):
+            raise ValueError(f"eval_dynamics must be among {DYNAMICS}, got {self.eval_dynamics}")
 
 
-def _run(run_dir: str, options: dict[str, Any], eval_episodes: int) -> dict[str, Any]:
-    """One seed of one condition: train (or resume), save, evaluate with the person."""
+def _run(
+    run_dir: str, options: dict[str, Any], eval_episodes: int, eval_dynamics: tuple[str, ...]
+) -> dict[str, Any]:
+    """One seed of one condition: train (or resume), save, evaluate with the person in
+    each of ``eval_dynamics``. ``evaluation.json`` is written after each part, so a run
+    started again skips what is done."""
     from mldenv.learning.arms import trained_world
     from mldenv.learning.config import TrainConfig
     from mldenv.learning.evaluation import evaluate
@@ -75,35 +99,45 @@ def _run(run_dir: str, options: dict[str, Any], eval_episodes: int) -> dict[str,
 
     run = Path(run_dir)
     done = run / "evaluation.json"
-    if done.is_file():
-        result: dict[str, Any] = json.loads(done.read_text())
-        return result
-    start = time.perf_counter()
-    if (run / "checkpoint" / "state.pkl").is_file():
-        trainer = Trainer.resume(run, options["timesteps"])
-    else:
-        trainer = Trainer(TrainConfig.from_dict(options), run)
-    try:
-        trainer.train()
-        trainer.save()
-    finally:
-        trainer.close()
-    train_s = time.perf_counter() - start
-    ev = evaluate(
-        str(run / "robot_1"),
-        str(run / "robot_2"),
-        eval_episodes,
-        human=True,
-        **trained_world(str(run / "robot_1")),
-    )
-    result = {"metrics": ev.metrics, "train_seconds": train_s}
-    ev.to_json(run / "evaluation_episodes.json")
-    done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+    result: dict[str, Any] = json.loads(done.read_text()) if done.is_file() else {}
+    total = options["timesteps"]
+    if "train_seconds" not in result:
+        start = time.perf_counter()
+        if (run / "checkpoint" / "state.pkl").is_file():
+            trainer = Trainer.resume(run, total)
+        else:
+            trainer = Trainer(TrainConfig.from_dict(options), run)
+        try:
+            trainer.train()
+            trainer.save()
+        finally:
+            trainer.close()
+        result = {"train_seconds": time.perf_counter() - start, "evaluations": {}}
+        done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+    evaluations = result.setdefault("evaluations", {})
+    for dynamics in eval_dynamics:
+        if dynamics in evaluations:
+            continue
+        write_progress(run, total, total, {}, f"evaluating ({dynamics})")
+        start = time.perf_counter()
+        ev = evaluate(
+            str(run / "robot_1"),
+            str(run / "robot_2"),
+            eval_episodes,
+            human=True,
+            dynamics=dynamics,
+            **trained_world(str(run / "robot_1")),
+        )
+        ev.to_json(run / f"evaluation_{dynamics}_episodes.json")
+        evaluations[dynamics] = {"metrics": ev.metrics, "seconds": time.perf_counter() - start}
+        done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+    write_progress(run, total, total, {}, "done")
     return result
 
 
-def reproduce(config: ExperimentConfig, progress: bool = False) -> Path:
-    """Runs the experiment (see the module docstring); returns the report's path."""
+def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
+    """Runs the experiment (see the module docstring); returns the report's path.
+    ``progress`` shows the progress line on stderr."""
     out = config.output
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -115,28 +149,32 @@ def reproduce(config: ExperimentConfig, progress: bool = False) -> Path:
                 **CONDITIONS[cond],
                 "obstacle_source": config.obstacle_source,
                 "seed": seed,
+                "dynamics": config.dynamics,
                 "timesteps": config.timesteps,
                 "progress": False,
             }
             jobs[(cond, seed)] = (str(out / "runs" / cond / f"seed{seed}"), options)
-    results: dict[tuple[str, int], dict[str, Any]] = {}
     ctx = get_context("spawn")
     with ProcessPoolExecutor(config.workers, mp_context=ctx) as pool:
         futures = {
-            key: pool.submit(_run, run_dir, opts, config.eval_episodes)
+            key: pool.submit(_run, run_dir, opts, config.eval_episodes, config.eval_dynamics)
             for key, (run_dir, opts) in jobs.items()
         }
-        bar = None
+        monitor = None
         if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(futures), desc="reproduce", unit="run")
-        for key, fut in futures.items():
-            results[key] = fut.result()
-            if bar is not None:
-                bar.update(1)
-        if bar is not None:
-            bar.close()
+            runs_by_label = {f"{c}/{s}": Path(d) for (c, s), (d, _) in jobs.items()}
+            monitor = Monitor(runs_by_label, config.timesteps, sys.stderr)
+        pending: set[Future[dict[str, Any]]] = set(futures.values())
+        while pending:
+            # A failed run raises here at once, not after the others have finished.
+            finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                fut.result()
+            if monitor is not None:
+                monitor.update()
+        if monitor is not None:
+            monitor.close()
+        results = {key: fut.result() for key, fut in futures.items()}
     # Wall time over every invocation that worked on this output (a resumed experiment
     # adds its part).
     timing = out / "timing.json"
@@ -149,17 +187,20 @@ def reproduce(config: ExperimentConfig, progress: bool = False) -> Path:
     curves = learning_curves(runs, config.bin)
     plot_curves(curves, out / "curves.png")
     write_curves_csv(curves, out / "curves.csv")
-    table = evaluation_table(results, config)
-    (out / "evaluation.md").write_text(table + "\n")
+    tables = {d: evaluation_table(results, config, d) for d in config.eval_dynamics}
+    (out / "evaluation.md").write_text(
+        "\n\n".join(f"## {d.capitalize()} mode\n\n{t}" for d, t in tables.items()) + "\n"
+    )
     report = out / "report.md"
-    report.write_text(_report(config, curves, results, table, wall))
+    report.write_text(_report(config, curves, results, tables, wall))
     return report
 
 
 def evaluation_table(
-    results: dict[tuple[str, int], dict[str, Any]], config: ExperimentConfig
+    results: dict[tuple[str, int], dict[str, Any]], config: ExperimentConfig, dynamics: str
 ) -> str:
-    """Held-out evaluation with the person, mean over seeds (min to max in brackets)."""
+    """Held-out evaluation with the person in the ``dynamics`` mode, mean over seeds (min
+    to max in brackets)."""
     keys = [
         ("success rate", "success_rate", "{:.0%}"),
         ("return", "return_mean", "{:.1f}"),
@@ -176,7 +217,9 @@ def evaluation_table(
         for agent in AGENTS:
             cells = [cond.replace("_", " "), agent.replace("_", "-")]
             for _, key, fmt in keys:
-                vals = [results[(cond, s)]["metrics"][agent][key] for s in range(config.seeds)]
+                vals = [
+                    _metrics(results[(cond, s)], dynamics)[agent][key] for s in range(config.seeds)
+                ]
                 vals = [v for v in vals if v is not None and np.isfinite(v)]
                 if not vals:
                     cells.append("n/a")
@@ -191,15 +234,16 @@ def _report(
     config: ExperimentConfig,
     curves: dict[str, dict[str, dict[str, np.ndarray]]],
     results: dict[tuple[str, int], dict[str, Any]],
-    table: str,
+    tables: dict[str, str],
     wall: float,
 ) -> str:
     lines = [
         "# mldenv reproduce: both arms learning in the shared cell",
         "",
         f"{config.seeds} seeds x {len(config.conditions)} conditions, {config.timesteps:,} "
-        f"steps per arm, 40-step episodes, obstacle source `{config.obstacle_source}`, "
-        f"{config.workers} runs at a time; wall time {wall / 60:.1f} min (all invocations).",
+        f"steps per arm learned in the {config.dynamics} mode, 40-step episodes, obstacle "
+        f"source `{config.obstacle_source}`, {config.workers} runs at a time; wall time "
+        f"{wall / 60:.1f} min (all invocations).",
         "",
         "![curves](curves.png)",
         "",
@@ -238,11 +282,16 @@ def _report(
         "## Held-out evaluation",
         "",
         f"{config.eval_episodes} episodes per seed with the person walking at 0.3 to 1.5 m/s "
-        "on seeds never used in training, both arms moving under their trained policies "
-        "(deterministic actions); mean over seeds, [min, max] in brackets.",
+        "on seeds never used in training (the same episodes in every mode), both arms "
+        "moving under their trained policies (deterministic actions); mean over seeds, "
+        "[min, max] in brackets. Contacts are the simulation's (the bodies' geometry).",
         "",
-        table,
-        "",
+    ]
+    for dynamics, table in tables.items():
+        lines += [f"### {dynamics.capitalize()} mode", "", table, ""]
+    if set(DYNAMICS) <= set(tables):
+        lines += _transfer(results, config)
+    lines += [
         "Training seconds per run: "
         + ", ".join(
             f"{c} seed {s}: {results[(c, s)].get('train_seconds', float('nan')):.0f}"
@@ -252,6 +301,47 @@ def _report(
         "",
     ]
     return "\n".join(lines)
+
+
+def _metrics(result: dict[str, Any], dynamics: str) -> dict[str, dict[str, float]]:
+    metrics: dict[str, dict[str, float]] = result["evaluations"][dynamics]["metrics"]
+    return metrics
+
+
+#: The success gap between the modes (points) under which the kinematic training transfers.
+TRANSFER_POINTS = 5.0
+
+
+def _transfer(
+    results: dict[tuple[str, int], dict[str, Any]], config: ExperimentConfig
+) -> list[str]:
+    """Each seed's held-out success in the kinematic mode against the physics."""
+    head = "| condition | seed | arm | kinematic | physics | physics - kinematic |"
+    lines = [
+        f"## Transfer: learned in the {config.dynamics} mode, evaluated in both",
+        "",
+        head,
+        "|---|---|---|---|---|---|",
+    ]
+    gaps = []
+    for cond in config.conditions:
+        for s in range(config.seeds):
+            for agent in AGENTS:
+                rate = {d: _metrics(results[(cond, s)], d)[agent]["success_rate"] for d in DYNAMICS}
+                gap = 100 * (rate["physics"] - rate["kinematic"])
+                gaps.append(gap)
+                lines.append(
+                    f"| {cond.replace('_', ' ')} | {s} | {agent.replace('_', '-')} | "
+                    f"{rate['kinematic']:.0%} | {rate['physics']:.0%} | {gap:+.0f} points |"
+                )
+    within = sum(abs(g) <= TRANSFER_POINTS for g in gaps)
+    lines += [
+        "",
+        f"Within {TRANSFER_POINTS:.0f} points: {within} of {len(gaps)} (arm, seed) pairs; "
+        f"largest gap {max(gaps, key=abs):+.0f} points.",
+        "",
+    ]
+    return lines
 
 
 def _steps(values: list[float]) -> str:

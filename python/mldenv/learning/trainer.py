@@ -28,6 +28,7 @@ import csv
 import json
 import pickle
 import shutil
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,7 @@ from mldenv.learning.arms import batch_controller, load_model
 from mldenv.learning.config import TrainConfig
 from mldenv.learning.episodes import EPISODE_FIELDS, EpisodeStats, truncate_log
 from mldenv.learning.lockstep import AgentVecEnv, SharedWorld, Step
+from mldenv.learning.progress import write_progress
 from mldenv.policies import lstm_policy_kwargs, mlp_policy_kwargs
 from mldenv.sim.cell import AGENTS
 
@@ -52,6 +54,8 @@ __all__ = ["Trainer"]
 
 #: Observation keys VecNormalize scales; the mask stays 0/1 for the extractor.
 NORMALIZED_KEYS = ["joint_positions", "obstacle_points", "obstacle_distances"]
+#: The episodes a learner's success in ``progress.json`` is taken over.
+RECENT = 50
 
 
 class Trainer:
@@ -59,6 +63,7 @@ class Trainer:
 
     - ``config.json``; ``episodes.csv`` (one row per finished episode per arm);
     - ``tb/<agent>/`` TensorBoard logs (SB3's); ``checkpoint/`` (latest, for ``resume``);
+    - ``progress.json`` after every rollout (:mod:`~mldenv.learning.progress`);
     - ``<agent>/model.zip`` + ``vecnormalize.pkl`` when done (:meth:`save`).
     """
 
@@ -98,6 +103,7 @@ class Trainer:
         self._started = False
         self.episodes = dict.fromkeys(AGENTS, 0)
         self._episode_stats = {(a, c): EpisodeStats() for a in AGENTS for c in range(cfg.n_cells)}
+        self._recent = {a: deque[bool](maxlen=RECENT) for a in cfg.learners}
         (self.run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
 
     def _model(self, env: VecEnv, seed: int) -> PPO | RecurrentPPO:
@@ -162,6 +168,7 @@ class Trainer:
         total = cfg.timesteps
         done_steps = min(m.num_timesteps for m in self.models.values())
         bar = _progress(cfg.progress, total, done_steps)
+        self._write_progress(done_steps)
         csv_file = open(self.run_dir / "episodes.csv", "a", newline="")
         writer = csv.DictWriter(csv_file, EPISODE_FIELDS)
         if csv_file.tell() == 0:
@@ -176,6 +183,7 @@ class Trainer:
                 csv_file.flush()
                 steps = min(m.num_timesteps for m in self.models.values())
                 bar(steps)
+                self._write_progress(steps)
                 if cfg.checkpoint_every and (
                     steps // cfg.checkpoint_every > (steps - cfg.n_steps) // cfg.checkpoint_every
                     or steps >= total
@@ -184,6 +192,10 @@ class Trainer:
         finally:
             csv_file.close()
             bar(None)
+
+    def _write_progress(self, steps: int) -> None:
+        success = {a: float(np.mean(r)) for a, r in self._recent.items() if r}
+        write_progress(self.run_dir, steps, self.config.timesteps, success, "training")
 
     def _rollout(self, writer: csv.DictWriter[str]) -> None:
         """One rollout of ``n_steps`` world steps: every learner's buffer fills. The
@@ -262,6 +274,8 @@ class Trainer:
                 # The learner's step this episode ended at (cells count one step each).
                 steps = model.num_timesteps + c + 1 if model else 0
                 writer.writerow(stats.row(agent, self.episodes[agent], steps))
+                if agent in self._recent:
+                    self._recent[agent].append(stats.success)
                 self._episode_stats[(agent, c)] = EpisodeStats()
 
     # -- saving, checkpoints, resume --------------------------------------------------
