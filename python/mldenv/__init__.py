@@ -13,7 +13,10 @@ The package's parts, in layer order (each imports only the ones before it; a tes
 - :mod:`mldenv.learning`: PPO for both arms, evaluation, the experiment;
 - :mod:`mldenv.bench`, :mod:`mldenv.cli`: the benchmarks and the command line.
 
-Importing the package registers ``mldenv/SharedWorkspace-v0`` with Gymnasium.
+Importing the package registers ``mldenv/SharedWorkspace-v0`` with Gymnasium: ``make``
+builds the one-arm env, ``make_vec`` the batched kinematic vector env
+(:mod:`mldenv.envs.vector`; ``vectorization_mode="sync"`` for Gymnasium's own over copies of
+the one-arm env, as the physics mode and the camera sources need).
 """
 
 import gymnasium
@@ -22,10 +25,12 @@ from mldenv import geometry
 from mldenv._core import __version__
 from mldenv.envs.parallel import SharedWorkspaceParallelEnv, parallel_env
 from mldenv.envs.shared_workspace import SharedWorkspaceEnv
+from mldenv.envs.vector import SharedWorkspaceVectorEnv
 
 __all__ = [
     "SharedWorkspaceEnv",
     "SharedWorkspaceParallelEnv",
+    "SharedWorkspaceVectorEnv",
     "__version__",
     "geometry",
     "parallel_env",
@@ -34,5 +39,6 @@ __all__ = [
 gymnasium.register(
     id="mldenv/SharedWorkspace-v0",
     entry_point="mldenv.envs.shared_workspace:SharedWorkspaceEnv",
+    vector_entry_point="mldenv.envs.vector:SharedWorkspaceVectorEnv",
     max_episode_steps=40,
 )

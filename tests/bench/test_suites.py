@@ -56,15 +56,30 @@ def test_camera_and_perception_suites_run(monkeypatch: pytest.MonkeyPatch) -> No
 def test_env_suite_alternates_and_counts_physics(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(timing, "SETTLE_S", 0.0)
     monkeypatch.setattr(env_suite, "optional", lambda name: None)
-    table = run_env(steps=5)
-    rows = [r.split("|")[1:-1] for r in table.splitlines()[2:]]
-    assert [r[0].strip() for r in rows] == [
-        "mldenv/SharedWorkspace-v0 (privileged, person, idle mate)",
-        "mldenv.parallel_env (both arms)",
-    ]
+    single, batched = run_env(steps=5, copies=2).split("\n\n")
+    rows = [r.split("|")[1:-1] for r in single.splitlines()[2:]]
+    assert [r[0].split()[1] for r in rows] == ["physics", "kinematic", "physics", "kinematic"]
     for r in rows:
         assert float(r[1]) > 0 and r[3].strip() == "n/a"
-        assert 0 < int(r[4].strip().rstrip("%")) < 100
+        share = int(r[5].strip().rstrip("%"))
+        # The kinematic mode never calls stepSimulation; the physics mode spends most there.
+        assert (0 < share < 100) if "physics" in r[0] else share == 0
+    assert rows[0][2].strip() == "1.00x"
+    rows = [r.split("|")[1:-1] for r in batched.splitlines()[2:]]
+    assert "SyncVectorEnv" in rows[0][0] and "SharedWorkspaceVectorEnv(2)" in rows[1][0]
+    assert rows[0][2].strip() == "1.00x" and float(rows[1][1]) > 0
+
+
+def test_env_runner_counts_every_copy_of_a_vector_env() -> None:
+    from mldenv.envs.vector import SharedWorkspaceVectorEnv
+
+    venv = SharedWorkspaceVectorEnv(3)
+    try:
+        runner = timing.EnvRunner(venv, None, vector=True)
+        runner.run(2)
+        assert runner.steps == 6 and runner.physics == [0.0]
+    finally:
+        venv.close()
 
 
 def test_env_runner_adds_up_blocks_and_forgets_the_warm_up() -> None:
@@ -82,3 +97,25 @@ def test_env_runner_adds_up_blocks_and_forgets_the_warm_up() -> None:
         assert 0 < runner.physics[0] < runner.wall
     finally:
         env.close()
+
+
+def test_train_suite_keeps_the_best_run_and_compares_with_physics(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from mldenv.bench import train
+
+    rates = iter([100.0, 500.0, 200.0, 800.0, 120.0, 400.0, 150.0, 900.0])
+
+    def fake(policy: str, dynamics: str, steps: int, workdir: Path) -> tuple[float, ...]:
+        return next(rates), 0.5, 0.25, 16 if dynamics == "kinematic" else 1
+
+    monkeypatch.setattr(train, "_train_once", fake)
+    rows = [r.split("|")[1:-1] for r in train.run_train(64, repeat=2).splitlines()[2:]]
+    got = {(r[0].strip(), r[1].strip()): (r[3].strip(), r[4].strip()) for r in rows}
+    # Best of two per contender; the ratio against the same policy's physics run.
+    assert got == {
+        ("PPO + lstm", "physics"): ("120", "1.00x"),
+        ("PPO + lstm", "kinematic"): ("500", "4.17x"),
+        ("PPO + mlp", "physics"): ("200", "1.00x"),
+        ("PPO + mlp", "kinematic"): ("900", "4.50x"),
+    }

@@ -52,8 +52,9 @@ def test_train_refuses_to_overwrite_and_resumes(run: Path, tmp_path: Path) -> No
     shutil.copytree(run, copy)
     assert main(["train", "--run-dir", str(copy), "--resume", "--timesteps", "96"]) == 0
     assert json.loads((copy / "config.json").read_text())["timesteps"] == 96
-    # 16 more steps of each of the 2 cells, from fresh episodes: one more each.
-    assert (copy / "episodes.csv").read_text().count("robot_1") == 8
+    # 16 more steps of each of the 2 cells, from fresh episodes (cell 1's first one starts
+    # halfway through its 10 steps): one more in cell 0, two in cell 1.
+    assert (copy / "episodes.csv").read_text().count("robot_1") == 9
 
 
 def test_evaluate_writes_json_and_a_table(

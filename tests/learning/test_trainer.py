@@ -42,6 +42,7 @@ def test_shared_world_restarts_one_arm_and_keeps_the_other(dynamics: str, cells:
     still = {a: np.zeros((cells, 6)) for a in ("robot_1", "robot_2")}
     try:
         world.reset()
+        world.steps[:] = 0  # the cells' staggered starts (tested below) set aside
         world.steps[0, 0] = 1  # robot_1 of cell 0 started its episode one step earlier
         for _ in range(2):
             out = world.step(still)
@@ -55,12 +56,28 @@ def test_shared_world_restarts_one_arm_and_keeps_the_other(dynamics: str, cells:
         world.close()
 
 
+def test_cells_first_episodes_are_staggered() -> None:
+    world = SharedWorld(WorkspaceConfig(dynamics="kinematic"), episode_steps=8, seed=0, cells=4)
+    still = {a: np.zeros((4, 6)) for a in ("robot_1", "robot_2")}
+    try:
+        world.reset()
+        # Cell c's first episodes are c / 4 of the way through: they end 2 steps apart.
+        assert world.steps.tolist() == [[0, 0], [2, 2], [4, 4], [6, 6]]
+        ends = []
+        for _ in range(8):
+            ends.append(world.step(still)["robot_1"].truncated.copy())
+        assert [int(np.flatnonzero(e)[0]) for e in ends if e.any()] == [3, 2, 1, 0]
+    finally:
+        world.close()
+
+
 @pytest.mark.parametrize(("dynamics", "cells"), WORLDS)
 def test_agent_view_speaks_sb3(dynamics: str, cells: int) -> None:
     world = SharedWorld(WorkspaceConfig(dynamics=dynamics), episode_steps=2, seed=0, cells=cells)
     still = {a: np.zeros((cells, 6)) for a in ("robot_1", "robot_2")}
     try:
         world.reset()
+        world.steps[:] = 0
         view = AgentVecEnv(world, "robot_1")
         first = view.reset()
         assert first["obstacle_points"].shape == (cells, 8, 4, 3)
@@ -97,7 +114,9 @@ def test_short_run_end_to_end_and_save_load(tmp_path: Path, policy: str) -> None
     np.testing.assert_array_equal(arm(obs), np.asarray(expected, np.float32).reshape(6))
     episodes = read_episodes(tmp_path / "episodes.csv")
     assert [r["episode"] for r in episodes["robot_1"]] == list(range(1, 7))
-    assert all(r["length"] == 10 for r in episodes["robot_1"] if not r["success"])
+    # Failures run their 10 steps, but cell 1's first episode, which started halfway.
+    lengths = [r["length"] for r in episodes["robot_1"] if not r["success"]]
+    assert set(lengths) <= {5, 10} and lengths.count(5) <= 1
 
 
 def test_same_seed_same_rollouts_other_seed_other(tmp_path: Path) -> None:
@@ -226,8 +245,10 @@ def test_lstm_policy_improves_its_return(tmp_path: Path) -> None:
     finally:
         t.close()
     rows = read_episodes(tmp_path / "episodes.csv")["robot_1"]
-    first = np.mean([r["return"] for r in rows if r["timesteps"] <= 1000])
-    last = np.mean([r["return"] for r in rows if r["timesteps"] > 5144])
+    # Episodes of full length only: the cells' staggered first episodes are shorter.
+    whole = [r for r in rows if r["length"] == 40 or r["success"]]
+    first = np.mean([r["return"] for r in whole if r["timesteps"] <= 1000])
+    last = np.mean([r["return"] for r in whole if r["timesteps"] > 5144])
     assert last > first + 5.0, (first, last)
 
 

@@ -1,6 +1,7 @@
-"""The env suite: env steps per second, simulated seconds per wall second and the share
-of a step in PyBullet's stepping, for both mldenv envs and panda-gym's
-``PandaReachJoints-v3``, in alternating blocks in the same process."""
+"""The env suite: env steps per second of mldenv's envs in both modes and of panda-gym's
+``PandaReachJoints-v3``, with simulated seconds per wall second and the share of a step in
+PyBullet's stepping; then N copies of the kinematic env batched in one vector env against
+N separate ones. Each table's contenders run in alternating blocks in the same process."""
 
 from __future__ import annotations
 
@@ -11,30 +12,39 @@ from mldenv.sim.simulation import quiet_native_output
 
 __all__ = ["run_env"]
 
+ENV_ID = "mldenv/SharedWorkspace-v0"
 
-def run_env(steps: int) -> str:
-    """Env steps per second, simulated seconds per wall second and the physics share, for
-    both mldenv envs and panda-gym's PandaReachJoints-v3, in alternating blocks in the same
-    process."""
+
+def run_env(steps: int, copies: int = 8) -> str:
+    """The two tables of the module docstring, ``steps`` env steps per contender (the
+    batched table: ``steps`` steps of each of the ``copies`` copies)."""
+    return _single(steps) + "\n\n" + _batched(steps, copies)
+
+
+def _single(steps: int) -> str:
     import gymnasium as gym
 
     from mldenv.envs.parallel import parallel_env
 
     names = {
-        "single": "mldenv/SharedWorkspace-v0 (privileged, person, idle mate)",
-        "parallel": "mldenv.parallel_env (both arms)",
+        "physics": f"{ENV_ID} physics (privileged, person, idle mate)",
+        "kinematic": f"{ENV_ID} kinematic (privileged, person, idle mate)",
+        "parallel": "mldenv.parallel_env physics (both arms)",
+        "parallel_kinematic": "mldenv.parallel_env kinematic (both arms)",
         "panda": "panda-gym PandaReachJoints-v3",
     }
     envs: dict[str, Any] = {}
     runners: dict[str, EnvRunner] = {}
     periods: dict[str, float] = {}
     try:
-        envs["single"] = gym.make("mldenv/SharedWorkspace-v0")
-        runners["single"] = EnvRunner(envs["single"], envs["single"].unwrapped.world.sim)
-        periods["single"] = envs["single"].unwrapped.world.config.control_period
-        envs["parallel"] = parallel_env()
-        runners["parallel"] = EnvRunner(envs["parallel"], envs["parallel"].world.sim, True)
-        periods["parallel"] = envs["parallel"].world.config.control_period
+        for key, dynamics in (("physics", "physics"), ("kinematic", "kinematic")):
+            envs[key] = gym.make(ENV_ID, dynamics=dynamics)
+            runners[key] = EnvRunner(envs[key], envs[key].unwrapped.world.sim)
+            periods[key] = envs[key].unwrapped.world.config.control_period
+        for key, dynamics in (("parallel", "physics"), ("parallel_kinematic", "kinematic")):
+            envs[key] = parallel_env(dynamics=dynamics)
+            runners[key] = EnvRunner(envs[key], envs[key].world.sim, parallel=True)
+            periods[key] = envs[key].world.config.control_period
         if optional("panda_gym") is not None:
             # panda-gym connects its own PyBullet client, which prints its arguments.
             with quiet_native_output():
@@ -47,15 +57,52 @@ def run_env(steps: int) -> str:
     finally:
         for env in envs.values():
             env.close()
-    ref = runners["panda"].rate * periods["panda"] if "panda" in runners else None
+    physics = runners["physics"].rate
+    panda = runners["panda"].rate if "panda" in runners else None
     lines = [
-        "| env | steps/s | simulated s per wall s | vs panda-gym | share in stepSimulation |",
-        "|---|---:|---:|---:|---:|",
+        "| env | steps/s | vs physics | vs panda-gym | simulated s per wall s "
+        "| share in stepSimulation |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for key, r in runners.items():
-        simulated = r.rate * periods[key]
-        ratio = f"{simulated / ref:.2f}x" if ref else "n/a"
+        vs_panda = f"{r.rate / panda:.2f}x" if panda else "n/a"
         lines.append(
-            f"| {names[key]} | {r.rate:.0f} | {simulated:.1f} | {ratio} | {r.physics_share:.0%} |"
+            f"| {names[key]} | {r.rate:.0f} | {r.rate / physics:.2f}x | {vs_panda} | "
+            f"{r.rate * periods[key]:.1f} | {r.physics_share:.0%} |"
         )
+    return "\n".join(lines)
+
+
+def _batched(steps: int, copies: int) -> str:
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from mldenv.envs.vector import SharedWorkspaceVectorEnv
+
+    names = {
+        "separate": f"{copies} x {ENV_ID} kinematic in Gymnasium's SyncVectorEnv",
+        "batched": f"SharedWorkspaceVectorEnv({copies}), one Rust step",
+    }
+    envs: dict[str, Any] = {
+        "separate": SyncVectorEnv(
+            [lambda: gym.make(ENV_ID, dynamics="kinematic")] * copies,
+            autoreset_mode=AutoresetMode.SAME_STEP,
+        ),
+    }
+    try:
+        envs["batched"] = SharedWorkspaceVectorEnv(copies)
+        runners = {k: EnvRunner(env, None, vector=True) for k, env in envs.items()}
+        for runner in runners.values():
+            runner.warm_up()
+        alternate(runners, steps, ENV_ROUNDS)
+    finally:
+        for env in envs.values():
+            env.close()
+    separate = runners["separate"].rate
+    lines = [
+        f"| {copies} copies, idle mates | env steps/s (all copies) | vs separate envs |",
+        "|---|---:|---:|",
+    ]
+    for key, r in runners.items():
+        lines.append(f"| {names[key]} | {r.rate:.0f} | {r.rate / separate:.2f}x |")
     return "\n".join(lines)

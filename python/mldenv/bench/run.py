@@ -29,8 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     geo.add_argument("--repeat", type=int, default=5, help="runs per contender (median)")
     geo.add_argument("--budget", type=float, default=20.0, help="seconds per contender, at most")
     geo.add_argument("--output", type=Path, help="also write the table to this Markdown file")
-    envs = sub.add_parser("env", help="env steps per second against panda-gym")
+    envs = sub.add_parser("env", help="env steps per second against panda-gym, both modes")
     envs.add_argument("--steps", type=int, default=400)
+    envs.add_argument("--copies", type=int, default=8, help="copies in the vector env table")
     cam = sub.add_parser("camera", help="TinyRenderer against the Rust ray caster")
     cam.add_argument("--frames", type=int, default=20, help="frames per case (median)")
     cam.add_argument("--steps", type=int, default=200, help="env steps per source")
@@ -39,13 +40,15 @@ def main(argv: list[str] | None = None) -> int:
     perc.add_argument("--sources", nargs="+", default=["privileged", "camera_labels", "pointnet"])
     perc.add_argument("--points", type=int, default=4096, help="PointNet inference cloud")
     perc.add_argument("--camera-backend", default="rust", choices=["rust", "pybullet"])
-    train = sub.add_parser("train", help="PPO + LSTM against PPO + MLP training speed")
+    train = sub.add_parser(
+        "train", help="training speed: LSTM and MLP policies, physics and kinematic mode"
+    )
     train.add_argument("--steps", type=int, default=2048, help="steps per arm per run")
     train.add_argument("--repeat", type=int, default=2, help="runs per policy (best kept)")
     args = parser.parse_args(argv)
     suites: dict[str, Callable[[], str]] = {
         "train": lambda: run_train(args.steps, args.repeat),
-        "env": lambda: run_env(args.steps),
+        "env": lambda: run_env(args.steps, args.copies),
         "camera": lambda: run_camera(args.frames, args.steps),
         "perception": lambda: run_perception(
             args.steps, args.sources, args.points, args.camera_backend

@@ -104,13 +104,18 @@ def timed_physics(sim: Any) -> list[float]:
 class EnvRunner:
     """Random steps on one env (seeded; resetting when its episodes end), with the wall
     seconds of the steps and the seconds spent in PyBullet's stepping adding up over every
-    :meth:`run`, so blocks of several envs can alternate."""
+    :meth:`run`, so blocks of several envs can alternate.
 
-    def __init__(self, env: Any, sim: Any, parallel: bool = False) -> None:
-        self.env, self.parallel = env, parallel
+    ``parallel``: a PettingZoo ``ParallelEnv``; ``vector``: a Gymnasium ``VectorEnv``
+    (autoresetting; a call steps every copy, and each copy's step counts). ``sim``: the
+    PyBullet simulation whose stepping is timed (None: none is).
+    """
+
+    def __init__(self, env: Any, sim: Any, parallel: bool = False, vector: bool = False) -> None:
+        self.env, self.parallel, self.vector = env, parallel, vector
         self.rng = np.random.default_rng(0)
         # Installed once: a wrapper per block would nest and slow every later block.
-        self.physics = timed_physics(sim)
+        self.physics = timed_physics(sim) if sim is not None else [0.0]
         self.wall = 0.0
         self.steps = 0
         env.reset(seed=0)
@@ -127,12 +132,14 @@ class EnvRunner:
                 if not env.agents:
                     env.reset()
                 env.step({a: self._action(env.action_space(a)) for a in env.agents})
+            elif self.vector:
+                env.step(self._action(env.action_space))
             else:
                 _, _, terminated, truncated, _ = env.step(self._action(env.action_space))
                 if terminated or truncated:
                     env.reset()
         self.wall += time.perf_counter() - t0
-        self.steps += steps
+        self.steps += steps * (self.env.num_envs if self.vector else 1)
 
     def warm_up(self, steps: int = 20) -> None:
         """Runs ``steps`` steps and forgets their times."""

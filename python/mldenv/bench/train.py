@@ -1,6 +1,7 @@
-"""The training suite: PPO with the LSTM encoder against PPO with the flat-MLP baseline,
-both arms learning in the same world, with the shares of the wall time spent stepping the
-world and in PPO's updates."""
+"""The training suite: steps per second per arm with both arms learning in the same world,
+for PPO with the LSTM encoder and the flat-MLP baseline, in the physics and the kinematic
+mode (its default cells), with the shares of the wall time spent stepping the world and in
+PPO's updates."""
 
 from __future__ import annotations
 
@@ -11,15 +12,26 @@ from mldenv.bench.timing import time_calls
 
 __all__ = ["run_train"]
 
+CONTENDERS = (("lstm", "physics"), ("lstm", "kinematic"), ("mlp", "physics"), ("mlp", "kinematic"))
 
-def _train_once(policy: str, steps: int, workdir: Path) -> tuple[float, float, float]:
-    """Steps per second of both arms learning, and the shares of the wall time spent
-    stepping the world and in PPO's updates (the rest: SB3's acting and bookkeeping)."""
+
+def _train_once(
+    policy: str, dynamics: str, steps: int, workdir: Path
+) -> tuple[float, float, float, int]:
+    """Steps per second of both arms learning, the shares of the wall time spent stepping
+    the world and in PPO's updates (the rest: SB3's acting and bookkeeping), and the
+    cells."""
     from mldenv.learning.config import TrainConfig
     from mldenv.learning.trainer import Trainer
 
-    cfg = TrainConfig(timesteps=steps, policy=policy, checkpoint_every=0, tensorboard=False)
-    trainer = Trainer(cfg, workdir / policy)
+    cfg = TrainConfig(
+        timesteps=steps,
+        policy=policy,
+        dynamics=dynamics,
+        checkpoint_every=0,
+        tensorboard=False,
+    )
+    trainer = Trainer(cfg, workdir / f"{policy}-{dynamics}")
     env_s, update_s = [0.0], [0.0]
     time_calls(trainer.shared, "step", env_s)
     for model in trainer.models.values():
@@ -30,28 +42,30 @@ def _train_once(policy: str, steps: int, workdir: Path) -> tuple[float, float, f
         wall = time.perf_counter() - t0
     finally:
         trainer.close()
-    return steps / wall, env_s[0] / wall, update_s[0] / wall
+    return steps / wall, env_s[0] / wall, update_s[0] / wall, cfg.n_cells
 
 
 def run_train(steps: int, repeat: int) -> str:
-    """PPO with the LSTM encoder against PPO with the flat-MLP baseline, both arms learning
-    in the same world, alternating runs; the best of ``repeat`` per policy."""
+    """The contenders (policy x dynamics) in alternating runs; the best of ``repeat``
+    each."""
     import tempfile
 
-    best: dict[str, tuple[float, float, float]] = {}
+    best: dict[tuple[str, str], tuple[float, float, float, int]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeat):
-            for policy in ("lstm", "mlp"):
-                r = _train_once(policy, steps, Path(tmp) / str(i))
-                if policy not in best or r[0] > best[policy][0]:
-                    best[policy] = r
+            for key in CONTENDERS:
+                r = _train_once(*key, steps, Path(tmp) / str(i))
+                if key not in best or r[0] > best[key][0]:
+                    best[key] = r
     lines = [
-        "| policy | steps/s per arm | time vs mlp | share stepping the world | share in updates |",
-        "|---|---:|---:|---:|---:|",
+        "| policy | dynamics | cells | steps/s per arm | vs physics | share stepping the world "
+        "| share in updates |",
+        "|---|---|---:|---:|---:|---:|---:|",
     ]
-    for policy, (rate, env_share, update_share) in best.items():
-        ratio = best["mlp"][0] / rate
+    for (policy, dynamics), (rate, env_share, update_share, cells) in best.items():
+        ratio = rate / best[(policy, "physics")][0]
         lines.append(
-            f"| PPO + {policy} | {rate:.0f} | {ratio:.2f}x | {env_share:.0%} | {update_share:.0%} |"
+            f"| PPO + {policy} | {dynamics} | {cells} | {rate:.0f} | {ratio:.2f}x | "
+            f"{env_share:.0%} | {update_share:.0%} |"
         )
     return "\n".join(lines)

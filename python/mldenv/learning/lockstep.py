@@ -88,9 +88,15 @@ class SharedWorld:
         return self.world.action_space
 
     def reset(self) -> dict[str, Any]:
+        """Starts every cell; cell ``c``'s first episodes are ``c / cells`` of the way
+        through their ``episode_steps`` already (they end sooner, by truncation), so that
+        the cells' episodes do not end in step: in step, a rollout shorter than an episode
+        held the cells' first steps only, the next one their last (measured, 16 cells:
+        robot-1 near the person at 10 to 52% held-out success against 80 to 88% for one
+        cell, 2 seeds)."""
         for c, rng in enumerate(self.rngs):
             self.world.reset(rng, c)
-        self.steps[:] = 0
+        self.steps[:] = (np.arange(self.cells) * self.episode_steps // self.cells)[:, None]
         self.obs = {a: s.obs for a, s in self.batch.observe().items()}
         return self.obs
 
