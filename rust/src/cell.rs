@@ -16,10 +16,14 @@
 //! period, as a real controller's protective stop would. The speed bounds are kept per
 //! solid (the shoulder's solid moves with the pan joint alone, at a fraction of the
 //! tool's speed), so a solid that sits near a fixture but barely moves costs few
-//! evaluations; and a pair is measured exactly only where its bounding volumes cannot
-//! already rule out a contact before the period ends. Contacts are counted on the
-//! physics mode's grid of steps (`ticks` per period): at each tick, per kind, whether some
-//! gap is within [`STOP_GAP`].
+//! evaluations; a pair is measured exactly only where its bounding volumes cannot
+//! already rule out a contact before the period ends; and each solid's gap to each kind
+//! is measured again only when it could have closed to half the stop gap (or is past
+//! half way there when something else is measured), the gap it held and its bound
+//! standing for it in between (0.55M instructions a period of one arm's random
+//! full-speed motion, against 0.85M measuring every gap at every evaluation). Contacts
+//! are counted on the physics mode's grid of steps (`ticks` per period): at each tick,
+//! per kind, whether some gap is within [`STOP_GAP`].
 
 use crate::collide::{box_lower_bound, gap, point_box_distance, world_box, Solid};
 use crate::error::{GeometryError, Result};
@@ -401,21 +405,30 @@ impl Cell {
     }
 
     fn place_arms(&self, q: [&[f64]; 2], s: &mut Scene) {
-        let places = s.frames.iter_mut().zip(s.parts.iter_mut());
-        for (a, ((arm, q), (frames, parts))) in self.arms.iter().zip(q).zip(places).enumerate() {
-            arm.chain.link_frames(q, frames);
-            arm.place(frames, parts);
-            let balls = arm
-                .parts
-                .iter()
-                .zip(parts.iter())
-                .map(|(p, pose)| (pose.translation.vector, p.solid.bounding_radius()));
-            s.arm_balls[a] = ball_around(balls);
+        for (a, q) in q.into_iter().enumerate() {
+            self.place_arm(a, q, s);
         }
+    }
+
+    /// Arm `a`'s links and solids at angles `q`, into scene `s`.
+    fn place_arm(&self, a: usize, q: &[f64], s: &mut Scene) {
+        let arm = &self.arms[a];
+        arm.chain.link_frames(q, &mut s.frames[a]);
+        arm.place(&s.frames[a], &mut s.parts[a]);
+        let balls = arm
+            .parts
+            .iter()
+            .zip(s.parts[a].iter())
+            .map(|(p, pose)| (pose.translation.vector, p.solid.bounding_radius()));
+        s.arm_balls[a] = ball_around(balls);
     }
 
     fn scene(&self, q: [&[f64]; 2], walks: &[Option<Walk>], t: f64, s: &mut Scene) {
         self.place_arms(q, s);
+        self.place_people(walks, t, s);
+    }
+
+    fn place_people(&self, walks: &[Option<Walk>], t: f64, s: &mut Scene) {
         self.people_at(walks, t, &mut s.people);
         let n = self.body.len().max(1);
         s.person_balls =
@@ -431,13 +444,15 @@ impl Cell {
 
     /// Every pair of one of arm `a`'s solids and something it may touch in scene `s`,
     /// with a lower bound on its gap (the gap itself between capsules and balls, cheap in
-    /// closed form), appended to `out`.
-    fn pairs(&self, a: usize, s: &Scene, out: &mut Vec<Pair>) {
+    /// closed form), appended to `out`; but none of solid `p` and kind `k` where
+    /// `skip[p][k]`.
+    fn pairs(&self, a: usize, s: &Scene, skip: Option<&[[bool; 4]]>, out: &mut Vec<Pair>) {
         let other = 1 - a;
         let n_body = self.body.len().max(1);
         for (p, (part, pose)) in self.arms[a].parts.iter().zip(&s.parts[a]).enumerate() {
             let c = pose.translation.vector;
             let r = part.solid.bounding_radius();
+            let wanted = skip.map_or([true; 4], |s| s[p].map(|x| !x));
             let mut near = |k: usize, target: Target, lb: f64| {
                 out.push(Pair {
                     a,
@@ -449,21 +464,29 @@ impl Cell {
             };
             let ball_gap = |(centre, radius): (Vector3<f64>, f64)| (c - centre).norm() - r - radius;
             // A far arm or person is one pair; near, one pair per solid of theirs.
-            let whole = ball_gap(s.arm_balls[other]);
-            if whole > NEAR_GROUP {
-                near(ARM, Target::MateAll, whole);
-            } else {
-                for (i, (q, qpose)) in self.arms[other]
-                    .parts
-                    .iter()
-                    .zip(&s.parts[other])
-                    .enumerate()
-                {
-                    let lb = (c - qpose.translation.vector).norm() - r - q.solid.bounding_radius();
-                    near(ARM, Target::Mate(i), lb);
+            if wanted[ARM] {
+                let whole = ball_gap(s.arm_balls[other]);
+                if whole > NEAR_GROUP {
+                    near(ARM, Target::MateAll, whole);
+                } else {
+                    for (i, (q, qpose)) in self.arms[other]
+                        .parts
+                        .iter()
+                        .zip(&s.parts[other])
+                        .enumerate()
+                    {
+                        let lb =
+                            (c - qpose.translation.vector).norm() - r - q.solid.bounding_radius();
+                        near(ARM, Target::Mate(i), lb);
+                    }
                 }
             }
-            for (j, ball) in s.person_balls.iter().enumerate() {
+            let people = if wanted[PERSON] {
+                s.person_balls.as_slice()
+            } else {
+                &[]
+            };
+            for (j, ball) in people.iter().enumerate() {
                 let whole = ball_gap(*ball);
                 if whole > NEAR_GROUP {
                     near(PERSON, Target::PersonAll(j), whole);
@@ -479,14 +502,17 @@ impl Cell {
             // The base sits on its stand: only the moving solids meet the fixtures.
             if part.link.is_some() {
                 for (g, (run, lo, hi)) in self.groups.iter().enumerate() {
+                    let k = if self.fixtures[run.start].table {
+                        TABLE
+                    } else {
+                        FIXTURE
+                    };
+                    if !wanted[k] {
+                        continue;
+                    }
                     let whole = point_box_distance(&c, lo, hi) - r;
                     if whole > NEAR_GROUP && run.len() > 1 {
-                        let table = self.fixtures[run.start].table;
-                        near(
-                            if table { TABLE } else { FIXTURE },
-                            Target::Fixtures(g),
-                            whole,
-                        );
+                        near(k, Target::Fixtures(g), whole);
                         continue;
                     }
                     for i in run.clone() {
@@ -551,7 +577,7 @@ impl Cell {
     /// The exact gaps of arm `a` in scene `s`, per kind.
     fn arm_gaps(&self, a: usize, s: &Scene) -> [f64; 4] {
         let mut pairs = Vec::new();
-        self.pairs(a, s, &mut pairs);
+        self.pairs(a, s, None, &mut pairs);
         let mut best = [f64::INFINITY; 4];
         for pair in &pairs {
             if pair.lb < best[pair.k] {
@@ -688,15 +714,65 @@ fn fixture_bound(
     }
 }
 
-/// The smallest gap of each kind over an arm's solids.
-fn kind_minima(parts: &[[f64; 4]]) -> [f64; 4] {
-    let mut out = [f64::INFINITY; 4];
-    for g in parts {
-        for (o, v) in out.iter_mut().zip(g) {
-            *o = o.min(*v);
+/// One (arm, solid, kind) entry of a period: its gap as last measured and what follows
+/// from it.
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    /// The gap (a lower bound where no exact measure was needed), when it was measured,
+    /// and the bound on how fast it closes from then on.
+    gap: f64,
+    at: f64,
+    rate: Rate,
+    /// When it must be measured again (it could have closed to half the stop gap), and
+    /// when it could first be within [`STOP_GAP`]; infinite if never this period.
+    due: f64,
+    touch: f64,
+    /// Within [`STOP_GAP`] with nothing of the pair moving: in contact until the period
+    /// ends.
+    resting: bool,
+}
+
+impl Entry {
+    const UNSEEN: Entry = Entry {
+        gap: f64::INFINITY,
+        at: 0.0,
+        rate: Rate::ZERO,
+        due: 0.0,
+        touch: 0.0,
+        resting: false,
+    };
+
+    /// The entry of a gap `gap` measured at `at`, closing at most at `rate`. A gap already
+    /// within [`STOP_GAP`] (touching, or a person walked into an arm) is looked at on the
+    /// ticks, where contacts are counted and a closing arm stops: between ticks it could
+    /// only make an arm already touching go deeper, by at most its speed times a tick.
+    fn measured(gap: f64, at: f64, rate: Rate) -> Entry {
+        let (due, touch, resting) = if !rate.moving() || !gap.is_finite() {
+            (f64::INFINITY, f64::INFINITY, gap <= STOP_GAP)
+        } else if gap <= STOP_GAP {
+            (f64::INFINITY, at, false)
+        } else {
+            let step = rate
+                .time_to(gap - STOP_GAP / 2.0)
+                .max(rate.time_to(STOP_GAP / 4.0));
+            (at + step, at + rate.time_to(gap - STOP_GAP), false)
+        };
+        Entry {
+            gap,
+            at,
+            rate,
+            due,
+            touch,
+            resting,
         }
     }
-    out
+
+    /// Whether to measure it at time `t`: it is due or may touch, or it is more than
+    /// half way to being due (measured with the others now, it is not due on its own a
+    /// moment later: each evaluation has a cost of its own).
+    fn wanted(&self, t: f64) -> bool {
+        self.due <= t || self.touch <= t || t - self.at >= 0.5 * (self.due - self.at)
+    }
 }
 
 struct Stepper<'a> {
@@ -706,32 +782,40 @@ struct Stepper<'a> {
     reports: [ArmReport; 2],
     scene: Scene,
     q: [Vec<f64>; 2],
-    /// Per arm and solid, the gaps at the last evaluation and how fast they may close
-    /// from then on.
-    gaps: [Vec<[f64; 4]>; 2],
+    /// Per arm and solid, one entry per kind. An entry is measured again only when it is
+    /// due (or may touch): between, the gap it held bounds the gap.
+    entries: [Vec<[Entry; 4]>; 2],
+    /// Per arm and solid, how fast each gap may close from the time of the scene on.
     rates: [Vec<[Rate; 4]>; 2],
     /// Per arm and solid, how fast it may move, and the pose-free part of that.
     speeds: [Vec<Rate>; 2],
     drift: [Vec<f64>; 2],
-    /// Per arm and kind, the time after the last evaluation at which a gap could first
-    /// be within [`STOP_GAP`], and whether one is and stays there (nothing near it moves).
-    touch_after: [[f64; 4]; 2],
-    resting: [[bool; 4]; 2],
     /// The period's fastest walking speed among those present, and when people appear.
     walking: f64,
     appearances: Vec<f64>,
     pairs: Vec<Pair>,
+    /// Per arm and solid, the kinds not measured at this evaluation.
+    skip: [Vec<[bool; 4]>; 2],
+    /// The angles each arm's solids were last placed at (an arm at rest is placed once).
+    placed: [Vec<f64>; 2],
     /// Pairs that may close within the period, by how soon (by their bounds).
     queue: Vec<(f64, usize)>,
     /// The time of the last evaluation, and of the next one.
     at: f64,
     next: f64,
+    /// The soonest time some entry could be within [`STOP_GAP`].
+    touch: f64,
+    /// Per arm and kind: some entry resting in contact; some within [`STOP_GAP`] as
+    /// measured at the last evaluation, or resting.
+    resting: [[bool; 4]; 2],
+    contact: [[bool; 4]; 2],
 }
 
 impl<'a> Stepper<'a> {
     fn new(cell: &'a Cell, state: &'a mut State, qdot: [&[f64]; 2]) -> Self {
         let motion = [0, 1].map(|a| Motion::new(&cell.arms[a].chain, &state.q[a], qdot[a]));
         let drift = [0, 1].map(|a| cell.arms[a].drift(qdot[a]));
+        let entries = [0, 1].map(|a| vec![[Entry::UNSEEN; 4]; cell.arms[a].parts.len()]);
         Self {
             cell,
             state,
@@ -739,18 +823,21 @@ impl<'a> Stepper<'a> {
             reports: Default::default(),
             scene: Scene::default(),
             q: [Vec::new(), Vec::new()],
-            gaps: [Vec::new(), Vec::new()],
+            entries,
             rates: [Vec::new(), Vec::new()],
             speeds: [Vec::new(), Vec::new()],
             drift,
-            touch_after: [[f64::INFINITY; 4]; 2],
-            resting: [[false; 4]; 2],
             walking: 0.0,
             appearances: Vec::new(),
             pairs: Vec::new(),
+            skip: [Vec::new(), Vec::new()],
+            placed: [Vec::new(), Vec::new()],
             queue: Vec::new(),
             at: 0.0,
             next: 0.0,
+            touch: 0.0,
+            resting: [[false; 4]; 2],
+            contact: [[false; 4]; 2],
         }
     }
 
@@ -783,7 +870,7 @@ impl<'a> Stepper<'a> {
     /// How fast each solid and each gap may change from time `t` on, from the scene at
     /// `t`.
     fn update_rates(&mut self, t: f64) {
-        let mut v = Vec::new();
+        let mut v = Vec::with_capacity(self.motion[0].qdot.len());
         for a in 0..2 {
             v.resize(self.motion[a].qdot.len(), 0.0);
             self.motion[a].velocities(t, &mut v);
@@ -806,32 +893,42 @@ impl<'a> Stepper<'a> {
                 a: m.a.max(r.a),
                 b: m.b.max(r.b),
             });
-            self.rates[a] = self.speeds[a]
-                .iter()
-                .map(|&r| [r, r, r.plus(mate), r.plus(person)])
-                .collect();
+            let rates = &mut self.rates[a];
+            rates.clear();
+            rates.extend(
+                self.speeds[a]
+                    .iter()
+                    .map(|&r| [r, r, r.plus(mate), r.plus(person)]),
+            );
         }
     }
 
-    /// Measures the gaps at time `t` (exactly wherever a contact before `until` is not
-    /// already ruled out) and the rates at which they may close from then on.
-    fn evaluate(&mut self, t: f64, until: f64) {
+    /// Measures the entries due at time `t` (every entry if `all`: the period's start,
+    /// someone appearing, an arm stopping), exactly wherever a contact before `until` is
+    /// not already ruled out.
+    fn evaluate(&mut self, t: f64, until: f64, all: bool) {
         let cell = self.cell;
         for a in 0..2 {
             let mut q = std::mem::take(&mut self.q[a]);
             self.motion[a].angles(&cell.arms[a].chain, t, &mut q);
+            if self.placed[a] != q {
+                cell.place_arm(a, &q, &mut self.scene);
+                self.placed[a].clone_from(&q);
+            }
             self.q[a] = q;
         }
-        cell.scene(
-            [&self.q[0], &self.q[1]],
-            &self.state.walks,
-            self.state.t + t,
-            &mut self.scene,
-        );
+        cell.place_people(&self.state.walks, self.state.t + t, &mut self.scene);
         self.update_rates(t);
         self.pairs.clear();
         for a in 0..2 {
-            cell.pairs(a, &self.scene, &mut self.pairs);
+            let skip = &mut self.skip[a];
+            skip.clear();
+            skip.extend(
+                self.entries[a]
+                    .iter()
+                    .map(|e| std::array::from_fn(|k| !(all || e[k].wanted(t)))),
+            );
+            cell.pairs(a, &self.scene, Some(skip), &mut self.pairs);
         }
         // How soon each pair could close to half the stop gap, by its lower bound; pairs
         // are measured exactly from the soonest on, until the soonest exact one comes no
@@ -863,35 +960,45 @@ impl<'a> Stepper<'a> {
             first = first.min(soon(q.lb, q));
         }
         for a in 0..2 {
-            self.gaps[a].clear();
-            self.gaps[a].resize(cell.arms[a].parts.len(), [f64::INFINITY; 4]);
-        }
-        for q in &self.pairs {
-            let g = &mut self.gaps[q.a][q.p][q.k];
-            *g = g.min(q.lb);
-        }
-        self.at = t;
-        self.touch_times();
-    }
-
-    /// When each kind's gaps could first be within [`STOP_GAP`], which are and stay, and
-    /// when to evaluate next.
-    fn touch_times(&mut self) {
-        self.next = (self.at + self.horizon()).min(self.next_appearance(self.at));
-        for a in 0..2 {
-            self.touch_after[a] = [f64::INFINITY; 4];
-            self.resting[a] = [false; 4];
-            for (g, r) in self.gaps[a].iter().zip(&self.rates[a]) {
+            for (e, (skip, rate)) in self.entries[a]
+                .iter_mut()
+                .zip(self.skip[a].iter().zip(&self.rates[a]))
+            {
                 for k in 0..4 {
-                    if r[k].moving() {
-                        let t = r[k].time_to(g[k] - STOP_GAP);
-                        self.touch_after[a][k] = self.touch_after[a][k].min(t);
-                    } else if g[k] <= STOP_GAP {
-                        self.resting[a][k] = true;
+                    if !skip[k] {
+                        e[k] = Entry::measured(f64::INFINITY, t, rate[k]);
                     }
                 }
             }
         }
+        for q in &self.pairs {
+            let e = &mut self.entries[q.a][q.p][q.k];
+            if q.lb < e.gap {
+                *e = Entry::measured(q.lb, t, e.rate);
+            }
+        }
+        self.at = t;
+        self.schedule();
+    }
+
+    /// When to evaluate next (the soonest entry due, or someone appearing), when some
+    /// entry could first touch, and which kinds are in contact now.
+    fn schedule(&mut self) {
+        let (mut due, mut touch) = (f64::INFINITY, f64::INFINITY);
+        for a in 0..2 {
+            self.resting[a] = [false; 4];
+            self.contact[a] = [false; 4];
+            for solid in &self.entries[a] {
+                for (k, e) in solid.iter().enumerate() {
+                    due = due.min(e.due);
+                    touch = touch.min(e.touch);
+                    self.resting[a][k] |= e.resting;
+                    self.contact[a][k] |= e.resting || (e.at == self.at && e.gap <= STOP_GAP);
+                }
+            }
+        }
+        self.next = due.min(self.next_appearance(self.at));
+        self.touch = touch;
     }
 
     /// Whether arm `a`'s own motion from time `t` closes its gap of kind `k`.
@@ -914,16 +1021,31 @@ impl<'a> Stepper<'a> {
         cell.arm_gaps(a, &probe)[k] < gap
     }
 
-    /// Stops every moving arm whose own motion closes a gap within [`STOP_GAP`].
-    fn protect(&mut self, t: f64) {
+    /// The smallest gap of each kind over arm `a`'s entries measured at time `t` or
+    /// resting (the others cannot be within [`STOP_GAP`] at `t`).
+    fn minima_at(&self, a: usize, t: f64) -> [f64; 4] {
+        let mut out = [f64::INFINITY; 4];
+        for e in &self.entries[a] {
+            for (o, e) in out.iter_mut().zip(e) {
+                if e.at == t || e.resting {
+                    *o = o.min(e.gap);
+                }
+            }
+        }
+        out
+    }
+
+    /// Stops every moving arm whose own motion closes a gap within [`STOP_GAP`] (the
+    /// entries were just measured at `t`), then measures everything again at the slower
+    /// rates.
+    fn protect(&mut self, t: f64, until: f64) {
         let mut changed = false;
         for a in 0..2 {
             let moving = self.speeds[a].iter().any(|r| r.a > 0.0);
             if self.motion[a].stopped.is_some() || !moving {
                 continue;
             }
-            let minima = kind_minima(&self.gaps[a]);
-            for (k, &g) in minima.iter().enumerate() {
+            for (k, &g) in self.minima_at(a, t).iter().enumerate() {
                 if g <= STOP_GAP && self.closing(a, k, t, g) {
                     self.motion[a].stopped = Some(t);
                     self.reports[a].stopped = Some((t, k));
@@ -933,44 +1055,26 @@ impl<'a> Stepper<'a> {
             }
         }
         if changed {
-            self.update_rates(t);
-            self.touch_times();
+            self.evaluate(t, until, true);
         }
-    }
-
-    /// How long from the last evaluation until some gap could close to half the stop gap.
-    /// Gaps already within [`STOP_GAP`] (touching, or a person walked into an arm) are
-    /// looked at on the ticks, where contacts are counted and a closing arm stops: between
-    /// ticks they could only make an arm already touching go deeper, by at most its
-    /// speed times a tick.
-    fn horizon(&self) -> f64 {
-        let mut h = f64::INFINITY;
-        for a in 0..2 {
-            for (g, r) in self.gaps[a].iter().zip(&self.rates[a]) {
-                for k in 0..4 {
-                    if r[k].moving() && g[k].is_finite() && g[k] > STOP_GAP {
-                        let step = r[k]
-                            .time_to(g[k] - STOP_GAP / 2.0)
-                            .max(r[k].time_to(STOP_GAP / 4.0));
-                        h = h.min(step);
-                    }
-                }
-            }
-        }
-        h
     }
 
     /// Whether some gap could be within [`STOP_GAP`] at time `tk`.
     fn may_touch(&self, tk: f64) -> bool {
-        let dt = tk - self.at;
-        self.touch_after.iter().flatten().any(|&t| t <= dt)
+        self.touch <= tk
+    }
+
+    /// Whether arm `a` touches something of kind `k` at tick `tk`: measured within
+    /// [`STOP_GAP`] at this tick, or resting there.
+    fn touching(&self, a: usize, k: usize, tk: f64) -> bool {
+        self.resting[a][k] || (self.at == tk && self.contact[a][k])
     }
 
     fn run(mut self, duration: f64, ticks: usize) -> [ArmReport; 2] {
         let dt = duration / ticks as f64;
         self.walks(duration);
-        self.evaluate(0.0, duration);
-        self.protect(0.0);
+        self.evaluate(0.0, duration, true);
+        self.protect(0.0, duration);
         for tick in 1..=ticks {
             let tk = if tick == ticks {
                 duration
@@ -979,19 +1083,18 @@ impl<'a> Stepper<'a> {
             };
             while self.next < tk {
                 let t = self.next;
-                self.evaluate(t, duration);
-                self.protect(t);
+                let arrival = self.next_appearance(self.at) <= t;
+                self.evaluate(t, duration, arrival);
+                self.protect(t, duration);
             }
-            if self.may_touch(tk) || self.next_appearance(self.at) <= tk {
-                self.evaluate(tk, duration);
-                self.protect(tk);
+            let arrival = self.next_appearance(self.at) <= tk;
+            if self.may_touch(tk) || arrival {
+                self.evaluate(tk, duration, arrival);
+                self.protect(tk, duration);
             }
             for a in 0..2 {
                 for k in 0..4 {
-                    // Measured at this tick, or resting since the last evaluation.
-                    let touching = self.resting[a][k]
-                        || (self.at == tk && self.gaps[a].iter().any(|g| g[k] <= STOP_GAP));
-                    if touching {
+                    if self.touching(a, k, tk) {
                         self.reports[a].contacts[k] += 1;
                     }
                 }
