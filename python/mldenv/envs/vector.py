@@ -38,7 +38,7 @@ from mldenv import geometry
 from mldenv.envs.shared_workspace import MATE_POLICIES
 from mldenv.sim.cell import AGENTS
 from mldenv.sim.people import DEFAULT_LANES, Lane
-from mldenv.world.batch import CellBatch
+from mldenv.world.batch import BatchStep, CellBatch
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.controllers import scripted_action
 
@@ -170,10 +170,17 @@ class SharedWorkspaceVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
         for c, rng in enumerate(rngs):
             self.world.reset(rng, c)
         self._steps[:] = 0
-        seen = self.batch.observe()
-        self._mate_obs = seen[self.mate_agent].obs
-        mine = seen[self.agent]
-        return mine.obs, _vector_info(mine.infos)
+        mine = self._observe()
+        return mine.obs, _vector_info(mine.columns)
+
+    def _observe(self) -> BatchStep:
+        """The learning arm's batch now, and the mate's observations where its policy
+        reads them."""
+        if callable(self.mate_policy):
+            seen = self.batch.observe(agents=(self.agent, self.mate_agent))
+            self._mate_obs = seen[self.mate_agent].obs
+            return seen[self.agent]
+        return self.batch.observe(agents=(self.agent,))[self.agent]
 
     def step(self, actions: npt.ArrayLike) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
         if not self._rngs:
@@ -182,38 +189,29 @@ class SharedWorkspaceVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
         if a.shape != (self.num_envs, 6):
             raise ValueError(f"actions must have shape ({self.num_envs}, 6), got {a.shape}")
         self.batch.step({self.agent: a, self.mate_agent: self._mate_actions()})
-        seen = self.batch.observe()
-        mine = seen[self.agent]
+        mine = self._observe()
         self._steps += 1
         terminated = mine.success.copy()
         truncated = (self._steps >= self.max_episode_steps) & ~terminated
-        ended = np.flatnonzero(terminated | truncated)
-        infos = _vector_info(mine.infos)
-        obs = mine.obs
-        if len(ended):
-            final_obs = np.full(self.num_envs, None, dtype=object)
-            for c in ended:
-                final_obs[c] = _row(mine.obs, int(c))
-                self.world.reset(self._rngs[c], int(c))
-                self._steps[c] = 0
-            # A copy's restart moves its arms and people: its observation is taken again,
-            # and its info is its new episode's (the others keep this step's contacts).
-            seen = self.batch.observe()
-            obs = seen[self.agent].obs
-            restarted = seen[self.agent].infos
-            infos = _vector_info(
-                [restarted[c] if c in ended else info for c, info in enumerate(mine.infos)]
-            )
-            mask = np.zeros(self.num_envs, dtype=bool)
-            mask[ended] = True
-            final_info = _vector_info(
-                [info if mask[c] else None for c, info in enumerate(mine.infos)]
-            )
-            infos.update(
-                final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask
-            )
-        self._mate_obs = seen[self.mate_agent].obs
-        return obs, mine.reward, terminated, truncated, infos
+        ended = terminated | truncated
+        if not ended.any():
+            return mine.obs, mine.reward, terminated, truncated, _vector_info(mine.columns)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for c in np.flatnonzero(ended):
+            final_obs[c] = _row(mine.obs, int(c))
+            self.world.reset(self._rngs[c], int(c))
+            self._steps[c] = 0
+        # A copy's restart moves its arms and people: its observation is taken again, and
+        # its info is its new episode's (the others keep this step's contacts).
+        again = self._observe()
+        infos = _vector_info(_where(ended, again.columns, mine.columns))
+        infos.update(
+            final_obs=final_obs,
+            _final_obs=ended,
+            final_info=_vector_info(mine.columns, ended),
+            _final_info=ended,
+        )
+        return again.obs, mine.reward, terminated, truncated, infos
 
     def _mate_actions(self) -> npt.NDArray[np.float64]:
         n = self.num_envs
@@ -255,25 +253,37 @@ def _row(obs: Any, i: int) -> Any:
     return obs[i]
 
 
-def _vector_info(per_copy: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
-    """Gymnasium's vector infos from each copy's info dict (None: that copy has none):
-    per key an array over the copies and a ``_key`` mask, nested dicts alike."""
-    n = len(per_copy)
-    mask = np.array([info is not None for info in per_copy])
-    first = next(info for info in per_copy if info is not None)
+def _vector_info(
+    columns: dict[str, Any], mask: npt.NDArray[np.bool_] | None = None
+) -> dict[str, Any]:
+    """Gymnasium's vector infos from a batch's info columns: per key the array over the
+    copies and a ``_key`` mask (``mask``: the copies that have it; default all), nested
+    dicts alike. The copies outside ``mask`` hold zeros (None for names), as Gymnasium's
+    own vector envs leave them."""
     out: dict[str, Any] = {}
-    for key, value in first.items():
-        values = [None if info is None else info[key] for info in per_copy]
-        if isinstance(value, dict):
-            out[key] = _vector_info(values)
+    for key, column in columns.items():
+        if isinstance(column, dict):
+            out[key] = _vector_info(column, mask)
+            n = len(next(iter(column.values())))
         else:
-            # Numbers as typed arrays, anything else (per-obstacle arrays, whose length
-            # varies, and names) as object arrays, as Gymnasium's own vector envs do.
-            number = isinstance(value, int | float | bool | np.number)
-            column = np.zeros(n, type(value)) if number else np.full(n, None, dtype=object)
-            for c, v in enumerate(values):
-                if v is not None:
-                    column[c] = v
-            out[key] = column
-        out[f"_{key}"] = mask.copy()
+            n = len(column)
+            if mask is None:
+                out[key] = column
+            else:
+                blank = (
+                    np.full_like(column, None) if column.dtype == object else np.zeros_like(column)
+                )
+                out[key] = np.where(mask.reshape(-1, *[1] * (column.ndim - 1)), column, blank)
+        out[f"_{key}"] = np.ones(n, dtype=bool) if mask is None else mask.copy()
+    return out
+
+
+def _where(mask: npt.NDArray[np.bool_], yes: dict[str, Any], no: dict[str, Any]) -> dict[str, Any]:
+    """Info columns taken from ``yes`` for the copies in ``mask``, from ``no`` elsewhere."""
+    out: dict[str, Any] = {}
+    for key, column in yes.items():
+        if isinstance(column, dict):
+            out[key] = _where(mask, column, no[key])
+        else:
+            out[key] = np.where(mask.reshape(-1, *[1] * (column.ndim - 1)), column, no[key])
     return out

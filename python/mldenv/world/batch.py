@@ -11,7 +11,8 @@ workspace's, cell by cell.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -23,13 +24,14 @@ from mldenv.sim.cell import AGENTS
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
 from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND
-from mldenv.world.physics import NO_CONTACTS
+from mldenv.world.obstacles import PrivilegedObstacles
 from mldenv.world.workspace import Workspace
 
 __all__ = ["BatchStep", "CellBatch", "OneCell", "cells_of"]
 
 FloatArray = npt.NDArray[np.float64]
-_CASES = {int(c): c.name.lower() for c in RewardCase}
+#: The reward cases' names, indexed by their codes.
+_CASE_NAMES = np.array([c.name.lower() for c in sorted(RewardCase, key=int)], dtype=object)
 
 
 @dataclass
@@ -42,8 +44,44 @@ class BatchStep:
     """(N,)."""
     success: npt.NDArray[np.bool_]
     """(N,) the tool within the goal tolerance."""
-    infos: list[dict[str, Any]]
-    """Per cell, the step's info as the one-cell env has it."""
+    columns: dict[str, Any]
+    """The step's info as arrays over the cells: ``distance_to_goal`` (N,),
+    ``person_distances`` and ``mate_distances`` (N, 4), ``collisions`` (per kind, (N,)
+    ints), ``reward_case`` (N,) names, ``is_success`` (N,)."""
+    _infos: list[dict[str, Any]] | None = field(default=None, repr=False)
+
+    @classmethod
+    def of_one(cls, obs: Any, reward: float, info: dict[str, Any]) -> BatchStep:
+        """A batch of one cell from its observation (batched), reward and info."""
+        columns = {
+            k: (
+                {kind: np.array([v]) for kind, v in value.items()}
+                if isinstance(value, dict)
+                else np.array([value], dtype=object if isinstance(value, str) else None)
+            )
+            for k, value in info.items()
+        }
+        success = np.array([info["is_success"]])
+        return cls(obs, np.array([reward]), success, columns, [info])
+
+    @property
+    def infos(self) -> list[dict[str, Any]]:
+        """Per cell, the step's info as the one-cell env has it (built on first use)."""
+        if self._infos is None:
+            cols, n = self.columns, len(self.reward)
+            collisions = cols["collisions"]
+            self._infos = [
+                {
+                    "distance_to_goal": float(cols["distance_to_goal"][c]),
+                    "person_distances": cols["person_distances"][c],
+                    "mate_distances": cols["mate_distances"][c],
+                    "collisions": {k: int(v[c]) for k, v in collisions.items()},
+                    "reward_case": str(cols["reward_case"][c]),
+                    "is_success": bool(cols["is_success"][c]),
+                }
+                for c in range(n)
+            ]
+        return self._infos
 
 
 class CellBatch:
@@ -100,30 +138,58 @@ class CellBatch:
         named stands still); :meth:`observe` reports the period's contacts."""
         self._contacts = self.advance(self.velocities(actions))
 
-    def observe(self, contacts: npt.NDArray[np.int64] | None = None) -> dict[str, BatchStep]:
-        """Both arms' observation, reward, success and info in every cell now (``contacts``:
-        the last step's for the infos; by default those of the last :meth:`step`, once)."""
+    def people_clouds(self) -> tuple[FloatArray, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Every cell's people's surface points, one after the other: the (M, 3) points,
+        their (M,) labels (one cluster id per present person, numbered per cell) and the
+        (N + 1,) offsets of each cell's points."""
+        source = self.world.obstacles
+        if not isinstance(source, PrivilegedObstacles):
+            # A camera source serves one cell (the workspace refuses more).
+            cloud, labels = self.world.person_cloud(0)
+            return cloud, labels, np.array([0, len(labels)], dtype=np.int64)
+        poses, present = self.kernel.people_poses()
+        here = [[p for p, h in zip(poses[c], present[c], strict=True) if h] for c in range(self.n)]
+        # One call for every cell's people: the same points as each cell's own cloud.
+        cloud, _ = source.person_cloud([p for cell in here for p in cell])
+        per_person = source.points_per_person
+        labels = np.concatenate(
+            [np.repeat(np.arange(len(cell), dtype=np.int64), per_person) for cell in here]
+        )
+        sizes = [len(cell) * per_person for cell in here]
+        return cloud, labels, np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+    def observe(
+        self,
+        contacts: npt.NDArray[np.int64] | None = None,
+        agents: Sequence[str] = AGENTS,
+    ) -> dict[str, BatchStep]:
+        """The observation, reward, success and info of each of ``agents`` (both arms by
+        default) in every cell now (``contacts``: the last step's for the infos; by default
+        those of the last :meth:`step`, once)."""
         if contacts is None:
             contacts, self._contacts = self._contacts, None
         w, n, cfg = self.world, self.n, self.config
         kernel = self.kernel
+        arms = [AGENTS.index(a) for a in agents]
         frames = np.stack([kernel.link_positions(a, self._links) for a in range(2)])  # (2, N, 4, 3)
-        clouds = [w.person_cloud(c) for c in range(n)]
-        # Both arms of every cell in one batch: b = arm * N + cell.
-        cloud = np.vstack([clouds[c][0] for c in range(n)] * 2)
-        labels = np.concatenate([clouds[c][1] for c in range(n)] * 2)
-        sizes = [len(clouds[c][1]) for c in range(n)] * 2
-        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        mates = frames[::-1]
+        cell_cloud, cell_labels, cell_offsets = self.people_clouds()
+        # The asked arms of every cell in one batch: b = i * N + cell for arms[i].
+        m = len(arms)
+        cloud = np.vstack([cell_cloud] * m)
+        labels = np.concatenate([cell_labels] * m)
+        offsets = np.concatenate(
+            [cell_offsets[:-1] + i * cell_offsets[-1] for i in range(m)] + [[m * cell_offsets[-1]]]
+        ).astype(np.int64)
+        mates = frames[[1 - a for a in arms]]
         starts = np.stack([mates[:, :, 0], mates[:, :, 1]], axis=2).reshape(-1, 3)
         ends = np.stack([mates[:, :, 1], mates[:, :, 2]], axis=2).reshape(-1, 3)
         mate_links = geometry.sample_links(starts, ends, w.obstacles.samples_per_link).reshape(
-            2 * n, 2, -1, 3
+            m * n, 2, -1, 3
         )
-        base = np.repeat(self._base, n, axis=0)
+        base = np.repeat(self._base[arms], n, axis=0)
         pad = POINT_BOUND if cfg.flat_observation else 0.0
         feats = geometry.obstacle_features_batch(
-            frames.reshape(2 * n, 4, 3),
+            frames[arms].reshape(m * n, 4, 3),
             base,
             cloud,
             labels,
@@ -133,8 +199,8 @@ class CellBatch:
             cfg.weights,
             pad,
         )
-        tools = frames[:, :, 3]
-        d_goal = np.linalg.norm(tools - self._goals[:, None], axis=2).reshape(-1)
+        tools = frames[arms, :, 3]
+        d_goal = np.linalg.norm(tools - self._goals[arms][:, None], axis=2).reshape(-1)
         rewards, cases = geometry.piecewise_reward_batch(
             d_goal,
             feats.joint_min_distances,
@@ -145,8 +211,9 @@ class CellBatch:
         )
         angles = kernel.angles()
         out = {}
-        for a, agent in enumerate(AGENTS):
-            rows = slice(a * n, (a + 1) * n)
+        for i, a in enumerate(arms):
+            agent = AGENTS[a]
+            rows = slice(i * n, (i + 1) * n)
             q = angles[:, a].astype(np.float32)
             points = np.clip(feats.points[rows], -POINT_BOUND, POINT_BOUND).astype(np.float32)
             obs: Any
@@ -162,29 +229,22 @@ class CellBatch:
                     "obstacle_mask": feats.mask[rows].astype(np.float32),
                 }
             success = d_goal[rows] <= cfg.tolerance
-            infos = [
-                {
-                    "distance_to_goal": float(d_goal[a * n + c]),
-                    "person_distances": feats.person_min_distances[a * n + c],
-                    "mate_distances": feats.mate_min_distances[a * n + c],
-                    "collisions": _counts(None if contacts is None else contacts[c, a]),
-                    "reward_case": _CASES[int(cases[a * n + c])],
-                    "is_success": bool(success[c]),
-                }
-                for c in range(n)
-            ]
-            out[agent] = BatchStep(obs, rewards[rows].copy(), success, infos)
+            touched = (
+                np.zeros((n, len(CONTACT_KINDS)), np.int64) if contacts is None else contacts[:, a]
+            )
+            columns = {
+                "distance_to_goal": d_goal[rows],
+                "person_distances": feats.person_min_distances[rows],
+                "mate_distances": feats.mate_min_distances[rows],
+                "collisions": {k: touched[:, j] for j, k in enumerate(CONTACT_KINDS)},
+                "reward_case": _CASE_NAMES[cases[rows].astype(np.int64)],
+                "is_success": success,
+            }
+            out[agent] = BatchStep(obs, rewards[rows].copy(), success, columns)
         return out
 
     def close(self) -> None:
         self.world.close()
-
-
-def _counts(contacts: npt.NDArray[np.int64] | None) -> dict[str, int]:
-    counts = dict(NO_CONTACTS)
-    if contacts is not None:
-        counts.update({k: int(v) for k, v in zip(CONTACT_KINDS, contacts, strict=True)})
-    return counts
 
 
 class OneCell:
@@ -226,9 +286,7 @@ class OneCell:
             batched: Any = (
                 {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
             )
-            out[agent] = BatchStep(
-                batched, np.array([reward]), np.array([info["is_success"]]), [info]
-            )
+            out[agent] = BatchStep.of_one(batched, reward, info)
         self._collisions = None
         return out
 

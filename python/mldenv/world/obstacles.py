@@ -109,6 +109,8 @@ class PrivilegedObstacles(ObstacleSource):
                 a_ + lattice[:, :1] * axis + r * lattice[:, 1:] @ geometry.axis_frame(axis)
             )
         self._body_cloud = np.vstack(parts)
+        #: Points on each person's surface.
+        self.points_per_person = len(self._body_cloud)
 
     def person_cloud(self, poses: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
         """(N, 3) world points on the present people's body surfaces and (N,) labels, one
