@@ -34,10 +34,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from mldenv import geometry
 from mldenv.envs.shared_workspace import MATE_POLICIES
 from mldenv.sim.cell import AGENTS
-from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.batch import BatchStep, CellBatch
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.controllers import scripted_action
@@ -61,7 +59,12 @@ class SharedWorkspaceVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
         dynamics: ``"kinematic"``, the only mode that steps cells together.
         obstacle_source: ``"privileged"``, the only source that serves cells together.
         render_mode: ``"rgb_array"`` (copy 0's image) or None.
-        The rest: as :class:`~mldenv.envs.shared_workspace.SharedWorkspaceEnv`.
+        world: the cell's further options, as
+            :class:`~mldenv.envs.shared_workspace.SharedWorkspaceEnv` takes them (``human``,
+            ``people``, ``fixed_path``, ``max_obstacles``, the reward's parameters,
+            ``goal_tolerance``, ``control_period``, ``physics_hz``, ``action_scale``,
+            ``speed_range``, ``lanes``, ``flat_observation``); a name it does not know
+            raises ``TypeError``.
     """
 
     metadata = {  # noqa: RUF012 (Gymnasium declares it on the instance type)
@@ -79,21 +82,7 @@ class SharedWorkspaceVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
         dynamics: str = "kinematic",
         obstacle_source: str = "privileged",
         render_mode: str | None = None,
-        human: bool = True,
-        people: int = 1,
-        fixed_path: bool = False,
-        max_obstacles: int = 8,
-        weights: Sequence[float] = geometry.DEFAULT_REWARD_WEIGHTS,
-        safety_radius: float = 0.4,
-        l1: float = 5.0,
-        l2: float = 0.15,
-        goal_tolerance: float | None = None,
-        control_period: float = 0.3,
-        physics_hz: float = 240.0,
-        action_scale: float = 1.0,
-        speed_range: tuple[float, float] = (0.3, 1.5),
-        lanes: Sequence[Lane] = DEFAULT_LANES,
-        flat_observation: bool = False,
+        **world: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
@@ -119,25 +108,7 @@ class SharedWorkspaceVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
             )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        config = WorkspaceConfig(
-            dynamics=dynamics,
-            human=human,
-            people=people,
-            fixed_path=fixed_path,
-            obstacle_source=obstacle_source,
-            max_obstacles=max_obstacles,
-            weights=weights,
-            safety_radius=safety_radius,
-            l1=l1,
-            l2=l2,
-            goal_tolerance=goal_tolerance,
-            control_period=control_period,
-            physics_hz=physics_hz,
-            action_scale=action_scale,
-            speed_range=speed_range,
-            lanes=lanes,
-            flat_observation=flat_observation,
-        )
+        config = WorkspaceConfig(dynamics=dynamics, obstacle_source=obstacle_source, **world)
         self.batch = CellBatch(config, num_envs)
         self.world = self.batch.world
         self.num_envs = num_envs

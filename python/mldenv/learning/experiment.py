@@ -209,6 +209,7 @@ def evaluation_table(
         ("arm-person contact episodes", "arm_person_episodes", "{:.0f}"),
         ("arm-arm contact episodes", "arm_arm_episodes", "{:.0f}"),
         ("arm-table contact episodes", "arm_table_episodes", "{:.0f}"),
+        ("arm-fixture contact episodes", "arm_fixture_episodes", "{:.0f}"),
         ("time in 0.40 m spheres, s", "time_in_spheres", "{:.2f}"),
     ]
     head = ["condition (trained)", "arm"] + [k[0] for k in keys]

@@ -65,6 +65,7 @@ class Workspace:
             )
         self.config = config
         self.cells = cells
+        self.gui = gui
         self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
         self.cell = Cell(self.sim, CellLayout())
         if config.joint_limits is not None:
@@ -224,6 +225,10 @@ class Workspace:
             qdots, self._walks[0], self._starts[0], self._t[0]
         )
         self._clouds[0] = None
+        if self.gui:
+            # The kinematic mode moves PyBullet's bodies only when read: the GUI reads
+            # nothing, so it is shown every period.
+            self.dynamics.sync()
         return collisions
 
     def advance_all(self, qdot: FloatArray) -> npt.NDArray[np.int64]:
@@ -236,6 +241,8 @@ class Workspace:
         for c in range(self.cells):
             self._t[c] += self.config.control_period
             self._clouds[c] = None
+        if self.gui:
+            self.dynamics.sync()
         return contacts
 
     def joint_positions(self, agent: str, cell: int = 0) -> FloatArray:
