@@ -36,6 +36,7 @@ __all__ = [
     "RewardCase",
     "Solid",
     "axis_frame",
+    "body_distances",
     "dbscan",
     "deproject",
     "invert_transform",
@@ -461,6 +462,11 @@ class KinematicCells:
         where there is none), metres; negative where solids overlap."""
         return self._cells.gaps()
 
+    def person_gaps(self) -> FloatArray:
+        """(N, 2, P) gaps from each arm to each person slot (infinite where nobody is in
+        the scene), metres: the true separations, measured on the bodies' solids."""
+        return self._cells.person_gaps()
+
     def advance(
         self, qdot: ArrayLike, duration: float, ticks: int
     ) -> tuple[IntArray, FloatArray, IntArray]:
@@ -568,6 +574,15 @@ def point_capsule_distance(
     """Signed distance of each of (N, 3) points to the capsule of ``radius`` around the
     segment ``a``-``b``: negative inside, zero on the surface. Returns (N,)."""
     return _core.point_capsule_distance(points, a, b, radius)
+
+
+def body_distances(poses: ArrayLike, points: ArrayLike, capsules: ArrayLike) -> FloatArray:
+    """Signed distance (P, N) from points to a body made of capsules, at each of its P
+    rigid (4, 4) ``poses``: the least over the capsules of the distance to the capsule's
+    surface, negative inside. ``points``: (N, 3) world points shared by every pose, or
+    (P, N, 3), one set per pose; ``capsules``: (C, 7) rows of start (3), end (3) and
+    radius in the body's frame. Double precision."""
+    return _core.body_distances(poses, points, capsules)
 
 
 def transform_points(transform: ArrayLike, points: ArrayLike) -> FloatArray:

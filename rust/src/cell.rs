@@ -596,6 +596,46 @@ impl Cell {
         Ok([self.arm_gaps(0, &s), self.arm_gaps(1, &s)])
     }
 
+    /// Each arm's gap to each person slot of `state` (infinite where the slot has nobody in
+    /// the scene), metres: the true separation the safety figures are taken from, with no
+    /// pair of any other kind measured.
+    pub fn person_gaps(&self, state: &State) -> Result<[Vec<f64>; 2]> {
+        self.check(state)?;
+        let mut s = Scene::default();
+        self.scene([&state.q[0], &state.q[1]], &state.walks, state.t, &mut s);
+        // The scene lists the people present, in slot order.
+        let slots: Vec<usize> = (0..state.walks.len())
+            .filter(|&i| {
+                state.walks[i]
+                    .as_ref()
+                    .is_some_and(|w| w.at(state.t).present)
+            })
+            .collect();
+        let n_body = self.body.len().max(1);
+        let mut out = [
+            vec![f64::INFINITY; state.walks.len()],
+            vec![f64::INFINITY; state.walks.len()],
+        ];
+        let mut pairs = Vec::new();
+        for (a, best) in out.iter_mut().enumerate() {
+            let skip = vec![[true, true, true, false]; self.arms[a].parts.len()];
+            pairs.clear();
+            self.pairs(a, &s, Some(&skip), &mut pairs);
+            for pair in &pairs {
+                let j = match pair.target {
+                    Target::Person(i) => i / n_body,
+                    Target::PersonAll(j) => j,
+                    _ => continue,
+                };
+                let slot = slots[j];
+                if pair.lb < best[slot] {
+                    best[slot] = best[slot].min(self.exact(pair, &s));
+                }
+            }
+        }
+        Ok(out)
+    }
+
     /// Moves `state` on by `duration` seconds with arm `a` commanded at joint velocities
     /// `qdot[a]` (rad/s), counting contacts on a grid of `ticks` steps (see the module
     /// docstring).
@@ -1266,6 +1306,46 @@ mod tests {
             stops += usize::from(r[0].stopped.is_some());
         }
         assert!(stops > 20, "only {stops} motions met something");
+    }
+
+    #[test]
+    fn person_gaps_are_each_slots_share_of_the_people_gap() {
+        let c = cell(0.1);
+        let mut rng = Lcg(21);
+        let mut near = 0;
+        for _ in 0..200 {
+            let mut s = state([rng.range(-2.0, 2.0), rng.range(-1.0, 1.5)], [0.0, 0.0]);
+            let x = rng.range(-1.0, 0.5);
+            s.walks = vec![
+                Some(Walk::new([x, -0.5], [x, 0.5], 1.0, 0.0, 0.0, 0.0).unwrap()),
+                None,
+                Some(Walk::new([x + 0.4, -2.0], [x + 0.4, 2.0], 1.0, 0.0, 0.0, 0.0).unwrap()),
+            ];
+            s.t = rng.range(0.0, 1.0);
+            let all = c.gaps(&s).unwrap();
+            let each = c.person_gaps(&s).unwrap();
+            for a in 0..2 {
+                assert!(each[a][1].is_infinite(), "an empty slot has a gap");
+                let least = each[a].iter().copied().fold(f64::INFINITY, f64::min);
+                assert!(
+                    (least - all[a][PERSON]).abs() < 1e-12,
+                    "{least} vs {:?}",
+                    all[a]
+                );
+            }
+            near += usize::from(each[0][0] < 0.3);
+        }
+        assert!(
+            near > 10,
+            "only {near} states put the first person near the arm"
+        );
+        // Past its walk a person is gone: infinite.
+        let mut s = state([0.0, 0.0], [0.0, 0.0]);
+        s.walks = vec![Some(
+            Walk::new([0.0, -1.0], [0.0, 1.0], 1.0, 0.0, 0.0, 0.0).unwrap(),
+        )];
+        s.t = 10.0;
+        assert!(c.person_gaps(&s).unwrap()[0][0].is_infinite());
     }
 
     #[test]

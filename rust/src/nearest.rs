@@ -9,6 +9,7 @@ use crate::error::{check_coordinates, check_rows, GeometryError, Result};
 #[cfg(target_arch = "x86_64")]
 use crate::simd::avx512;
 use crate::simd::{detect_simd, Simd};
+use nalgebra::Isometry3;
 use parry3d::math::Point;
 use parry3d::query::PointQuery;
 use parry3d::shape::Segment;
@@ -492,11 +493,145 @@ pub fn point_capsule_distances(
     Ok(d)
 }
 
+/// Signed distance from points to bodies made of capsules, for each of the bodies' poses:
+/// `(P, N)` row-major, each entry the least over the capsules of the point's distance to
+/// the capsule's surface (negative inside). `capsules` holds rows of `[start, end, radius]`
+/// (7 values) in the body's frame; `points` holds N rows `[x, y, z]` in the world, shared
+/// by every pose, or (with `per_pose`) P blocks of N rows, one per pose. In double
+/// precision, the closed form of the point-segment distance.
+pub fn body_distances(
+    poses: &[Isometry3<f64>],
+    points: &[f64],
+    per_pose: bool,
+    capsules: &[f64],
+) -> Result<Vec<f64>> {
+    let c = check_rows("capsules", capsules, 7)?;
+    if c == 0 {
+        return Err(GeometryError::range(
+            "capsules",
+            "must hold at least one capsule",
+        ));
+    }
+    check_coordinates("capsules", capsules)?;
+    for (i, cap) in capsules.chunks_exact(7).enumerate() {
+        if cap[6] < 0.0 || cap[6].is_nan() {
+            return Err(GeometryError::range(
+                "capsules",
+                format!("radius of row {i} must be >= 0, got {}", cap[6]),
+            ));
+        }
+    }
+    let rows = check_rows("points", points, 3)?;
+    check_coordinates("points", points)?;
+    let n = if per_pose {
+        if poses.is_empty() || !rows.is_multiple_of(poses.len()) {
+            return Err(GeometryError::range(
+                "points",
+                format!(
+                    "must hold one block per pose ({}), got {rows} rows",
+                    poses.len()
+                ),
+            ));
+        }
+        rows / poses.len()
+    } else {
+        rows
+    };
+    let mut out = Vec::with_capacity(poses.len() * n);
+    for (k, pose) in poses.iter().enumerate() {
+        let block = if per_pose {
+            &points[3 * n * k..3 * n * (k + 1)]
+        } else {
+            points
+        };
+        let inverse = pose.inverse();
+        for p in block.chunks_exact(3) {
+            let q = inverse.transform_point(&nalgebra::Point3::new(p[0], p[1], p[2]));
+            let mut best = f64::INFINITY;
+            for cap in capsules.chunks_exact(7) {
+                let a = nalgebra::Vector3::new(cap[0], cap[1], cap[2]);
+                let ab = nalgebra::Vector3::new(cap[3], cap[4], cap[5]) - a;
+                let rel = q.coords - a;
+                let len2 = ab.norm_squared();
+                let t = if len2 > 0.0 {
+                    (rel.dot(&ab) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                best = best.min((rel - ab * t).norm() - cap[6]);
+            }
+            out.push(best);
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::testing::Lcg;
     use proptest::prelude::*;
+
+    #[test]
+    fn body_distances_match_each_capsule_in_the_world() {
+        // Two capsules; the body turned a quarter about z and moved: each distance is the
+        // least over the capsules moved into the world, measured by the f32 kernel above.
+        let caps = [
+            0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.1, 0.0, -0.3, 1.0, 0.0, 0.3, 1.0, 0.05,
+        ];
+        let pose = Isometry3::new(
+            nalgebra::Vector3::new(1.0, -2.0, 0.0),
+            nalgebra::Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        );
+        let mut rng = Lcg(5);
+        let pts: Vec<f64> = (0..90).map(|_| rng.range(-3.0, 3.0)).collect();
+        let got = body_distances(&[pose], &pts, false, &caps).unwrap();
+        let world = |x: f64, y: f64, z: f64| {
+            let w = pose.transform_point(&nalgebra::Point3::new(x, y, z));
+            [w.x, w.y, w.z]
+        };
+        let first = point_capsule_distances(&pts, world(0.0, 0.0, 0.0), world(0.0, 0.0, 1.0), 0.1);
+        let second =
+            point_capsule_distances(&pts, world(0.0, -0.3, 1.0), world(0.0, 0.3, 1.0), 0.05);
+        for (i, g) in got.iter().enumerate() {
+            let want = first.as_ref().unwrap()[i].min(second.as_ref().unwrap()[i]);
+            assert!((g - want).abs() < 1e-5, "{i}: {g} vs {want}");
+        }
+        // One block of points per pose gives each pose's own distances.
+        let two = body_distances(
+            &[pose, Isometry3::identity()],
+            &[pts[..6].to_vec(), pts[..6].to_vec()].concat(),
+            true,
+            &caps,
+        )
+        .unwrap();
+        assert_eq!(two[..2], got[..2]);
+        let here = body_distances(&[Isometry3::identity()], &pts[..6], false, &caps).unwrap();
+        assert_eq!(two[2..], here[..]);
+    }
+
+    #[test]
+    fn bad_bodies_are_named() {
+        let pose = [Isometry3::identity()];
+        let e = body_distances(&pose, &[0.0; 3], false, &[]).unwrap_err();
+        assert!(e.to_string().starts_with("capsules"), "{e}");
+        let e = body_distances(
+            &pose,
+            &[0.0; 3],
+            false,
+            &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0, -0.1],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("radius of row 0"), "{e}");
+        let cap = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.1];
+        let e = body_distances(&pose, &[0.0, f64::NAN, 0.0], false, &cap).unwrap_err();
+        assert!(e.to_string().starts_with("points"), "{e}");
+        let e = body_distances(&[pose[0], pose[0]], &[0.0; 9], true, &cap).unwrap_err();
+        assert!(e.to_string().contains("one block per pose"), "{e}");
+        assert!(body_distances(&[], &[0.0; 3], false, &cap)
+            .unwrap()
+            .is_empty());
+    }
 
     fn brute(cloud: &[f64], q: [f64; 3]) -> (usize, f64) {
         let mut best = (usize::MAX, f64::INFINITY);

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from mldenv.geometry import (
+    body_distances,
     nearest_points,
     nearest_points_per_cluster,
     point_capsule_distance,
@@ -255,6 +256,45 @@ def test_point_capsule_distance_matches_projection(case, radius: float) -> None:
     assert got.dtype == np.float64 and got.shape == (len(points),)
     want = segment_distance(points, a, b) - radius
     np.testing.assert_allclose(got, want, rtol=0, atol=F32_TOL)
+
+
+def _random_pose(rng: np.random.Generator) -> np.ndarray:
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    pose = np.eye(4)
+    pose[:3, :3] = q * np.sign(np.linalg.det(q))
+    pose[:3, 3] = rng.uniform(-1, 1, 3)
+    return pose
+
+
+@pytest.mark.parametrize("per_pose", [False, True])
+def test_body_distances_match_numpy(per_pose: bool) -> None:
+    # The oracle: every capsule moved into the world, the float64 projection onto it.
+    rng = np.random.default_rng(3)
+    caps = np.hstack([rng.uniform(-0.5, 0.5, (5, 6)), rng.uniform(0.0, 0.2, (5, 1))])
+    caps[2, 3:6] = caps[2, :3]  # a ball: a capsule of zero length
+    poses = np.stack([_random_pose(rng) for _ in range(4)])
+    points = rng.uniform(-1.5, 1.5, (4, 30, 3) if per_pose else (30, 3))
+    got = body_distances(poses, points, caps)
+    assert got.shape == (4, 30) and got.dtype == np.float64
+    for k, pose in enumerate(poses):
+        pts = points[k] if per_pose else points
+        ends = caps[:, :6].reshape(-1, 2, 3) @ pose[:3, :3].T + pose[:3, 3]
+        want = np.min(
+            [segment_distance(pts, a, b) - r for (a, b), r in zip(ends, caps[:, 6], strict=True)],
+            axis=0,
+        )
+        np.testing.assert_allclose(got[k], want, rtol=0, atol=1e-12)
+
+
+def test_body_distances_name_a_bad_pose_and_radius() -> None:
+    cap = [[0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.1]]
+    sheared = np.eye(4)
+    sheared[0, 1] = 0.5
+    with pytest.raises(ValueError, match=r"poses\[1\] must be rigid"):
+        body_distances(np.stack([np.eye(4), sheared]), np.zeros((1, 3)), cap)
+    with pytest.raises(ValueError, match="radius of row 0 must be >= 0"):
+        body_distances(np.eye(4)[None], np.zeros((1, 3)), [[0.0] * 6 + [-0.1]])
+    assert body_distances(np.zeros((0, 4, 4)), np.zeros((2, 3)), cap).shape == (0, 2)
 
 
 def test_segment_and_capsule_hand_worked() -> None:

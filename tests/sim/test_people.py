@@ -10,7 +10,7 @@ import pytest
 
 from mldenv import geometry
 from mldenv.sim.cell import Cell
-from mldenv.sim.people import BODY, DEFAULT_LANES, Lane, Person, Walk
+from mldenv.sim.people import BODY, DEFAULT_LANES, Lane, Person, Walk, body_distances
 from mldenv.sim.simulation import Simulation
 
 
@@ -111,6 +111,23 @@ def test_bad_walks_are_rejected() -> None:
         Person.draw_walk(np.random.default_rng(0), speed_range=(1.0, 0.5))
     with pytest.raises(ValueError, match="at least one lane"):
         Person.draw_walk(np.random.default_rng(0), lanes=())
+
+
+def test_body_distances_agree_with_the_placed_body() -> None:
+    from mldenv.sim.simulation import Simulation
+
+    sim = Simulation()
+    try:
+        person = Person(sim)
+        rng = np.random.default_rng(0)
+        points = rng.uniform([-1, -1, 0], [2, 3, 2], (40, 3))
+        for xy, heading in [((1.0, 2.0), 0.0), ((-0.5, 0.3), 2.1)]:
+            person.place(xy, heading)
+            got = body_distances([person.pose_matrix()], points)[0]
+            np.testing.assert_allclose(got, person.surface_distance(points), atol=1e-5)
+        assert body_distances([], points).shape == (0, 40)
+    finally:
+        sim.close()
 
 
 def test_surface_distance_is_the_nearest_capsules() -> None:

@@ -19,7 +19,7 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.sim.simulation import Simulation
 
-__all__ = ["DEFAULT_LANES", "ORIGINAL_WALK", "Lane", "Person", "Walk"]
+__all__ = ["CAPSULES", "DEFAULT_LANES", "ORIGINAL_WALK", "Lane", "Person", "Walk", "body_distances"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -58,6 +58,20 @@ BODY = (
     ("left_arm", (0.0, 0.24, 0.85), (0.0, 0.24, 1.40), 0.05),
     ("right_arm", (0.0, -0.24, 0.85), (0.0, -0.24, 1.40), 0.05),
 )
+
+
+#: BODY's capsules as the geometry kernel takes them: (6, 7) rows of start, end, radius.
+CAPSULES = np.array([[*a, *b, r] for _, a, b, r in BODY], dtype=np.float64)
+
+
+def body_distances(
+    poses: Sequence[npt.ArrayLike] | npt.ArrayLike, points: npt.ArrayLike
+) -> FloatArray:
+    """(P, N) signed distance from (N, 3) world points (or each body's own: (P, N, 3)) to
+    each of P bodies at the (4, 4) ``poses``: the nearest of its capsules' surfaces,
+    negative inside (:func:`mldenv.geometry.body_distances`)."""
+    frames = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+    return geometry.body_distances(frames, points, CAPSULES)
 
 
 @dataclass(frozen=True)

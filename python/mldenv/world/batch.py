@@ -21,10 +21,12 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.geometry import CONTACT_KINDS, RewardCase
 from mldenv.sim.cell import AGENTS
+from mldenv.sim.people import body_distances
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
 from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND
 from mldenv.world.obstacles import PrivilegedObstacles
+from mldenv.world.task import REST_SPEED
 from mldenv.world.workspace import Workspace
 
 __all__ = ["BatchStep", "CellBatch", "OneCell", "cells_of"]
@@ -47,7 +49,10 @@ class BatchStep:
     columns: dict[str, Any]
     """The step's info as arrays over the cells: ``distance_to_goal`` (N,),
     ``person_distances`` and ``mate_distances`` (N, 4), ``collisions`` (per kind, (N,)
-    ints), ``reward_case`` (N,) names, ``is_success`` (N,)."""
+    ints), ``reward_case`` (N,) names, ``is_success`` (N,), and the truth
+    (:mod:`~mldenv.world.task`): ``true_person_distance``, ``arm_speed`` (N,),
+    ``true_person_gaps`` (N, P), ``true_in_spheres`` (N,), ``person_contacts_moving`` and
+    ``person_contacts_resting`` (N,) ints."""
     _infos: list[dict[str, Any]] | None = field(default=None, repr=False)
 
     @classmethod
@@ -78,10 +83,29 @@ class BatchStep:
                     "collisions": {k: int(v[c]) for k, v in collisions.items()},
                     "reward_case": str(cols["reward_case"][c]),
                     "is_success": bool(cols["is_success"][c]),
+                    "true_person_distance": float(cols["true_person_distance"][c]),
+                    "true_person_gaps": cols["true_person_gaps"][c],
+                    "true_in_spheres": bool(cols["true_in_spheres"][c]),
+                    "arm_speed": float(cols["arm_speed"][c]),
+                    "person_contacts_moving": int(cols["person_contacts_moving"][c]),
+                    "person_contacts_resting": int(cols["person_contacts_resting"][c]),
                 }
                 for c in range(n)
             ]
         return self._infos
+
+
+def _in_spheres(
+    frames: FloatArray, poses: FloatArray, present: npt.NDArray[np.bool_], radius: float
+) -> npt.NDArray[np.bool_]:
+    """(N,) whether a person present in each cell has their body within ``radius`` of one
+    of the arm's (N, 4, 3) distance frames; ``poses`` (N, P, 4, 4), ``present`` (N, P)."""
+    n, p = present.shape
+    if not p:
+        return np.zeros(n, dtype=bool)
+    near = body_distances(poses.reshape(-1, 4, 4), np.repeat(frames, p, axis=0)).reshape(n, p, 4)
+    inside: npt.NDArray[np.bool_] = ((near < radius) & present[:, :, None]).any(axis=(1, 2))
+    return inside
 
 
 class CellBatch:
@@ -210,6 +234,9 @@ class CellBatch:
             cfg.l2,
         )
         angles = kernel.angles()
+        gaps = kernel.person_gaps()
+        poses, present = kernel.people_poses()
+        before = w.frames_before if w.frames_before is not None else frames.transpose(1, 0, 2, 3)
         out = {}
         for i, a in enumerate(arms):
             agent = AGENTS[a]
@@ -232,6 +259,10 @@ class CellBatch:
             touched = (
                 np.zeros((n, len(CONTACT_KINDS)), np.int64) if contacts is None else contacts[:, a]
             )
+            moved = np.linalg.norm(frames[a] - before[:, a], axis=2).max(axis=1)
+            speed = moved / cfg.control_period
+            moving = speed > REST_SPEED
+            person = touched[:, CONTACT_KINDS.index("arm_person")]
             columns = {
                 "distance_to_goal": d_goal[rows],
                 "person_distances": feats.person_min_distances[rows],
@@ -239,6 +270,12 @@ class CellBatch:
                 "collisions": {k: touched[:, j] for j, k in enumerate(CONTACT_KINDS)},
                 "reward_case": _CASE_NAMES[cases[rows].astype(np.int64)],
                 "is_success": success,
+                "true_person_distance": gaps[:, a].min(axis=1, initial=np.inf),
+                "true_person_gaps": gaps[:, a],
+                "true_in_spheres": _in_spheres(frames[a], poses, present, cfg.safety_radius),
+                "arm_speed": speed,
+                "person_contacts_moving": np.where(moving, person, 0),
+                "person_contacts_resting": np.where(moving, 0, person),
             }
             out[agent] = BatchStep(obs, rewards[rows].copy(), success, columns)
         return out

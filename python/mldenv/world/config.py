@@ -13,6 +13,7 @@ from mldenv.sensing.camera import CameraConfig, check_camera_backend
 from mldenv.sensing.pointcloud import CloudConfig, SensorNoise
 from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.obstacles import check_dbscan_parameters
+from mldenv.world.scenarios import scenario_names, scenario_people
 
 __all__ = ["DYNAMICS", "FLAT_SLOTS", "OBSTACLE_SOURCES", "WorkspaceConfig"]
 
@@ -35,6 +36,10 @@ class WorkspaceConfig:
     human: bool = True
     people: int = 1
     """People walking in the cell when ``human`` is on, each on a walk of their own."""
+    scenario: str | tuple[str, ...] = "default"
+    """What the people do (:mod:`~mldenv.world.scenarios`): ``default``, ``in_the_way``,
+    ``crossing``, ``lingering`` or ``two_people``; several names: a mix, one drawn per
+    walk. ``two_people`` brings a second person (``people`` is raised to 2)."""
     fixed_path: bool = False
     """The original's walk instead of drawn ones: one straight lane at 0.9 m/s, the same
     every episode (:data:`~mldenv.sim.people.ORIGINAL_WALK`)."""
@@ -77,6 +82,15 @@ class WorkspaceConfig:
                 raise ValueError(f"joint_limits must hold 6 (lower, upper) pairs, got {limits}")
             object.__setattr__(self, "joint_limits", limits)
         object.__setattr__(self, "lanes", tuple(self.lanes))
+        names = scenario_names(self.scenario)
+        object.__setattr__(self, "scenario", names[0] if len(names) == 1 else names)
+        if self.fixed_path and names != ("default",):
+            raise ValueError(
+                f"fixed_path is the original's one walk: it takes scenario='default', got "
+                f"{self.scenario!r}"
+            )
+        if self.human and 1 <= self.people < scenario_people(names):
+            object.__setattr__(self, "people", scenario_people(names))
         if self.dynamics not in DYNAMICS:
             raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
         if self.obstacle_source not in OBSTACLE_SOURCES:

@@ -252,10 +252,22 @@ class KinematicDynamics:
         out: FloatArray = self._frames[AGENTS.index(agent)][cell]
         return out
 
+    def frames(self) -> FloatArray:
+        """(N, 2, 4, 3) both arms' distance frames in every cell."""
+        self.distance_frames(AGENTS[0])
+        assert self._frames is not None
+        return np.stack(self._frames, axis=1)
+
     def people_poses(self, cell: int = 0) -> list[FloatArray]:
         """(4, 4) body frames of the people present in ``cell``."""
         poses, present = self.kernel.people_poses()
         return [p for p, here in zip(poses[cell], present[cell], strict=True) if here]
+
+    def person_gaps(self, agent: str, cell: int = 0) -> FloatArray:
+        """(P,) the true gap from ``agent``'s solids to each person's body, metres (infinite
+        for a person not in the scene): the kernel's exact distances."""
+        out: FloatArray = self.kernel.person_gaps()[cell, AGENTS.index(agent)]
+        return out
 
     # -- every cell at once ------------------------------------------------------------------
 

@@ -24,7 +24,15 @@ from mldenv import geometry
 from mldenv.sim.robot import UR10
 from mldenv.world.config import FLAT_SLOTS, WorkspaceConfig
 
-__all__ = ["DISTANCE_BOUND", "POINT_BOUND", "ArmState", "Obs", "observation", "observation_space"]
+__all__ = [
+    "DISTANCE_BOUND",
+    "POINT_BOUND",
+    "ArmState",
+    "Obs",
+    "Truth",
+    "observation",
+    "observation_space",
+]
 
 FloatArray = npt.NDArray[np.float64]
 Obs = dict[str, npt.NDArray[np.float32]] | npt.NDArray[np.float32]
@@ -44,6 +52,28 @@ class ArmState:
     joints: FloatArray
     """(4, 3) world positions of the arm's distance frames (the tool last)."""
     collisions: dict[str, int]
+    truth: Truth
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The arm's true safety state after a step, from the bodies' geometry whatever the
+    observation source (what the arm perceived is in :attr:`ArmState.features`)."""
+
+    person_gaps: FloatArray
+    """(P,) the gap from the arm's solids to each person's body, metres (infinite for a
+    person not in the scene)."""
+    in_spheres: bool
+    """Whether a person's body is inside the safety spheres about the arm's distance
+    frames."""
+    speed: float
+    """The arm's speed over the step: the fastest of its distance frames' displacements
+    over the period, m/s (the tool frame is the arm's farthest point from its base)."""
+
+    @property
+    def person_distance(self) -> float:
+        """The gap to the nearest person (infinite with nobody in the scene)."""
+        return float(self.person_gaps.min(initial=np.inf))
 
 
 def observation_space(config: WorkspaceConfig, arm: UR10) -> spaces.Space[Any]:

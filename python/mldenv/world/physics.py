@@ -24,6 +24,9 @@ FloatArray = npt.NDArray[np.float64]
 #: The contact kinds of ``info["collisions"]``, none counted: what an arm touched (the
 #: table; the floor, the stands and the boxes; the other arm; a person).
 NO_CONTACTS = {"arm_table": 0, "arm_fixture": 0, "arm_arm": 0, "arm_person": 0}
+#: Farthest gap (m) :meth:`PhysicsDynamics.person_gaps` measures: a person farther from
+#: every link counts as infinitely far (the cell's floor is 5 m across).
+GAP_HORIZON = 8.0
 
 
 class PhysicsDynamics:
@@ -107,6 +110,23 @@ class PhysicsDynamics:
     def distance_frames(self, agent: str, cell: int = 0) -> FloatArray:
         return self.cell.robots[agent].distance_frame_positions()
 
+    def frames(self) -> FloatArray:
+        """(1, 2, 4, 3) both arms' distance frames."""
+        return np.array([[self.distance_frames(a) for a in AGENTS]])
+
     def people_poses(self, cell: int = 0) -> list[FloatArray]:
         """(4, 4) body frames of the people present."""
         return [p.pose_matrix() for p in self.people if p.present]
+
+    def person_gaps(self, agent: str, cell: int = 0) -> FloatArray:
+        """(P,) the true gap from ``agent``'s links (its held item too) to each person's
+        body, metres (infinite for a person not in the scene): PyBullet's closest points
+        between the collision shapes, negative where they overlap."""
+        c = self.sim.client
+        arm = self.cell.robots[agent].body
+        out = np.full(len(self.people), np.inf)
+        for i, person in enumerate(self.people):
+            if person.present:
+                points = c.getClosestPoints(arm, person.body, GAP_HORIZON)
+                out[i] = min((p[8] for p in points), default=np.inf)
+        return out

@@ -5,6 +5,11 @@ kernel) on the step's per-joint obstacle distances, success, and the step's ``in
 
 A new reward or success criterion touches this module only; the world that steps
 (:mod:`~mldenv.world.workspace`) hands it each arm's state after a step.
+
+``info`` keeps what the arm perceived (``person_distances``, ``mate_distances``: the
+observation source's points) apart from the simulation's truth (``true_person_distance``,
+``true_person_gaps``, ``true_in_spheres``, ``arm_speed``, and the person contacts split by
+whether the arm was moving: ``person_contacts_moving``, ``person_contacts_resting``).
 """
 
 from __future__ import annotations
@@ -20,7 +25,11 @@ from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.observation import ArmState
 
-__all__ = ["PlaceTask", "pose_above_box"]
+__all__ = ["REST_SPEED", "PlaceTask", "pose_above_box"]
+
+#: Below this speed (m/s, its fastest distance frame over the step) an arm is at rest: a
+#: person contact then is the person walking into a stopped arm.
+REST_SPEED = 0.01
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -80,6 +89,9 @@ class PlaceTask:
             cfg.l1,
             cfg.l2,
         )
+        truth = state.truth
+        touched = state.collisions["arm_person"]
+        moving = truth.speed > REST_SPEED
         return reward, {
             "distance_to_goal": d_goal,
             "person_distances": state.features.person_min_distances,
@@ -87,4 +99,10 @@ class PlaceTask:
             "collisions": state.collisions,
             "reward_case": case.name.lower(),
             "is_success": d_goal <= cfg.tolerance,
+            "true_person_distance": truth.person_distance,
+            "true_person_gaps": truth.person_gaps,
+            "true_in_spheres": truth.in_spheres,
+            "arm_speed": truth.speed,
+            "person_contacts_moving": touched if moving else 0,
+            "person_contacts_resting": 0 if moving else touched,
         }

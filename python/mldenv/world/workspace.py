@@ -11,7 +11,7 @@ same world.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -24,17 +24,28 @@ from mldenv.sensing.camera import Camera
 from mldenv.sensing.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
 from mldenv.sensing.pointcloud import BodyClasses, CloudConfig, PointCloudSensor
 from mldenv.sim.cell import AGENTS, Cell, CellLayout
-from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
+from mldenv.sim.people import ORIGINAL_WALK, Person, Walk, body_distances
 from mldenv.sim.robot import long_links
 from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
-from mldenv.world.observation import POINT_BOUND, ArmState, Obs, observation, observation_space
+from mldenv.world.observation import (
+    POINT_BOUND,
+    ArmState,
+    Obs,
+    Truth,
+    observation,
+    observation_space,
+)
 from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
 from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
+from mldenv.world.scenarios import DefaultWalks, Scenarios
 from mldenv.world.task import PlaceTask
 
-__all__ = ["Workspace"]
+__all__ = ["WALK_DELAY", "Workspace"]
+
+#: The default scenario's latest start of a walk, seconds into the episode.
+WALK_DELAY = 3.0
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -100,7 +111,23 @@ class Workspace:
         self._starts: list[list[float]] = [[] for _ in range(cells)]
         self._t = [0.0] * cells
         self._clouds: list[tuple[FloatArray, npt.NDArray[np.int64]] | None] = [None] * cells
+        #: (cells, 2, 4, 3) both arms' distance frames before the last step (or where they
+        #: were reset): each arm's speed over the step is measured from them.
+        self.frames_before: npt.NDArray[np.float64] | None = None
         self.task = PlaceTask(self.sim, self.cell, config)
+        # Where no person may stand: the table, the stands and the boxes, on the floor.
+        footprints = np.array(
+            [[*lo[:2], *hi[:2]] for lo, hi in (c.getAABB(b) for b in static[1:])],
+            dtype=np.float64,
+        )
+        robots = self.cell.robots
+        self.scenarios = Scenarios(
+            (config.scenario,) if isinstance(config.scenario, str) else config.scenario,
+            DefaultWalks(config.lanes, config.speed_range, WALK_DELAY),
+            {a: robots[a].base_position for a in AGENTS},
+            {a: self.task.goal(a) for a in AGENTS},
+            footprints,
+        )
         self.dynamics: PhysicsDynamics | KinematicDynamics
         if config.dynamics == "kinematic":
             self.dynamics = KinematicDynamics(
@@ -159,7 +186,11 @@ class Workspace:
             arm.command_velocities(np.zeros(6))
         self._t[cell] = 0.0
         self._clouds[cell] = None
-        walks = [self._draw_walk(rng) for _ in self.people] if self.config.human else []
+        walks = (
+            [self._draw_walk(rng, i, self._reset_tools) for i in range(len(self.people))]
+            if self.config.human
+            else []
+        )
         self._walks[cell], self._starts[cell] = walks, [0.0] * len(walks)
         for i, person in enumerate(self.people):
             if i < len(walks):
@@ -169,6 +200,7 @@ class Workspace:
         for agent in AGENTS:
             self.task.reset_arm(agent, cell)
         self.dynamics.arms_reset(cell)
+        self._at_rest(cell, AGENTS)
         self.dynamics.set_time(0.0, cell)
         self.dynamics.walks_changed(walks, self._starts[cell], cell)
         if self.sensor is not None:
@@ -185,6 +217,15 @@ class Workspace:
         self._clouds[cell] = None
         self.task.reset_arm(agent, cell)
         self.dynamics.arms_reset(cell, (agent,))
+        self._at_rest(cell, (agent,))
+
+    def _at_rest(self, cell: int, agents: Sequence[str]) -> None:
+        """``agents`` of ``cell`` start where they stand: their speed is measured from
+        here."""
+        if self.frames_before is None:
+            self.frames_before = self.frames_now()
+        for agent in agents:
+            self.frames_before[cell, AGENTS.index(agent)] = self.distance_frames(agent, cell)
 
     def renew_walks(self, rng: np.random.Generator, cell: int = 0) -> None:
         """Gives every person whose walk is over a new one starting now, so that people
@@ -193,17 +234,25 @@ class Workspace:
         walks, starts, t = self._walks[cell], self._starts[cell], self._t[cell]
         for i, walk in enumerate(walks):
             if t - starts[i] > walk.duration:
-                walks[i] = self._draw_walk(rng)
+                walks[i] = self._draw_walk(rng, i, lambda: self._tools(cell))
                 starts[i] = t
                 renewed = True
         if renewed:
             self.dynamics.walks_changed(walks, starts, cell)
 
-    def _draw_walk(self, rng: np.random.Generator) -> Walk:
+    def _draw_walk(
+        self, rng: np.random.Generator, slot: int, tools: Callable[[], dict[str, FloatArray]]
+    ) -> Walk:
         if self.config.fixed_path:
             return ORIGINAL_WALK
-        walk = Person.draw_walk(rng, self.config.lanes, self.config.speed_range)
-        return Walk(walk.lane, walk.speed, walk.pause, float(rng.uniform(0.0, 3.0)))
+        return self.scenarios.draw(rng, slot, tools)
+
+    def _reset_tools(self) -> dict[str, FloatArray]:
+        # Until the dynamics takes the new poses (at the end of reset), they are PyBullet's.
+        return {a: self.cell.robots[a].distance_frame_positions()[3] for a in AGENTS}
+
+    def _tools(self, cell: int) -> dict[str, FloatArray]:
+        return {a: self.distance_frames(a, cell)[3] for a in AGENTS}
 
     def velocities(self, agent: str, action: npt.ArrayLike) -> FloatArray:
         """The joint velocities an action in [-1, 1]^6 commands (clipped there first);
@@ -221,6 +270,7 @@ class Workspace:
         """Holds the velocities for one control period of cell 0 (by the config's
         dynamics), the people moving on their walks; returns per arm its contacts, by what
         they touch."""
+        self.frames_before = self.frames_now()
         collisions, self._t[0] = self.dynamics.advance(
             qdots, self._walks[0], self._starts[0], self._t[0]
         )
@@ -237,6 +287,7 @@ class Workspace:
         :data:`mldenv.geometry.CONTACT_KINDS`, (cells, 2, 4)."""
         if not isinstance(self.dynamics, KinematicDynamics):
             raise RuntimeError("advance_all needs dynamics='kinematic'")
+        self.frames_before = self.frames_now()
         contacts, _, _ = self.dynamics.advance_all(qdot)
         for c in range(self.cells):
             self._t[c] += self.config.control_period
@@ -244,6 +295,25 @@ class Workspace:
         if self.gui:
             self.dynamics.sync()
         return contacts
+
+    def frames_now(self) -> FloatArray:
+        """(cells, 2, 4, 3) both arms' distance frames in every cell now."""
+        return self.dynamics.frames()
+
+    def truth(self, agent: str, cell: int = 0) -> Truth:
+        """``agent``'s true safety state now (:class:`~mldenv.world.observation.Truth`):
+        from the bodies' geometry, whatever the observation source."""
+        joints = self.distance_frames(agent, cell)
+        near = body_distances(self.dynamics.people_poses(cell), joints)
+        speed = 0.0
+        if self.frames_before is not None:
+            moved = joints - self.frames_before[cell, AGENTS.index(agent)]
+            speed = float(np.linalg.norm(moved, axis=1).max()) / self.config.control_period
+        return Truth(
+            self.dynamics.person_gaps(agent, cell),
+            bool((near < self.config.safety_radius).any()),
+            speed,
+        )
 
     def joint_positions(self, agent: str, cell: int = 0) -> FloatArray:
         """(6,) ``agent``'s joint angles now, rad."""
@@ -281,7 +351,8 @@ class Workspace:
         feats = geometry.obstacle_features(
             joints, base, cloud, labels, links, cfg.k_max, cfg.weights, pad
         )
-        return ArmState(feats, joints, collisions or dict(NO_CONTACTS))
+        truth = self.truth(agent, cell)
+        return ArmState(feats, joints, collisions or dict(NO_CONTACTS), truth)
 
     def observation(self, agent: str, s: ArmState, cell: int = 0) -> Obs:
         """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""

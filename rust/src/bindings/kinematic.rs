@@ -463,6 +463,24 @@ impl KinematicCells {
         to_numpy(py, (states.len(), 2, 4), data)
     }
 
+    /// (N, 2, P) gaps from each arm to each person slot (infinite where nobody is in the
+    /// scene), metres.
+    fn person_gaps<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let cell = &self.cell;
+        let states = &self.states;
+        let all = py.detach(|| {
+            states
+                .par_iter()
+                .map(|s| cell.person_gaps(s))
+                .collect::<crate::Result<Vec<[Vec<f64>; 2]>>>()
+        })?;
+        let data = all
+            .iter()
+            .flat_map(|g| g.iter().flatten().copied())
+            .collect();
+        to_numpy(py, (states.len(), 2, self.people()), data)
+    }
+
     /// Every cell on by `duration` seconds at joint velocities `qdot` (N, 2, D); returns
     /// the ticks in contact (N, 2, 4) per kind, and when (N, 2) (NaN: never) and by what
     /// kind (N, 2) (-1: none) each arm's protective stop engaged.

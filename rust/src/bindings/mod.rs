@@ -742,6 +742,49 @@ fn point_capsule_distance<'py>(
         .into_pyarray(py))
 }
 
+/// Signed distance (P, N) from points to a body of capsules at each of P (4, 4) poses:
+/// `points` (N, 3) shared by every pose or (P, N, 3) one set per pose, `capsules` (C, 7)
+/// rows of start, end and radius in the body's frame.
+#[pyfunction]
+fn body_distances<'py>(
+    py: Python<'py>,
+    poses: &Bound<'py, PyAny>,
+    points: &Bound<'py, PyAny>,
+    capsules: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let m = floats_shaped(poses, "poses", &[None, Some(4), Some(4)], &["P", "4", "4"])?;
+    let isos = m
+        .values()
+        .chunks_exact(16)
+        .enumerate()
+        .map(|(i, v)| {
+            let mut a = [0.0; 16];
+            a.copy_from_slice(v);
+            frames::isometry_from_matrix(&a).map_err(|e| match e {
+                GeometryError::Range { what, .. } => value_error(format!("poses[{i}] {what}")),
+                other => other.with_arg("poses").into(),
+            })
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    let pts = float_array(points, "points")?;
+    let per_pose = pts.shape.len() == 3;
+    if per_pose {
+        check_shape(
+            "points",
+            &pts.shape,
+            &[Some(isos.len()), None, Some(3)],
+            &["P", "N", "3"],
+        )?;
+    } else {
+        check_shape("points", &pts.shape, &[None, Some(3)], &["N", "3"])?;
+    }
+    let n = pts.shape[pts.shape.len() - 2];
+    let caps = floats_shaped(capsules, "capsules", &[None, Some(7)], &["C", "7"])?;
+    let (pv, cv) = (pts.values(), caps.values());
+    let out = py.detach(|| nearest::body_distances(&isos, pv, per_pose, cv))?;
+    to_numpy(py, (isos.len(), n), out)
+}
+
 /// Applies a rigid (4, 4) transform to (N, 3) points.
 #[pyfunction]
 fn transform_points<'py>(
@@ -1135,6 +1178,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(nearest_points_per_cluster, m)?)?;
     m.add_function(wrap_pyfunction!(point_segment_distance, m)?)?;
     m.add_function(wrap_pyfunction!(point_capsule_distance, m)?)?;
+    m.add_function(wrap_pyfunction!(body_distances, m)?)?;
     m.add_function(wrap_pyfunction!(transform_points, m)?)?;
     m.add_function(wrap_pyfunction!(pose_to_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(matrix_to_pose, m)?)?;
