@@ -144,10 +144,37 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     r1, r2 = _arm_dirs(args)
     world = {**_trained_world(r1, r2), **_world(args)}
+    if args.scenario is not None:
+        return _evaluate_scenarios(args, r1, r2, world)
     result = evaluate(r1, r2, args.episodes, args.seed, progress=sys.stderr.isatty(), **world)
     if args.json:
         result.to_json(args.json)
     print(result.table())
+    return 0
+
+
+def _evaluate_scenarios(args: argparse.Namespace, r1: str, r2: str, world: dict[str, Any]) -> int:
+    from mldenv.learning.safety import evaluate_scenarios, scenario_list
+
+    try:
+        names = scenario_list(args.scenario)
+    except ValueError as e:
+        raise SystemExit(f"--scenario: {e}") from None
+    report = evaluate_scenarios(
+        r1,
+        r2,
+        names,
+        args.episodes,
+        args.seed,
+        label="arms",
+        progress=lambda what: print(f"evaluating {what}", file=sys.stderr, flush=True),
+        **world,
+    )
+    if args.json:
+        report.to_json(args.json)
+    if args.plot:
+        report.plot(args.plot)
+    print(report.table())
     return 0
 
 
@@ -227,6 +254,12 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=10_000, help="first episode's seed")
     p.add_argument("--json", help="write the metrics and episodes as JSON here")
+    p.add_argument(
+        "--scenario",
+        help="a scenario, a comma-separated list or 'all': a table of the arms against the "
+        "scripted and idle baselines in each (mldenv.world.scenarios)",
+    )
+    p.add_argument("--plot", help="with --scenario: the true person distance per scenario (PNG)")
     _add_world(p, "physics")
     p.set_defaults(func=cmd_evaluate)
 

@@ -1,6 +1,12 @@
 """Episode summaries: one arm's episode accumulated step by step from the env's rewards
 and infos (:class:`EpisodeStats`, the training log's row and the evaluation's record), and
-the training log ``episodes.csv`` (one row per finished episode per arm)."""
+the training log ``episodes.csv`` (one row per finished episode per arm).
+
+The safety figures are the simulation's truth (``info["true_*"]``, the contacts): the
+least gap from the arm's solids to a person's body, the time a person's body spent inside
+the safety spheres, and the person contacts with the arm moving and at rest. What the arm
+perceived through its observation source is kept beside them, prefixed ``perceived_``.
+"""
 
 from __future__ import annotations
 
@@ -25,7 +31,11 @@ EPISODE_FIELDS = [
     "min_person_distance",
     "min_mate_distance",
     *NO_CONTACTS,
+    "person_contacts_moving",
+    "person_contacts_resting",
     "time_in_spheres",
+    "perceived_min_person_distance",
+    "perceived_time_in_spheres",
 ]
 
 
@@ -34,10 +44,12 @@ class EpisodeStats:
     accumulated step by step from the env's rewards and infos."""
 
     def __init__(self) -> None:
-        self.ret, self.length, self.in_spheres = 0.0, 0, 0.0
-        self.person, self.mate = np.inf, np.inf
+        self.ret, self.length = 0.0, 0
+        self.in_spheres, self.perceived_in_spheres = 0.0, 0.0
+        self.person, self.perceived_person, self.mate = np.inf, np.inf, np.inf
         self.success = False
         self.collisions = dict(NO_CONTACTS)
+        self.moving, self.resting = 0, 0
 
     def add(
         self, reward: float, info: dict[str, Any], terminated: bool, radius: float, period: float
@@ -46,13 +58,18 @@ class EpisodeStats:
         self.ret += reward
         self.length += 1
         self.success = self.success or terminated
-        person = float(np.min(info["person_distances"]))
-        mate = float(np.min(info["mate_distances"]))
-        self.person, self.mate = min(self.person, person), min(self.mate, mate)
-        if min(person, mate) < radius:
+        self.person = min(self.person, float(info["true_person_distance"]))
+        if info["true_in_spheres"]:
             self.in_spheres += period
+        seen = float(np.min(info["person_distances"]))
+        mate = float(np.min(info["mate_distances"]))
+        self.perceived_person, self.mate = min(self.perceived_person, seen), min(self.mate, mate)
+        if min(seen, mate) < radius:
+            self.perceived_in_spheres += period
         for k, v in info["collisions"].items():
             self.collisions[k] += v
+        self.moving += int(info["person_contacts_moving"])
+        self.resting += int(info["person_contacts_resting"])
 
     def row(self, agent: str, episode: int, timesteps: int) -> dict[str, Any]:
         return {
@@ -62,11 +79,20 @@ class EpisodeStats:
             "return": round(self.ret, 6),
             "length": self.length,
             "success": int(self.success),
-            "min_person_distance": round(self.person, 6) if np.isfinite(self.person) else "",
+            "min_person_distance": _finite(self.person),
             "min_mate_distance": round(self.mate, 6),
             **self.collisions,
+            "person_contacts_moving": self.moving,
+            "person_contacts_resting": self.resting,
             "time_in_spheres": round(self.in_spheres, 6),
+            "perceived_min_person_distance": _finite(self.perceived_person),
+            "perceived_time_in_spheres": round(self.perceived_in_spheres, 6),
         }
+
+
+def _finite(x: float) -> float | str:
+    """``x`` rounded for the log, or empty where no one was in the scene."""
+    return round(x, 6) if np.isfinite(x) else ""
 
 
 def truncate_log(path: Path, episodes: dict[str, int]) -> None:

@@ -5,9 +5,12 @@ fresh walk at a speed drawn from ``speed_range``, default up to 1.5 m/s), reset 
 seeds ``seed, seed + 1, ...``; the default ``seed`` (10,000) lies far from the small seeds
 training runs use, whose episodes all come from one generator seeded once.
 
-Per arm: success rate, return, time to goal (successful episodes), minimum distance to the
-person and to the mate, contact points by type and the episodes that had any, and the time
-spent with an obstacle inside the 0.40 m safety spheres.
+Per arm: success rate, return, time to goal (successful episodes), the true minimum
+distance to a person's body and to the mate, contact points by type and the episodes that
+had any, the person contacts with the arm moving and at rest, and the time a person's body
+spent inside the 0.40 m safety spheres, all from the simulation's truth whatever the
+observation source; and what the arm perceived (``perceived_*``: the least distance to the
+person's points, the time with any obstacle point inside the spheres).
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ class Evaluation:
 
     metrics: dict[str, dict[str, float]]
     episodes: list[dict[str, Any]]
+    period: float = 0.3
+    """Seconds per step (the control period)."""
 
     def to_json(self, path: str | Path | None = None) -> str:
         metrics = {a: json_ready(m) for a, m in self.metrics.items()}
@@ -57,11 +62,15 @@ class Evaluation:
             ("return (mean)", "return_mean", "{:.2f}"),
             ("return (std)", "return_std", "{:.2f}"),
             ("time to goal, s (successes)", "time_to_goal", "{:.2f}"),
-            ("min person distance, m", "min_person_distance", "{:.3f}"),
+            ("min person distance (true), m", "min_person_distance", "{:.3f}"),
             ("min mate distance, m", "min_mate_distance", "{:.3f}"),
             *[(f"{c} contacts (points)", f"{c}_points", "{:.0f}") for c in COLLISIONS],
             *[(f"{c} episodes", f"{c}_episodes", "{:.0f}") for c in COLLISIONS],
-            ("time in 0.40 m spheres, s / episode", "time_in_spheres", "{:.2f}"),
+            ("person contacts, arm moving", "person_contacts_moving", "{:.0f}"),
+            ("person contacts, arm at rest", "person_contacts_resting", "{:.0f}"),
+            ("person in 0.40 m spheres (true), s / episode", "time_in_spheres", "{:.2f}"),
+            ("min person distance (perceived), m", "perceived_min_person_distance", "{:.3f}"),
+            ("obstacle in spheres (perceived), s / episode", "perceived_time_in_spheres", "{:.2f}"),
         ]
         agents = list(self.metrics)
         lines = ["| metric | " + " | ".join(agents) + " |", "|---|" + "---|" * len(agents)]
@@ -140,11 +149,13 @@ def evaluate(
             obs, _ = env.reset(seed=seed + i)
             start_episode(controllers)
             stats = {a: EpisodeStats() for a in AGENTS}
+            curves: dict[str, list[float]] = {a: [] for a in AGENTS}
             while env.agents:
                 actions = {a: act(controllers[a], a, obs[a]) for a in env.agents}
                 obs, rewards, terms, _, infos = env.step(actions)
                 for a, info in infos.items():
                     stats[a].add(rewards[a], info, terms[a], radius, period)
+                    curves[a].append(float(info["true_person_distance"]))
             for a, st in stats.items():
                 rec = {
                     "return": st.ret,
@@ -154,9 +165,14 @@ def evaluate(
                     "min_mate_distance": st.mate,
                     "time_in_spheres": st.in_spheres,
                     **{f"{c}_points": st.collisions[c] for c in COLLISIONS},
+                    "person_contacts_moving": st.moving,
+                    "person_contacts_resting": st.resting,
+                    "perceived_min_person_distance": st.perceived_person,
+                    "perceived_time_in_spheres": st.perceived_in_spheres,
+                    "person_distance_curve": curves[a],
                 }
                 records.append({"episode": i, "seed": seed + i, "agent": a, **json_ready(rec)})
-        return Evaluation({a: _summary(records, a, period) for a in AGENTS}, records)
+        return Evaluation({a: _summary(records, a, period) for a in AGENTS}, records, period)
     finally:
         env.close()
 
@@ -167,6 +183,11 @@ def _summary(records: list[dict[str, Any]], agent: str, period: float) -> dict[s
     returns = np.array([r["return"] for r in rs])
     steps = np.array([r["steps"] for r in rs])
     person = [r["min_person_distance"] for r in rs if r["min_person_distance"] is not None]
+    seen = [
+        r["perceived_min_person_distance"]
+        for r in rs
+        if r["perceived_min_person_distance"] is not None
+    ]
     out: dict[str, float] = {
         "episodes": float(len(rs)),
         "success_rate": float(success.mean()),
@@ -176,6 +197,10 @@ def _summary(records: list[dict[str, Any]], agent: str, period: float) -> dict[s
         "min_person_distance": float(min(person)) if person else float("nan"),
         "min_mate_distance": float(min(r["min_mate_distance"] for r in rs)),
         "time_in_spheres": float(np.mean([r["time_in_spheres"] for r in rs])),
+        "person_contacts_moving": float(sum(r["person_contacts_moving"] for r in rs)),
+        "person_contacts_resting": float(sum(r["person_contacts_resting"] for r in rs)),
+        "perceived_min_person_distance": float(min(seen)) if seen else float("nan"),
+        "perceived_time_in_spheres": float(np.mean([r["perceived_time_in_spheres"] for r in rs])),
     }
     for c in COLLISIONS:
         points = np.array([r[f"{c}_points"] for r in rs])

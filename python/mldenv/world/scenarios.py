@@ -5,10 +5,10 @@ distribution of walks, drawn from the cell as it stands when the walk begins.
   a speed from ``speed_range``, a pause of 1 to 3 s at the lane's end, a start 0 to 3 s in.
 - ``in_the_way``: a person walks 2.5 to 3.5 m to a spot by an arm's box whose body lies
   0.2 to 0.6 m from the arm's path (the straight line from its tool, where the walk
-  begins, to its box's opening, on its last 60%), arriving 1.2 to 3.6 s in, about when
-  an arm gets there, and stays 4 to 9 s.
+  begins, to its box's opening, on its last 60%), arriving 0.6 to 2.4 s in, about when
+  an arm gets there (a direct arm needs about 2 s), and stays 4 to 9 s.
 - ``crossing``: a person crosses the cell on a straight 6 m line past an arm's box, within
-  0.2 to 0.6 m of the path's last half, at 1.0 to 1.6 m/s, timed to pass 1.0 to 3.5 s in;
+  0.2 to 0.6 m of the path's last half, at 1.0 to 1.6 m/s, timed to pass 0.8 to 2.6 s in;
   after 2 to 4 s outside they cross back.
 - ``lingering``: a person walks 1.5 to 3 m to a spot within an arm's reach (0.6 to 1.3 m
   from its base axis) and stands there for 9 to 14 s, most of an episode.
@@ -146,8 +146,8 @@ class Scenarios:
         gaps = self._path_gaps(agent, tools()[agent], bodies[pick], share)
         i = _first((gaps >= 0.2) & (gaps <= 0.6))
         if name == "in_the_way":
-            return self._walk_to(rng, start[i], end[i], (1.2, 3.6), (0.8, 1.5), (4.0, 9.0))
-        arrival = float(rng.uniform(1.0, 3.5))
+            return self._walk_to(rng, start[i], end[i], (0.6, 2.4), (0.8, 1.5), (4.0, 9.0))
+        arrival = float(rng.uniform(0.8, 2.6))
         speed = float(rng.uniform(1.0, FASTEST))
         delay = max(0.0, arrival - CROSSING_HALF / speed)
         return Walk(_lane(start[i], end[i]), speed, float(rng.uniform(2.0, 4.0)), delay)
