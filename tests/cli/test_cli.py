@@ -80,6 +80,26 @@ def test_evaluate_fixed_controllers_without_person(tmp_path: Path) -> None:
     assert metrics["robot_1"]["success_rate"] == 1.0, "the scripted arm reaches its box"
 
 
+def test_evaluate_scenarios_against_the_baselines(
+    run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, png = tmp_path / "s.json", tmp_path / "s.png"
+    args = ["evaluate", "--run-dir", str(run), "--scenario", "in_the_way,lingering"]
+    args += ["--episodes", "1", "--dynamics", "kinematic", "--json", str(out), "--plot", str(png)]
+    assert main(args) == 0
+    table = capsys.readouterr().out
+    rows = [r for r in table.splitlines() if r.startswith(("| in_the_way", "| lingering"))]
+    # Two scenarios x (the arms, scripted, idle) x two arms.
+    assert len(rows) == 12
+    assert {r.split("|")[2].strip() for r in rows} == {"arms", "scripted", "idle"}
+    metrics = json.loads(out.read_text())["metrics"]
+    assert metrics["lingering"]["idle"]["robot_1"]["success_rate"] == 0.0
+    with Image.open(png) as img:
+        assert img.size[0] > 400
+    with pytest.raises(SystemExit, match="--scenario"):
+        main(["evaluate", "--run-dir", str(run), "--scenario", "stampede"])
+
+
 def test_plot_and_curves(run: Path, tmp_path: Path) -> None:
     png = tmp_path / "c.png"
     assert main(["plot", str(run), "--output", str(png), "--bin", "20"]) == 0

@@ -57,6 +57,9 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             times faster; :mod:`mldenv.world.kinematic`).
         human: whether people walk in the cell.
         people: how many (each on a walk of its own, one obstacle cluster each).
+        scenario: what the people do (:mod:`mldenv.world.scenarios`): ``"default"``,
+            ``"in_the_way"``, ``"crossing"``, ``"lingering"``, ``"two_people"``, or a
+            sequence of them (a mix, one drawn per walk).
         fixed_path: the original's walk (one lane at 0.9 m/s) in every episode.
         obstacle_source: ``"privileged"`` (the person's exact body), ``"camera_labels"``
             (the camera's cloud, human points from the segmentation mask, DBSCAN) or
@@ -94,6 +97,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         dynamics: str = "physics",
         human: bool = True,
         people: int = 1,
+        scenario: str | Sequence[str] = "default",
         fixed_path: bool = False,
         obstacle_source: str = "privileged",
         mate_policy: str | Callable[[Obs], npt.ArrayLike] = "idle",
@@ -128,6 +132,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             dynamics=dynamics,
             human=human,
             people=people,
+            scenario=scenario if isinstance(scenario, str) else tuple(scenario),
             fixed_path=fixed_path,
             obstacle_source=obstacle_source,
             max_obstacles=max_obstacles,

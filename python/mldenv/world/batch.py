@@ -24,9 +24,8 @@ from mldenv.sim.cell import AGENTS
 from mldenv.sim.people import body_distances
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
-from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND
+from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND, REST_SPEED
 from mldenv.world.obstacles import PrivilegedObstacles
-from mldenv.world.task import REST_SPEED
 from mldenv.world.workspace import Workspace
 
 __all__ = ["BatchStep", "CellBatch", "OneCell", "cells_of"]
@@ -104,8 +103,8 @@ def _in_spheres(
     if not p:
         return np.zeros(n, dtype=bool)
     near = body_distances(poses.reshape(-1, 4, 4), np.repeat(frames, p, axis=0)).reshape(n, p, 4)
-    inside: npt.NDArray[np.bool_] = ((near < radius) & present[:, :, None]).any(axis=(1, 2))
-    return inside
+    inside = (near < radius) & present[:, :, None]
+    return np.asarray(inside.any(axis=(1, 2)), dtype=bool)
 
 
 class CellBatch:
@@ -261,7 +260,7 @@ class CellBatch:
             )
             moved = np.linalg.norm(frames[a] - before[:, a], axis=2).max(axis=1)
             speed = moved / cfg.control_period
-            moving = speed > REST_SPEED
+            moving = w.driven[:, a] & (speed > REST_SPEED)
             person = touched[:, CONTACT_KINDS.index("arm_person")]
             columns = {
                 "distance_to_goal": d_goal[rows],

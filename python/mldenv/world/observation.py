@@ -27,6 +27,7 @@ from mldenv.world.config import FLAT_SLOTS, WorkspaceConfig
 __all__ = [
     "DISTANCE_BOUND",
     "POINT_BOUND",
+    "REST_SPEED",
     "ArmState",
     "Obs",
     "Truth",
@@ -42,6 +43,8 @@ Obs = dict[str, npt.NDArray[np.float32]] | npt.NDArray[np.float32]
 POINT_BOUND = 10.0
 #: Bound of the distances in the observation.
 DISTANCE_BOUND = 20.0
+#: Below this speed (m/s, its fastest distance frame over the step) an arm is at rest.
+REST_SPEED = 0.01
 
 
 @dataclass
@@ -69,6 +72,15 @@ class Truth:
     speed: float
     """The arm's speed over the step: the fastest of its distance frames' displacements
     over the period, m/s (the tool frame is the arm's farthest point from its base)."""
+    driven: bool
+    """Whether the arm was commanded to move in the step."""
+
+    @property
+    def moving(self) -> bool:
+        """Driven and moving (:data:`REST_SPEED` or faster): a person contact now is the
+        arm's doing; otherwise the person walked into a stopped arm (pushing it, in the
+        physics mode)."""
+        return self.driven and self.speed > REST_SPEED
 
     @property
     def person_distance(self) -> float:

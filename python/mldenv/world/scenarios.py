@@ -3,7 +3,7 @@ distribution of walks, drawn from the cell as it stands when the walk begins.
 
 - ``default``: today's lanes (:data:`~mldenv.sim.people.DEFAULT_LANES` or the config's),
   a speed from ``speed_range``, a pause of 1 to 3 s at the lane's end, a start 0 to 3 s in.
-- ``in_the_way``: a person walks 2.5 to 3.5 m to a spot by an arm's box whose body lies
+- ``in_the_way``: a person walks 1.2 to 2.2 m to a spot by an arm's box whose body lies
   0.2 to 0.6 m from the arm's path (the straight line from its tool, where the walk
   begins, to its box's opening, on its last 60%), arriving 0.6 to 2.4 s in, about when
   an arm gets there (a direct arm needs about 2 s), and stays 4 to 9 s.
@@ -213,7 +213,7 @@ def _pools(
         starts = ends + _directions(rng, n) * rng.uniform(1.5, 3.0, (n, 1))
     elif name == "in_the_way":
         ends = goal + _directions(rng, n) * rng.uniform(0.3, 0.7, (n, 1))
-        starts = ends + _directions(rng, n) * rng.uniform(2.5, 3.5, (n, 1))
+        starts = ends + _directions(rng, n) * rng.uniform(1.2, 2.2, (n, 1))
     else:
         meets = goal + _directions(rng, n) * rng.uniform(0.4, 0.9, (n, 1))
         # Past the goal, not at it: along the circle about it, give or take 20 degrees.
@@ -269,8 +269,8 @@ def _free(footprints: FloatArray, starts: FloatArray, ends: FloatArray) -> npt.N
     t_in = np.where(along, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(-1)
     t_out = np.where(along, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(-1)
     crosses = np.maximum(t_in, 0.0) <= np.minimum(t_out, 1.0)
-    clear: npt.NDArray[np.bool_] = (np.where(crosses, 0.0, gap) > FOOT_RADIUS + CLEARANCE).all(-1)
-    return clear
+    clear = np.where(crosses, 0.0, gap) > FOOT_RADIUS + CLEARANCE
+    return np.asarray(clear.all(axis=-1), dtype=bool)
 
 
 def _directions(rng: np.random.Generator, m: int) -> FloatArray:

@@ -9,7 +9,8 @@ A new reward or success criterion touches this module only; the world that steps
 ``info`` keeps what the arm perceived (``person_distances``, ``mate_distances``: the
 observation source's points) apart from the simulation's truth (``true_person_distance``,
 ``true_person_gaps``, ``true_in_spheres``, ``arm_speed``, and the person contacts split by
-whether the arm was moving: ``person_contacts_moving``, ``person_contacts_resting``).
+whether the arm was moving, :attr:`~mldenv.world.observation.Truth.moving`:
+``person_contacts_moving``, ``person_contacts_resting``).
 """
 
 from __future__ import annotations
@@ -25,11 +26,7 @@ from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.observation import ArmState
 
-__all__ = ["REST_SPEED", "PlaceTask", "pose_above_box"]
-
-#: Below this speed (m/s, its fastest distance frame over the step) an arm is at rest: a
-#: person contact then is the person walking into a stopped arm.
-REST_SPEED = 0.01
+__all__ = ["PlaceTask", "pose_above_box"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -91,7 +88,7 @@ class PlaceTask:
         )
         truth = state.truth
         touched = state.collisions["arm_person"]
-        moving = truth.speed > REST_SPEED
+        moving = truth.moving
         return reward, {
             "distance_to_goal": d_goal,
             "person_distances": state.features.person_min_distances,

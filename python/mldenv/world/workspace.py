@@ -114,6 +114,10 @@ class Workspace:
         #: (cells, 2, 4, 3) both arms' distance frames before the last step (or where they
         #: were reset): each arm's speed over the step is measured from them.
         self.frames_before: npt.NDArray[np.float64] | None = None
+        #: (cells, 2) whether each arm was commanded to move in the last step: a person
+        #: contact with an arm commanded still (pushed, in the physics mode, or held by its
+        #: protective stop) is the person walking into a stopped arm.
+        self.driven = np.zeros((cells, len(AGENTS)), dtype=bool)
         self.task = PlaceTask(self.sim, self.cell, config)
         # Where no person may stand: the table, the stands and the boxes, on the floor.
         footprints = np.array(
@@ -226,6 +230,7 @@ class Workspace:
             self.frames_before = self.frames_now()
         for agent in agents:
             self.frames_before[cell, AGENTS.index(agent)] = self.distance_frames(agent, cell)
+            self.driven[cell, AGENTS.index(agent)] = False
 
     def renew_walks(self, rng: np.random.Generator, cell: int = 0) -> None:
         """Gives every person whose walk is over a new one starting now, so that people
@@ -271,6 +276,7 @@ class Workspace:
         dynamics), the people moving on their walks; returns per arm its contacts, by what
         they touch."""
         self.frames_before = self.frames_now()
+        self.driven[0] = [bool(np.any(qdots.get(a, 0.0) != 0.0)) for a in AGENTS]
         collisions, self._t[0] = self.dynamics.advance(
             qdots, self._walks[0], self._starts[0], self._t[0]
         )
@@ -288,6 +294,7 @@ class Workspace:
         if not isinstance(self.dynamics, KinematicDynamics):
             raise RuntimeError("advance_all needs dynamics='kinematic'")
         self.frames_before = self.frames_now()
+        self.driven = np.any(np.asarray(qdot) != 0.0, axis=2)
         contacts, _, _ = self.dynamics.advance_all(qdot)
         for c in range(self.cells):
             self._t[c] += self.config.control_period
@@ -313,6 +320,7 @@ class Workspace:
             self.dynamics.person_gaps(agent, cell),
             bool((near < self.config.safety_radius).any()),
             speed,
+            bool(self.driven[cell, AGENTS.index(agent)]),
         )
 
     def joint_positions(self, agent: str, cell: int = 0) -> FloatArray:
