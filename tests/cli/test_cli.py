@@ -125,15 +125,22 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     out = tmp_path / "results"
     args = ["reproduce", "--config", str(tmp_path / "tiny.toml"), "--output", str(out)]
     args += ["--seeds", "1", "--timesteps", "32", "--workers", "1", "--eval-episodes", "1"]
+    args += ["--scenarios", "in_the_way,crossing", "--scenario-episodes", "2"]
     assert main([*args, "--conditions", "person"]) == 0
     report = (out / "report.md").read_text()
     assert "robot-2" in report and "Held-out evaluation" in report
     assert "### Physics mode" in report and "### Kinematic mode" in report
     assert "## Transfer: learned in the kinematic mode" in report
     assert (out / "curves.png").is_file() and (out / "curves.csv").is_file()
+    assert "## Safety where it is tested" in report and (out / "scenarios.png").is_file()
+    table = (out / "scenarios.md").read_text()
+    for scenario in ("in_the_way", "crossing"):
+        for controller in ("learned", "scripted", "idle"):
+            assert table.count(f"| {scenario} | {controller} |") == 2
     run = out / "runs" / "person" / "seed0"
     result = json.loads((run / "evaluation.json").read_text())
     assert set(result["evaluations"]) == {"physics", "kinematic"}
+    assert set(result["scenarios"]) == {"in_the_way", "crossing"}
     assert json.loads((run / "config.json").read_text())["dynamics"] == "kinematic"
     assert json.loads((run / "progress.json").read_text())["phase"] == "done"
     # Not a terminal: the progress goes to stderr as plain lines, the last one at 100%.

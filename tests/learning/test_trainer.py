@@ -4,6 +4,7 @@ determinism, save / load, checkpoints and resume; and a learning sanity check.""
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 from typing import Any
 
@@ -208,11 +209,29 @@ def test_resume_cuts_the_log_back_to_the_checkpoint(tmp_path: Path) -> None:
         ({"learning_rate": float("nan")}, "learning_rate must be a finite number"),
         ({"clip_range": float("inf")}, r"clip_range must be a finite number in \(0.0, inf\)"),
         ({"ent_coef": -0.01}, r"ent_coef must be a finite number in \[0.0, inf\), got -0.01"),
+        ({"scenario": "stampede"}, "scenario must be among"),
     ],
 )
 def test_bad_config(options: dict[str, Any], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         TrainConfig(**options)
+
+
+def test_arms_learn_among_a_mix_of_scenarios(tmp_path: Path) -> None:
+    trainer = _trainer(tmp_path, scenario=["in_the_way", "two_people"])
+    try:
+        world = trainer.shared.world
+        assert world.config.scenario == ("in_the_way", "two_people")
+        assert len(world.people) == 2
+        trainer.train()
+        # A walk renewed while the arms learn comes from the mix too: every walk of
+        # the in-the-way family stops by a box for 4 to 9 s, the crossings for 2 to 4.
+        for cell in range(world.cells):
+            assert all(2.0 <= w.pause <= 9.0 for w in world._walks[cell])
+    finally:
+        trainer.close()
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert saved["scenario"] == ["in_the_way", "two_people"]
 
 
 def test_unknown_option_is_named() -> None:

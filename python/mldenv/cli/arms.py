@@ -52,6 +52,30 @@ def _add_world(p: argparse.ArgumentParser, dynamics_default: str) -> None:
     )
 
 
+def _scenarios(value: str) -> str | tuple[str, ...]:
+    """A ``--scenario`` of one name or a comma-separated mix, checked."""
+    from mldenv.world.scenarios import scenario_names
+
+    names = tuple(v.strip() for v in value.split(","))
+    try:
+        scenario_names(names)
+    except ValueError as e:
+        raise SystemExit(f"--scenario: {e}") from None
+    return names[0] if len(names) == 1 else names
+
+
+def _scenario_table_names(value: str) -> tuple[str, ...]:
+    """``--scenarios``: ``all``, ``none`` or a comma-separated list, checked."""
+    if value == "none":
+        return ()
+    from mldenv.learning.safety import scenario_list
+
+    try:
+        return scenario_list(value)
+    except ValueError as e:
+        raise SystemExit(f"--scenarios: {e}") from None
+
+
 def _resolve_arm(spec: str, agent: str) -> str:
     if spec == "shipped":
         from mldenv.learning.arms import shipped_arm
@@ -91,6 +115,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         )
         if args.speed_range:
             d["speed_range"] = tuple(args.speed_range)
+        if args.scenario:
+            d["scenario"] = _scenarios(args.scenario)
         for agent in ("robot_1", "robot_2"):
             spec = getattr(args, agent)
             if spec is not None:
@@ -204,6 +230,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         obstacle_source=args.obstacle_source,
         dynamics=args.dynamics or base.pop("dynamics", "kinematic"),
         eval_dynamics=tuple(args.eval_dynamics),
+        scenarios=_scenario_table_names(args.scenarios),
+        scenario_episodes=args.scenario_episodes,
         train=base,
     )
     report = reproduce(exp, progress=not args.quiet)
@@ -243,6 +271,11 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--cells",
         type=int,
         help="copies of the cell learned in at once (kinematic mode: 16; physics: 1)",
+    )
+    p.add_argument(
+        "--scenario",
+        help="what the people do while the arms learn: a scenario or a comma-separated mix "
+        "(default)",
     )
     _add_world(p, "kinematic")
     p.set_defaults(func=cmd_train)
@@ -290,6 +323,19 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=["physics", "kinematic"],
         choices=["physics", "kinematic"],
         help="the modes the trained arms are evaluated in (both by default)",
+    )
+    p.add_argument(
+        "--scenarios",
+        default="all",
+        help="the scenarios the arms trained with the person are evaluated in against the "
+        "baselines: all, none or a comma-separated list",
+    )
+    p.add_argument(
+        "--scenario-episodes",
+        dest="scenario_episodes",
+        type=int,
+        default=30,
+        help="episodes per seed and scenario",
     )
     p.add_argument(
         "--quiet", action="store_true", help="no progress line (it goes to stderr otherwise)"

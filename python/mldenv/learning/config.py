@@ -74,6 +74,9 @@ class TrainConfig(Options):
     cells 632, 32 cells 665."""
     human: bool = True
     people: int = 1
+    scenario: str | tuple[str, ...] = "default"
+    """What the people do while the arms learn (:mod:`mldenv.world.scenarios`): a name, or
+    several (a mix, one drawn per walk)."""
     fixed_path: bool = False
     speed_range: tuple[float, float] = (0.3, 1.5)
     action_scale: float = 0.5
@@ -118,6 +121,8 @@ class TrainConfig(Options):
     def __post_init__(self) -> None:
         self.speed_range = (float(self.speed_range[0]), float(self.speed_range[1]))
         self.pi, self.vf = tuple(self.pi), tuple(self.vf)
+        if not isinstance(self.scenario, str):
+            self.scenario = tuple(self.scenario)
         if self.policy not in POLICIES:
             raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
         for agent in AGENTS:
@@ -183,6 +188,7 @@ class TrainConfig(Options):
             dynamics=self.dynamics,
             human=self.human,
             people=self.people,
+            scenario=self.scenario,
             fixed_path=self.fixed_path,
             speed_range=self.speed_range,
             action_scale=self.action_scale,

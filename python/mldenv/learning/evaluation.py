@@ -49,10 +49,22 @@ class Evaluation:
 
     def to_json(self, path: str | Path | None = None) -> str:
         metrics = {a: json_ready(m) for a, m in self.metrics.items()}
-        text = json.dumps({"metrics": metrics, "episodes": self.episodes}, indent=2)
+        data = {"metrics": metrics, "episodes": self.episodes, "period": self.period}
+        text = json.dumps(data, indent=2)
         if path is not None:
             Path(path).write_text(text + "\n")
         return text
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> Evaluation:
+        """An evaluation :meth:`to_json` wrote (missing figures, written as null, are
+        NaN)."""
+        data = json.loads(Path(path).read_text())
+        metrics = {
+            a: {k: float("nan") if v is None else v for k, v in m.items()}
+            for a, m in data["metrics"].items()
+        }
+        return cls(metrics, data["episodes"], data.get("period", 0.3))
 
     def table(self) -> str:
         """The summaries as a Markdown table, one column per arm."""

@@ -12,7 +12,11 @@ Writes into the output directory:
   training steps, mean and spread over seeds, per condition;
 - ``evaluation.md`` and ``report.md``: the evaluation table and what the numbers say,
   including whether robot-2 (far from the person) learns faster than robot-1, and each
-  seed's success in the kinematic mode against the physics.
+  seed's success in the kinematic mode against the physics;
+- ``scenarios.md``, ``scenarios.png``: the arms trained with the person in every scenario
+  of :mod:`mldenv.world.scenarios` against the person-blind ``scripted`` and the ``idle``
+  baselines on the same episodes (:mod:`~mldenv.learning.safety`), the safety figures
+  from the simulation's truth, and the true person distance over the episode.
 
 While it runs, one line shows the steps of all runs with the time left and each run's
 steps and recent success (:class:`~mldenv.learning.progress.Monitor`): redrawn in place on
@@ -45,6 +49,7 @@ from mldenv.learning.curves import (
 from mldenv.learning.progress import Monitor, write_progress
 from mldenv.records import json_ready
 from mldenv.sim.cell import AGENTS
+from mldenv.world.scenarios import SCENARIOS
 
 __all__ = ["ExperimentConfig", "evaluation_table", "reproduce"]
 
@@ -66,6 +71,11 @@ class ExperimentConfig:
     eval_dynamics: tuple[str, ...] = DYNAMICS
     """The modes every run's arms are evaluated in (the same held-out episodes in each)."""
     obstacle_source: str = "privileged"
+    scenarios: tuple[str, ...] = SCENARIOS
+    """The scenarios the arms trained with the person are evaluated in (none: no table)."""
+    scenario_episodes: int = 30
+    scenario_dynamics: str = "kinematic"
+    """The mode the scenario episodes run in."""
     train: dict[str, Any] = field(default_factory=dict)
     """Training options shared by every run (:class:`~mldenv.learning.config.TrainConfig`)."""
     bin: int = 2000
@@ -84,14 +94,38 @@ class ExperimentConfig:
             raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
         if not self.eval_dynamics or set(self.eval_dynamics) - set(DYNAMICS):
             raise ValueError(f"eval_dynamics must be among {DYNAMICS}, got {self.eval_dynamics}")
+        self.scenarios = tuple(self.scenarios)
+        if set(self.scenarios) - set(SCENARIOS):
+            raise ValueError(f"scenarios must be among {SCENARIOS}, got {self.scenarios}")
+        if self.scenario_dynamics not in DYNAMICS:
+            raise ValueError(
+                f"scenario_dynamics must be one of {DYNAMICS}, got {self.scenario_dynamics!r}"
+            )
+        if self.scenario_episodes < 1:
+            raise ValueError(f"scenario_episodes must be >= 1, got {self.scenario_episodes}")
+
+    @property
+    def scenario_runs(self) -> dict[str, Any]:
+        """What each run with the person evaluates its arms in besides the held-out
+        episodes: the scenarios, their episodes and mode."""
+        return {
+            "scenarios": self.scenarios,
+            "episodes": self.scenario_episodes,
+            "dynamics": self.scenario_dynamics,
+        }
 
 
 def _run(
-    run_dir: str, options: dict[str, Any], eval_episodes: int, eval_dynamics: tuple[str, ...]
+    run_dir: str,
+    options: dict[str, Any],
+    eval_episodes: int,
+    eval_dynamics: tuple[str, ...],
+    scenario_runs: dict[str, Any],
 ) -> dict[str, Any]:
     """One seed of one condition: train (or resume), save, evaluate with the person in
-    each of ``eval_dynamics``. ``evaluation.json`` is written after each part, so a run
-    started again skips what is done."""
+    each of ``eval_dynamics``, and (trained with the person) in each scenario of
+    ``scenario_runs``. ``evaluation.json`` is written after each part, so a run started
+    again skips what is done."""
     from mldenv.learning.arms import trained_world
     from mldenv.learning.config import TrainConfig
     from mldenv.learning.evaluation import evaluate
@@ -131,6 +165,22 @@ def _run(
         ev.to_json(run / f"evaluation_{dynamics}_episodes.json")
         evaluations[dynamics] = {"metrics": ev.metrics, "seconds": time.perf_counter() - start}
         done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+    scenarios = result.setdefault("scenarios", {})
+    for name in scenario_runs["scenarios"] if options.get("human", True) else ():
+        if name in scenarios:
+            continue
+        write_progress(run, total, total, {}, f"scenario {name}")
+        ev = evaluate(
+            str(run / "robot_1"),
+            str(run / "robot_2"),
+            scenario_runs["episodes"],
+            dynamics=scenario_runs["dynamics"],
+            scenario=name,
+            **trained_world(str(run / "robot_1")),
+        )
+        ev.to_json(run / f"scenario_{name}_episodes.json")
+        scenarios[name] = ev.metrics
+        done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
     write_progress(run, total, total, {}, "done")
     return result
 
@@ -157,7 +207,14 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
     ctx = get_context("spawn")
     with ProcessPoolExecutor(config.workers, mp_context=ctx) as pool:
         futures = {
-            key: pool.submit(_run, run_dir, opts, config.eval_episodes, config.eval_dynamics)
+            key: pool.submit(
+                _run,
+                run_dir,
+                opts,
+                config.eval_episodes,
+                config.eval_dynamics,
+                config.scenario_runs,
+            )
             for key, (run_dir, opts) in jobs.items()
         }
         monitor = None
@@ -191,9 +248,73 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
     (out / "evaluation.md").write_text(
         "\n\n".join(f"## {d.capitalize()} mode\n\n{t}" for d, t in tables.items()) + "\n"
     )
+    scenario_table = ""
+    if config.scenarios and "person" in config.conditions:
+        scenario_table = _scenarios(config, [Path(d) for d in _person_runs(jobs, config)])
+        (out / "scenarios.md").write_text(scenario_table + "\n")
     report = out / "report.md"
-    report.write_text(_report(config, curves, results, tables, wall))
+    report.write_text(_report(config, curves, results, tables, wall, scenario_table))
     return report
+
+
+def _person_runs(
+    jobs: dict[tuple[str, int], tuple[str, Any]], config: ExperimentConfig
+) -> list[str]:
+    return [jobs[("person", s)][0] for s in range(config.seeds)]
+
+
+def _scenarios(config: ExperimentConfig, runs: list[Path]) -> str:
+    """The scenario table of the arms trained with the person (mean over seeds, [min, max])
+    against the baselines, and ``scenarios.png``."""
+    from mldenv.learning.arms import trained_world
+    from mldenv.learning.evaluation import Evaluation
+    from mldenv.learning.safety import COLUMNS, ScenarioReport, evaluate_scenarios
+
+    world = trained_world(str(runs[0] / "robot_1"))
+    baselines = evaluate_scenarios(
+        None,
+        None,
+        config.scenarios,
+        config.scenario_episodes,
+        dynamics=config.scenario_dynamics,
+        **world,
+    )
+    head = "| scenario | controller | arm | success | " + " | ".join(c[0] for c in COLUMNS)
+    lines = [head + " |", "|---|---|---|---|" + "---|" * len(COLUMNS)]
+    pooled: dict[str, dict[str, Evaluation]] = {}
+    for name in config.scenarios:
+        seeds = [Evaluation.from_json(r / f"scenario_{name}_episodes.json") for r in runs]
+        episodes = [
+            {**e, "episode": k * config.scenario_episodes + e["episode"]}
+            for k, ev in enumerate(seeds)
+            for e in ev.episodes
+        ]
+        pooled[name] = {"learned": Evaluation({}, episodes, seeds[0].period)}
+        pooled[name].update(baselines.results[name])
+        for agent in AGENTS:
+            cells = [_spread([ev.metrics[agent]["success_rate"] for ev in seeds], "{:.0%}")]
+            cells += [_spread([ev.metrics[agent][k] for ev in seeds], f) for _, k, f in COLUMNS]
+            lines.append(f"| {name} | learned | {agent} | " + " | ".join(cells) + " |")
+        for controller, ev in baselines.results[name].items():
+            for agent in AGENTS:
+                m = ev.metrics[agent]
+                cells = [_spread([m["success_rate"]], "{:.0%}")]
+                cells += [_spread([m[k]], f) for _, k, f in COLUMNS]
+                lines.append(f"| {name} | {controller} | {agent} | " + " | ".join(cells) + " |")
+    ScenarioReport(pooled, config.scenario_episodes).plot(
+        config.output / "scenarios.png", ["learned", "scripted"]
+    )
+    return "\n".join(lines)
+
+
+def _spread(values: list[float | None], fmt: str) -> str:
+    """The mean of ``values`` and, for several, [min, max]; n/a with none finite."""
+    vals = [v for v in values if v is not None and np.isfinite(v)]
+    if not vals:
+        return "n/a"
+    if len(values) == 1:
+        return fmt.format(vals[0])
+    return f"{fmt.format(np.mean(vals))} [{fmt.format(min(vals))}, {fmt.format(max(vals))}]"
 
 
 def evaluation_table(
@@ -237,6 +358,7 @@ def _report(
     results: dict[tuple[str, int], dict[str, Any]],
     tables: dict[str, str],
     wall: float,
+    scenario_table: str = "",
 ) -> str:
     lines = [
         "# mldenv reproduce: both arms learning in the shared cell",
@@ -292,6 +414,24 @@ def _report(
         lines += [f"### {dynamics.capitalize()} mode", "", table, ""]
     if set(DYNAMICS) <= set(tables):
         lines += _transfer(results, config)
+    if scenario_table:
+        lines += [
+            "## Safety where it is tested: the scenarios",
+            "",
+            f"The arms trained with the person, {config.scenario_episodes} episodes per "
+            f"seed and scenario in the {config.scenario_dynamics} mode, against the "
+            "person-blind `scripted` controller and `idle` arms on the same episodes "
+            "(mldenv.world.scenarios). Every figure is the simulation's truth: the least gap "
+            "from an arm's solids to a person's body, the time a person's body was inside "
+            "the arm's 0.40 m safety spheres, person contacts with the arm driven and "
+            "moving or at rest (the person walked into it), episodes touching the table. "
+            "Learned: mean over seeds [min, max].",
+            "",
+            scenario_table,
+            "",
+            "![scenarios](scenarios.png)",
+            "",
+        ]
     lines += [
         "Training seconds per run: "
         + ", ".join(
