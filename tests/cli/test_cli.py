@@ -115,9 +115,20 @@ def test_plot_and_curves(run: Path, tmp_path: Path) -> None:
 
 def test_demo_writes_a_gif(run: Path, tmp_path: Path) -> None:
     gif = tmp_path / "demo.gif"
-    assert main(["demo", "--run-dir", str(run), "--output", str(gif), "--episodes", "1"]) == 0
+    args = ["demo", "--run-dir", str(run), "--output", str(gif), "--episodes", "1"]
+    assert main([*args, "--size", "320", "240", "--smooth", "2"]) == 0
     with Image.open(gif) as img:
-        assert img.n_frames >= 2 and img.size == (320, 240)
+        assert img.n_frames >= 3 and img.size == (320, 240)
+    webp = tmp_path / "demo.webp"
+    args = ["demo", "--robot-1", "scripted", "--robot-2", "scripted", "--output", str(webp)]
+    assert main([*args, "--episodes", "1", "--scenario", "in_the_way", "--smooth", "3"]) == 0
+    with Image.open(webp) as img:
+        # The first frame, then 3 per step until both arms are in their boxes; 640 x 480
+        # by default.
+        assert (img.n_frames - 1) % 3 == 0 and 1 < img.n_frames < 1 + 3 * 40
+        assert img.size == (640, 480)
+    with pytest.raises(ValueError, match=r"output must be a \.gif or \.webp"):
+        main(["demo", "--robot-1", "idle", "--robot-2", "idle", "--output", "x.mp4"])
 
 
 def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

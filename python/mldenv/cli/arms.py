@@ -244,7 +244,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     r1, r2 = _arm_dirs(args)
     world = {**_trained_world(r1, r2), **_world(args)}
-    out = record(r1, r2, args.output, seed=args.seed, episodes=args.episodes, **world)
+    if args.scenario:
+        world["scenario"] = _scenarios(args.scenario)
+    out = record(
+        r1,
+        r2,
+        args.output,
+        seed=args.seed,
+        episodes=args.episodes,
+        width=args.size[0],
+        height=args.size[1],
+        smooth=args.smooth,
+        **world,
+    )
     print(f"wrote {out}")
     return 0
 
@@ -358,12 +370,19 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser("demo", help="a GIF of a trained pair with the person walking")
+    p = sub.add_parser(
+        "demo", help="an animation (GIF or WebP) of a pair of arms with the people walking"
+    )
     p.add_argument("--run-dir", help="a training run whose arms to show")
     p.add_argument("--robot-1", dest="robot_1", help=ARM_HELP + " (default: shipped)")
     p.add_argument("--robot-2", dest="robot_2", help=ARM_HELP + " (default: shipped)")
-    p.add_argument("--output", default="demo.gif")
+    p.add_argument("--output", default="demo.gif", help="a .gif or .webp file")
     p.add_argument("--seed", type=int, default=10_000)
     p.add_argument("--episodes", type=int, default=2)
+    p.add_argument(
+        "--scenario", help="what the people do (in_the_way puts a person in an arm's way)"
+    )
+    p.add_argument("--size", type=int, nargs=2, default=[640, 480], metavar=("WIDTH", "HEIGHT"))
+    p.add_argument("--smooth", type=int, default=4, help="frames per 0.3 s control step")
     _add_world(p, "physics")
     p.set_defaults(func=cmd_demo)

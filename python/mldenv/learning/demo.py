@@ -1,4 +1,17 @@
-"""``mldenv demo``: a GIF of two arms in the cell with the person walking."""
+"""``mldenv demo``: an animation (GIF or WebP) of two arms in the cell with the people
+walking, in any scenario (``scenario="in_the_way"`` puts a person in an arm's way).
+
+Each control step is drawn in ``smooth`` frames, in real time: between two steps the
+arms' joints move along the straight line in joint space that the held velocity command
+gives (the kinematic mode's exact path; the physics' within its motor lag) and the people
+walk on. The in-between frames are posed in PyBullet with its state saved and restored
+around them, so the episode runs as it would unwatched. Drawn over every frame: each
+arm's 0.40 m safety spheres about its four distance frames (red where a person's body is
+inside one: the simulation's truth; green otherwise), the obstacle points the arm
+perceived when it chose its action (its observation source's nearest points: yellow for
+robot-1, cyan for robot-2), the scenario, the time and each arm's true distance to the
+nearest person.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +19,28 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
+from mldenv import geometry
 from mldenv.envs.parallel import SharedWorkspaceParallelEnv
 from mldenv.learning.evaluation import act, load_controllers, policies_flat, start_episode
+from mldenv.sim.cell import AGENTS
+from mldenv.sim.people import body_distances
+from mldenv.world.physics import PhysicsDynamics
+from mldenv.world.workspace import View, Workspace
 
 __all__ = ["record"]
+
+FloatArray = npt.NDArray[np.float64]
+#: Each arm's colour for the points it perceives.
+POINT_COLOURS = {"robot_1": (255, 220, 0), "robot_2": (0, 220, 255)}
+FORMATS = (".gif", ".webp")
+LEGEND = (
+    "circles: 0.40 m safety spheres (red: a person's body inside)\n"
+    "dots: the obstacle points each arm perceives (yellow robot_1, cyan robot_2)"
+)
+#: Closer than the env's view: the arms, the boxes and the people by them fill the frame.
+DEMO_VIEW = View((1.9, -2.5, 2.0), (-0.1, -0.15, 0.55), 55.0)
 
 
 def record(
@@ -19,32 +49,153 @@ def record(
     output: str | Path,
     seed: int = 10_000,
     episodes: int = 2,
-    fps: int = 10,
+    width: int = 640,
+    height: int = 480,
+    smooth: int = 4,
     **world: Any,
 ) -> Path:
     """Plays ``episodes`` seeded episodes of both arms (trained directories or fixed
-    controllers) and writes every control step's frame to ``output`` (a GIF)."""
+    controllers) and writes them to ``output`` (``.gif`` or ``.webp``): ``smooth`` frames
+    per control step of ``width`` x ``height``, with the overlays of the module
+    docstring; ``world`` are the cell's options (``scenario``, ``dynamics``, ...)."""
     from PIL import Image
 
     out = Path(output)
-    if out.suffix.lower() != ".gif":
-        raise ValueError(f"output must be a .gif file, got {out}")
+    if out.suffix.lower() not in FORMATS:
+        raise ValueError(f"output must be a {' or '.join(FORMATS)} file, got {out}")
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if smooth < 1:
+        raise ValueError(f"smooth must be >= 1, got {smooth}")
+    if width < 64 or height < 48:
+        raise ValueError(f"the frames must be at least 64 x 48, got {width} x {height}")
     world.setdefault("flat_observation", policies_flat(robot_1, robot_2))
     env = SharedWorkspaceParallelEnv(render_mode="rgb_array", **world)
-    frames = []
+    w = env.world
+    frames: list[Image.Image] = []
     try:
         controllers = load_controllers(robot_1, robot_2, env, seed)
         for i in range(episodes):
             obs, _ = env.reset(seed=seed + i)
             start_episode(controllers)
-            frames.append(env.render())
+            seen = _perceived(w)
+            frames.append(_frame(w, seen, width, height, w.t))
             while env.agents:
+                q0 = {a: w.joint_positions(a) for a in AGENTS}
+                t0 = w.t
                 obs, *_ = env.step({a: act(controllers[a], a, obs[a]) for a in env.agents})
-                frames.append(env.render())
+                frames += _between(w, q0, t0, smooth, seen, width, height)
+                seen = _perceived(w)
+                frames.append(_frame(w, seen, width, height, w.t))
     finally:
         env.close()
-    images = [Image.fromarray(np.asarray(f)) for f in frames if f is not None]
-    images[0].save(out, save_all=True, append_images=images[1:], duration=1000 // fps, loop=0)
+    period_ms = round(1000 * w.config.control_period / smooth)
+    frames[0].save(
+        out, save_all=True, append_images=frames[1:], duration=period_ms, loop=0, quality=70
+    )
     return out
+
+
+def _perceived(w: Workspace) -> dict[str, FloatArray]:
+    """Each arm's perceived obstacle points now, (M, 3) in the world."""
+    out = {}
+    for agent in AGENTS:
+        arm = w.cell.robots[agent]
+        features = w.state(agent).features
+        base = geometry.pose_to_matrix(arm.base_position, arm.base_orientation)
+        pts = features.points[features.mask].reshape(-1, 3)
+        out[agent] = pts @ base[:3, :3].T + base[:3, 3]
+    return out
+
+
+def _between(
+    w: Workspace,
+    q0: dict[str, FloatArray],
+    t0: float,
+    smooth: int,
+    seen: dict[str, FloatArray],
+    width: int,
+    height: int,
+) -> list[Any]:
+    """The ``smooth - 1`` frames between the state at (``q0``, ``t0``) and now."""
+    if smooth == 1:
+        return []
+    w.dynamics.sync()
+    c = w.sim.client
+    q1 = {a: w.joint_positions(a) for a in AGENTS}
+    t1 = w.t
+    saved = c.saveState()
+    frames = []
+    try:
+        for k in range(1, smooth):
+            f = k / smooth
+            for a in AGENTS:
+                w.cell.robots[a].reset(q0[a] + f * (q1[a] - q0[a]))
+            for person, walk, start in zip(w.people, w.walks, w.starts, strict=False):
+                person.follow(walk, t0 + f * (t1 - t0) - start)
+            frames.append(_frame(w, seen, width, height, t0 + f * (t1 - t0), synced=False))
+    finally:
+        c.restoreState(saved)
+        c.removeState(saved)
+        # The people's own record of where they are: put back with them.
+        for person, walk, start in zip(w.people, w.walks, w.starts, strict=False):
+            person.follow(walk, t1 - start)
+    return frames
+
+
+def _frame(
+    w: Workspace,
+    seen: dict[str, FloatArray],
+    width: int,
+    height: int,
+    t: float,
+    synced: bool = True,
+) -> Any:
+    """The cell as PyBullet shows it, with the overlays (see the module docstring);
+    ``synced=False``: PyBullet's bodies are posed by hand, draw them as they stand. The
+    true gaps are PyBullet's closest points of the bodies as drawn."""
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(w.render(width, height, sync=synced, camera=DEMO_VIEW))
+    view, proj = w.view(width, height, DEMO_VIEW)
+    draw = ImageDraw.Draw(img)
+    posed = PhysicsDynamics(w.sim, w.cell, w.people, 1)
+    right = view[0, :3]
+    poses = [p.pose_matrix() for p in w.people if p.present]
+    radius = w.config.safety_radius
+    lines = [f"{_scenario(w)}  t = {t:4.1f} s"]
+    for agent in AGENTS:
+        centres = w.cell.robots[agent].distance_frame_positions()
+        inside = np.asarray((body_distances(poses, centres) < radius).any(axis=0), dtype=bool)
+        for centre, hit in zip(centres, inside, strict=True):
+            u, v = _project(view, proj, centre, width, height)
+            edge, _ = _project(view, proj, centre + right * radius, width, height)
+            if u is not None and v is not None and edge is not None:
+                du = abs(edge - u)
+                colour = (230, 40, 40) if hit else (40, 200, 80)
+                draw.ellipse((u - du, v - du, u + du, v + du), outline=colour, width=2)
+        for p in seen[agent]:
+            u, v = _project(view, proj, p, width, height)
+            if u is not None and v is not None:
+                draw.ellipse((u - 3, v - 3, u + 3, v + 3), fill=POINT_COLOURS[agent])
+        gap = float(posed.person_gaps(agent).min(initial=np.inf))
+        lines.append(f"{agent}: person {'-' if not np.isfinite(gap) else f'{gap:.2f} m'}")
+    draw.multiline_text((8, 6), "\n".join(lines), fill=(0, 0, 0))
+    draw.multiline_text((8, height - 44), LEGEND, fill=(60, 60, 60))
+    return img
+
+
+def _scenario(w: Workspace) -> str:
+    s = w.config.scenario
+    return s if isinstance(s, str) else "+".join(s)
+
+
+def _project(
+    view: FloatArray, proj: FloatArray, point: FloatArray, width: int, height: int
+) -> tuple[float | None, float | None]:
+    """The pixel of a world point (None behind the camera)."""
+    clip = proj @ view @ np.append(point, 1.0)
+    if clip[3] <= 1e-9:
+        return None, None
+    x, y = clip[0] / clip[3], clip[1] / clip[3]
+    return (x + 1) / 2 * width, (1 - y) / 2 * height

@@ -12,7 +12,7 @@ same world.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -42,10 +42,23 @@ from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
 from mldenv.world.scenarios import DefaultWalks, Scenarios
 from mldenv.world.task import PlaceTask
 
-__all__ = ["WALK_DELAY", "Workspace"]
+__all__ = ["DEFAULT_VIEW", "WALK_DELAY", "View", "Workspace"]
 
 #: The default scenario's latest start of a walk, seconds into the episode.
 WALK_DELAY = 3.0
+
+
+class View(NamedTuple):
+    """A camera for :meth:`Workspace.render`: the eye, the point looked at (m), the
+    vertical field of view (degrees)."""
+
+    eye: tuple[float, float, float]
+    target: tuple[float, float, float]
+    fov: float
+
+
+#: The whole cell from a corner.
+DEFAULT_VIEW = View((2.6, -2.6, 2.4), (0.0, 0.0, 0.6), 60.0)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -176,6 +189,11 @@ class Workspace:
     def walks(self) -> list[Walk]:
         """Cell 0's walks."""
         return self._walks[0]
+
+    @property
+    def starts(self) -> list[float]:
+        """When cell 0's walks began, seconds since its reset."""
+        return self._starts[0]
 
     @property
     def t(self) -> float:
@@ -366,14 +384,41 @@ class Workspace:
         """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""
         return observation(self.config, self.joint_positions(agent, cell), s)
 
-    def render(self) -> npt.NDArray[np.uint8]:
-        """A 320 x 240 RGB image of the cell from a fixed corner view."""
-        self.dynamics.sync()
+    def view(
+        self, width: int = 320, height: int = 240, camera: View = DEFAULT_VIEW
+    ) -> tuple[FloatArray, FloatArray]:
+        """The (4, 4) view and projection matrices of :meth:`render`'s ``camera``
+        (OpenGL's conventions, row-major here: ``clip = proj @ view @ [x, y, z, 1]``)."""
         c = self.sim.client
-        view = c.computeViewMatrix([2.6, -2.6, 2.4], [0.0, 0.0, 0.6], [0.0, 0.0, 1.0])
-        proj = c.computeProjectionMatrixFOV(60.0, 4 / 3, 0.1, 10.0)
-        _, _, rgba, _, _ = c.getCameraImage(320, 240, view, proj, renderer=c.ER_TINY_RENDERER)
-        return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3].copy()
+        view = c.computeViewMatrix(camera.eye, camera.target, [0.0, 0.0, 1.0])
+        proj = c.computeProjectionMatrixFOV(camera.fov, width / height, 0.1, 10.0)
+        # PyBullet's matrices are column-major lists.
+        return np.reshape(view, (4, 4)).T, np.reshape(proj, (4, 4)).T
+
+    def render(
+        self,
+        width: int = 320,
+        height: int = 240,
+        sync: bool = True,
+        camera: View = DEFAULT_VIEW,
+    ) -> npt.NDArray[np.uint8]:
+        """A ``width`` x ``height`` RGB image of the cell from ``camera`` (a fixed corner
+        view by default; ``sync=False``: PyBullet's bodies as they stand, posed by
+        hand)."""
+        if width < 1 or height < 1:
+            raise ValueError(f"width and height must be >= 1, got {width} x {height}")
+        if sync:
+            self.dynamics.sync()
+        c = self.sim.client
+        view, proj = self.view(width, height, camera)
+        _, _, rgba, _, _ = c.getCameraImage(
+            width,
+            height,
+            view.T.ravel().tolist(),
+            proj.T.ravel().tolist(),
+            renderer=c.ER_TINY_RENDERER,
+        )
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
 
     def close(self) -> None:
         self.sim.close()
