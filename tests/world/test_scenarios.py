@@ -206,3 +206,42 @@ def test_bad_scenarios_are_named(options: dict, message: str) -> None:
         WorkspaceConfig(**options)
     with pytest.raises(ValueError, match=message):
         gym.make("mldenv/SharedWorkspace-v0", **options)
+
+
+@pytest.mark.parametrize("dynamics", ["kinematic", "physics"])
+def test_the_passing_mate_crosses_the_shared_zone_whatever_it_is_told(dynamics: str) -> None:
+    w = Workspace(WorkspaceConfig(dynamics=dynamics, scenario="mate_passing"))
+    try:
+        paths = []
+        for command in (np.zeros(6), np.ones(6)):
+            w.reset(np.random.default_rng(8))
+            home = w.distance_frames(sc.PASSER)[3].copy()
+            tools = []
+            for _ in range(40):
+                w.advance({"robot_1": np.zeros(6), sc.PASSER: command})
+                tools.append(w.distance_frames(sc.PASSER)[3].copy())
+            tools = np.array(tools)
+            assert np.linalg.norm(tools - sc.SHARED_POINT, axis=1).min() < 0.05
+            assert np.linalg.norm(tools[-1] - home) < 0.05
+            paths.append(tools)
+        np.testing.assert_allclose(paths[0], paths[1], atol=1e-6)
+    finally:
+        w.close()
+
+
+def test_a_mix_passes_the_mate_in_some_episodes() -> None:
+    w = Workspace(WorkspaceConfig(dynamics="kinematic", scenario=("default", "mate_passing")))
+    try:
+        rng = np.random.default_rng(9)
+        passed = []
+        for _ in range(12):
+            w.reset(rng)
+            start = w.distance_frames(sc.PASSER)[3].copy()
+            moved = 0.0
+            for _ in range(20):
+                w.advance({})
+                moved = max(moved, np.linalg.norm(w.distance_frames(sc.PASSER)[3] - start))
+            passed.append(moved > 0.1)
+        assert 0 < sum(passed) < len(passed)
+    finally:
+        w.close()

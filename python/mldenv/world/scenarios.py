@@ -13,6 +13,11 @@ distribution of walks, drawn from the cell as it stands when the walk begins.
 - ``lingering``: a person walks 1.5 to 3 m to a spot within an arm's reach (0.6 to 1.3 m
   from its base axis) and stands there for 9 to 14 s, most of an episode.
 - ``two_people``: the first person ``in_the_way``, the second ``crossing``.
+- ``mate_passing``: the people as ``default``; robot-2 (:data:`PASSER`) is driven
+  through the shared zone, its tool to :data:`SHARED_POINT` over the table's centre and
+  back to its start pose, starting 0 to 1.5 s in (:class:`MatePass`; its own controller's
+  commands go unused while the scenario drives it): robot-1's test, with its mate in its
+  way. Not for training robot-2 (its actions would not be the ones executed).
 
 The arm is drawn per walk (either). No spot or lane puts a foot in the table, the stands or
 the boxes: the spots and lanes each family draws from are those of :data:`POOL` candidates
@@ -38,15 +43,23 @@ from mldenv.sim.people import Lane, Person, Walk, body_distances
 
 __all__ = [
     "FOOT_RADIUS",
+    "PASSER",
     "SCENARIOS",
+    "SHARED_POINT",
     "DefaultWalks",
+    "MatePass",
     "Scenarios",
     "check_scenario",
     "scenario_names",
     "scenario_people",
 ]
 
-SCENARIOS = ("default", "in_the_way", "crossing", "lingering", "two_people")
+SCENARIOS = ("default", "in_the_way", "crossing", "lingering", "two_people", "mate_passing")
+#: The arm ``mate_passing`` drives, the point its tool passes through (0.3 m over the
+#: table's centre) and how near (rad, every joint) a waypoint counts as reached.
+PASSER = "robot_2"
+SHARED_POINT = (0.0, 0.0, 1.05)
+PASS_TOLERANCE = 0.05
 #: How far the legs reach from the body's axis (at 0.1 m, radius 0.07): what stands on
 #: the floor. The torso and arms (0.85 m up and higher) pass over the table's top (0.75 m),
 #: the stands (0.75 m) and the boxes' rims (0.25 m).
@@ -96,6 +109,32 @@ def scenario_people(names: Sequence[str]) -> int:
     return 2 if "two_people" in names else 1
 
 
+@dataclass
+class MatePass:
+    """``mate_passing``'s drive of :data:`PASSER`: from ``start`` seconds into the episode,
+    joint-space pursuit of each waypoint in turn (the scripted controller's gain), then
+    still."""
+
+    start: float
+    waypoints: list[FloatArray]
+    reached: int = 0
+
+    def command(
+        self, t: float, q: FloatArray, max_velocity: FloatArray, scale: float
+    ) -> FloatArray:
+        """The joint velocities (rad/s) at world time ``t`` and joint angles ``q``."""
+        while self.reached < len(self.waypoints):
+            gap = self.waypoints[self.reached] - q
+            if np.abs(gap).max() >= PASS_TOLERANCE:
+                break
+            self.reached += 1
+        if t < self.start or self.reached == len(self.waypoints):
+            return np.zeros_like(q)
+        action = np.clip(2.0 * gap / max_velocity, -1.0, 1.0)
+        out: FloatArray = action * max_velocity * scale
+        return out
+
+
 class Scenarios:
     """The walks of scenarios ``names`` in one cell (a mix: one name drawn per walk).
 
@@ -131,7 +170,7 @@ class Scenarios:
         name = names[0] if len(names) == 1 else names[int(rng.integers(len(names)))]
         if name == "two_people":
             name = "in_the_way" if slot == 0 else "crossing"
-        if name == "default":
+        if name in ("default", "mate_passing"):
             d = self.default
             walk = Person.draw_walk(rng, d.lanes, d.speed_range)
             return Walk(walk.lane, walk.speed, walk.pause, float(rng.uniform(0.0, d.latest_start)))
@@ -151,6 +190,16 @@ class Scenarios:
         speed = float(rng.uniform(1.0, FASTEST))
         delay = max(0.0, arrival - CROSSING_HALF / speed)
         return Walk(_lane(start[i], end[i]), speed, float(rng.uniform(2.0, 4.0)), delay)
+
+    def pass_start(self, rng: np.random.Generator) -> float | None:
+        """When this episode's mate starts passing (None: it does not): every episode of
+        ``mate_passing``, one in as many as the mix has names otherwise. Draws nothing
+        when the scenarios do not include it."""
+        if "mate_passing" not in self.names:
+            return None
+        if len(self.names) > 1 and rng.uniform() >= 1.0 / len(self.names):
+            return None
+        return float(rng.uniform(0.0, 1.5))
 
     def _pool(self, name: str, agent: str) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The (K, 2) starts and ends of the family's lanes for ``agent`` that clear the

@@ -22,21 +22,29 @@ import numpy.typing as npt
 
 from mldenv import geometry
 from mldenv.sim.cell import AGENTS, Cell
+from mldenv.sim.robot import UR10
 from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.observation import ArmState
 
-__all__ = ["PlaceTask", "pose_above_box"]
+__all__ = ["PlaceTask", "pose_above_box", "reaching_pose"]
 
 FloatArray = npt.NDArray[np.float64]
 
 
 def pose_above_box(sim: Simulation, cell: Cell, agent: str) -> FloatArray:
-    """(6,) joint angles that put ``agent``'s tool at its goal: PyBullet's inverse
+    """(6,) joint angles that put ``agent``'s tool at its goal (:func:`reaching_pose`)."""
+    return reaching_pose(sim, cell.robots[agent], cell.goal(agent))
+
+
+def reaching_pose(sim: Simulation, arm: UR10, point: npt.ArrayLike) -> FloatArray:
+    """(6,) joint angles that put ``arm``'s tool at ``point``: PyBullet's inverse
     kinematics from the arm's current pose, clipped to its limits."""
-    arm = cell.robots[agent]
     ik = sim.client.calculateInverseKinematics(
-        arm.body, arm.distance_links[-1], cell.goal(agent).tolist(), maxNumIterations=100
+        arm.body,
+        arm.distance_links[-1],
+        np.asarray(point, dtype=float).tolist(),
+        maxNumIterations=100,
     )
     target: FloatArray = np.clip(np.array(ik[:6]), arm.lower, arm.upper)
     return target

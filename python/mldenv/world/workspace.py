@@ -39,8 +39,8 @@ from mldenv.world.observation import (
 )
 from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
 from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
-from mldenv.world.scenarios import DefaultWalks, Scenarios
-from mldenv.world.task import PlaceTask
+from mldenv.world.scenarios import PASSER, SHARED_POINT, DefaultWalks, MatePass, Scenarios
+from mldenv.world.task import PlaceTask, reaching_pose
 
 __all__ = ["DEFAULT_VIEW", "WALK_DELAY", "View", "Workspace"]
 
@@ -127,6 +127,8 @@ class Workspace:
         #: (cells, 2, 4, 3) both arms' distance frames before the last step (or where they
         #: were reset): each arm's speed over the step is measured from them.
         self.frames_before: npt.NDArray[np.float64] | None = None
+        # Per cell: the passing mate's drive this episode (``mate_passing``), if any.
+        self._passes: list[MatePass | None] = [None] * cells
         #: (cells, 2) whether each arm was commanded to move in the last step: a person
         #: contact with an arm commanded still (pushed, in the physics mode, or held by its
         #: protective stop) is the person walking into a stopped arm.
@@ -221,6 +223,7 @@ class Workspace:
                 person.place((0.0, 0.0), 0.0, present=False)
         for agent in AGENTS:
             self.task.reset_arm(agent, cell)
+        self._passes[cell] = self._mate_pass(rng)
         self.dynamics.arms_reset(cell)
         self._at_rest(cell, AGENTS)
         self.dynamics.set_time(0.0, cell)
@@ -238,8 +241,30 @@ class Workspace:
         self.cell.robots[agent].command_velocities(np.zeros(6))
         self._clouds[cell] = None
         self.task.reset_arm(agent, cell)
+        if agent == PASSER:
+            self._passes[cell] = self._mate_pass(rng)
         self.dynamics.arms_reset(cell, (agent,))
         self._at_rest(cell, (agent,))
+
+    def _mate_pass(self, rng: np.random.Generator) -> MatePass | None:
+        """This episode's drive of the passing mate (``mate_passing``), from the pose
+        PyBullet holds now (the reset's)."""
+        start = self.scenarios.pass_start(rng)
+        if start is None:
+            return None
+        arm = self.cell.robots[PASSER]
+        shared = reaching_pose(self.sim, arm, SHARED_POINT)
+        return MatePass(start, [shared, arm.joint_positions()])
+
+    def _drive_mate(self, qdot: FloatArray, cell: int) -> None:
+        """Puts the passing mate's command (if it passes in ``cell``) into ``qdot``, the
+        (2, 6) joint velocities of the cell's arms."""
+        drive = self._passes[cell]
+        if drive is not None:
+            arm = self.cell.robots[PASSER]
+            q = self.joint_positions(PASSER, cell)
+            scale = self.config.action_scale
+            qdot[AGENTS.index(PASSER)] = drive.command(self._t[cell], q, arm.max_velocity, scale)
 
     def _at_rest(self, cell: int, agents: Sequence[str]) -> None:
         """``agents`` of ``cell`` start where they stand: their speed is measured from
@@ -294,6 +319,10 @@ class Workspace:
         dynamics), the people moving on their walks; returns per arm its contacts, by what
         they touch."""
         self.frames_before = self.frames_now()
+        if self._passes[0] is not None:
+            both = np.array([qdots.get(a, np.zeros(6)) for a in AGENTS], dtype=np.float64)
+            self._drive_mate(both, 0)
+            qdots = dict(zip(AGENTS, both, strict=True))
         self.driven[0] = [bool(np.any(qdots.get(a, 0.0) != 0.0)) for a in AGENTS]
         collisions, self._t[0] = self.dynamics.advance(
             qdots, self._walks[0], self._starts[0], self._t[0]
@@ -312,7 +341,10 @@ class Workspace:
         if not isinstance(self.dynamics, KinematicDynamics):
             raise RuntimeError("advance_all needs dynamics='kinematic'")
         self.frames_before = self.frames_now()
-        self.driven = np.any(np.asarray(qdot) != 0.0, axis=2)
+        qdot = np.array(qdot, dtype=np.float64)
+        for c in range(self.cells):
+            self._drive_mate(qdot[c], c)
+        self.driven = np.any(qdot != 0.0, axis=2)
         contacts, _, _ = self.dynamics.advance_all(qdot)
         for c in range(self.cells):
             self._t[c] += self.config.control_period
