@@ -13,6 +13,7 @@ from mldenv.bench.env import run_env
 from mldenv.bench.geometry import format_table, run_geometry
 from mldenv.bench.perception import run_perception
 from mldenv.bench.run import main
+from mldenv.world.scenarios import SCENARIOS
 
 
 def test_geometry_suite_runs_and_reports_ratios(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -56,7 +57,7 @@ def test_camera_and_perception_suites_run(monkeypatch: pytest.MonkeyPatch) -> No
 def test_env_suite_alternates_and_counts_physics(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(timing, "SETTLE_S", 0.0)
     monkeypatch.setattr(env_suite, "optional", lambda name: None)
-    single, batched = run_env(steps=5, copies=2).split("\n\n")
+    single, batched, resets = run_env(steps=5, copies=2).split("\n\n")
     rows = [r.split("|")[1:-1] for r in single.splitlines()[2:]]
     assert [r[0].split()[1] for r in rows] == ["physics", "kinematic", "physics", "kinematic"]
     for r in rows:
@@ -68,6 +69,9 @@ def test_env_suite_alternates_and_counts_physics(monkeypatch: pytest.MonkeyPatch
     rows = [r.split("|")[1:-1] for r in batched.splitlines()[2:]]
     assert "SyncVectorEnv" in rows[0][0] and "SharedWorkspaceVectorEnv(2)" in rows[1][0]
     assert rows[0][2].strip() == "1.00x" and float(rows[1][1]) > 0
+    rows = [r.split("|")[1:-1] for r in resets.splitlines()[2:]]
+    assert [r[0].strip() for r in rows] == list(SCENARIOS)
+    assert rows[0][2].strip() == "1.00x" and all(float(r[1]) > 0 for r in rows)
 
 
 def test_env_runner_counts_every_copy_of_a_vector_env() -> None:

@@ -1,10 +1,12 @@
 """The env suite: env steps per second of mldenv's envs in both modes and of panda-gym's
 ``PandaReachJoints-v3``, with simulated seconds per wall second and the share of a step in
 PyBullet's stepping; then N copies of the kinematic env batched in one vector env against
-N separate ones. Each table's contenders run in alternating blocks in the same process."""
+N separate ones; then the cost of a reset in each scenario against the default one. Each
+table's contenders run in alternating blocks in the same process."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from mldenv.bench.timing import ENV_ROUNDS, EnvRunner, alternate, optional
@@ -18,7 +20,7 @@ ENV_ID = "mldenv/SharedWorkspace-v0"
 def run_env(steps: int, copies: int = 8) -> str:
     """The two tables of the module docstring, ``steps`` env steps per contender (the
     batched table: ``steps`` steps of each of the ``copies`` copies)."""
-    return _single(steps) + "\n\n" + _batched(steps, copies)
+    return _single(steps) + "\n\n" + _batched(steps, copies) + "\n\n" + _resets(steps // 4)
 
 
 def _single(steps: int) -> str:
@@ -105,4 +107,38 @@ def _batched(steps: int, copies: int) -> str:
     ]
     for key, r in runners.items():
         lines.append(f"| {names[key]} | {r.rate:.0f} | {r.rate / separate:.2f}x |")
+    return "\n".join(lines)
+
+
+def _resets(resets: int, rounds: int = 5) -> str:
+    """Microseconds per reset of a kinematic cell in each scenario (its walks drawn, the
+    arms placed), the best of ``rounds`` alternating blocks of ``resets`` resets."""
+    import numpy as np
+
+    from mldenv.world.config import WorkspaceConfig
+    from mldenv.world.scenarios import SCENARIOS
+    from mldenv.world.workspace import Workspace
+
+    worlds = {s: Workspace(WorkspaceConfig(dynamics="kinematic", scenario=s)) for s in SCENARIOS}
+    best = dict.fromkeys(SCENARIOS, float("inf"))
+    try:
+        rngs = {s: np.random.default_rng(0) for s in SCENARIOS}
+        for w, rng in zip(worlds.values(), rngs.values(), strict=True):
+            w.reset(rng)  # the scenario's pools are worked out here, once per cell
+        for _ in range(rounds):
+            for s, w in worlds.items():
+                t0 = time.perf_counter()
+                for _ in range(max(resets, 1)):
+                    w.reset(rngs[s])
+                best[s] = min(best[s], (time.perf_counter() - t0) / max(resets, 1))
+    finally:
+        for w in worlds.values():
+            w.close()
+    base = best["default"]
+    lines = [
+        "| scenario (kinematic cell) | us per reset | vs default | extra per reset, us |",
+        "|---|---:|---:|---:|",
+    ]
+    for s, t in best.items():
+        lines.append(f"| {s} | {t * 1e6:.0f} | {t / base:.2f}x | {(t - base) * 1e6:+.0f} |")
     return "\n".join(lines)

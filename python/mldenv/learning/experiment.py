@@ -13,6 +13,7 @@ Writes into the output directory:
 - ``evaluation.md`` and ``report.md``: the evaluation table and what the numbers say,
   including whether robot-2 (far from the person) learns faster than robot-1, and each
   seed's success in the kinematic mode against the physics;
+- ``baselines/``: the baselines' episodes in every scenario;
 - ``scenarios.md``, ``scenarios.png``: the arms trained with the person in every scenario
   of :mod:`mldenv.world.scenarios` against the person-blind ``scripted`` and the ``idle``
   baselines on the same episodes (:mod:`~mldenv.learning.safety`), the safety figures
@@ -185,6 +186,33 @@ def _run(
     return result
 
 
+def _baselines(out_dir: str, options: dict[str, Any], scenario_runs: dict[str, Any]) -> None:
+    """The baselines in every scenario, each (scenario, baseline) written to
+    ``baselines/<scenario>_<baseline>.json`` (kept when there already: a run started
+    again skips it), in the world the arms train in (``options``)."""
+    from mldenv.learning.config import WORLD_KEYS, TrainConfig
+    from mldenv.learning.evaluation import evaluate
+    from mldenv.learning.safety import BASELINES
+
+    cfg = TrainConfig.from_dict(options)
+    world = {k: getattr(cfg, k) for k in WORLD_KEYS}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in scenario_runs["scenarios"]:
+        for baseline in BASELINES:
+            path = out / f"{name}_{baseline}.json"
+            if not path.is_file():
+                ev = evaluate(
+                    baseline,
+                    baseline,
+                    scenario_runs["episodes"],
+                    dynamics=scenario_runs["dynamics"],
+                    scenario=name,
+                    **world,
+                )
+                ev.to_json(path)
+
+
 def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
     """Runs the experiment (see the module docstring); returns the report's path.
     ``progress`` shows the progress line on stderr."""
@@ -206,6 +234,11 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
             jobs[(cond, seed)] = (str(out / "runs" / cond / f"seed{seed}"), options)
     ctx = get_context("spawn")
     with ProcessPoolExecutor(config.workers, mp_context=ctx) as pool:
+        tables_job = None
+        if config.scenarios and "person" in config.conditions:
+            tables_job = pool.submit(
+                _baselines, str(out / "baselines"), jobs[("person", 0)][1], config.scenario_runs
+            )
         futures = {
             key: pool.submit(
                 _run,
@@ -232,6 +265,8 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
         if monitor is not None:
             monitor.close()
         results = {key: fut.result() for key, fut in futures.items()}
+        if tables_job is not None:
+            tables_job.result()
     # Wall time over every invocation that worked on this output (a resumed experiment
     # adds its part).
     timing = out / "timing.json"
@@ -266,19 +301,16 @@ def _person_runs(
 def _scenarios(config: ExperimentConfig, runs: list[Path]) -> str:
     """The scenario table of the arms trained with the person (mean over seeds, [min, max])
     against the baselines, and ``scenarios.png``."""
-    from mldenv.learning.arms import trained_world
     from mldenv.learning.evaluation import Evaluation
-    from mldenv.learning.safety import COLUMNS, ScenarioReport, evaluate_scenarios
+    from mldenv.learning.safety import BASELINES, COLUMNS, ScenarioReport
 
-    world = trained_world(str(runs[0] / "robot_1"))
-    baselines = evaluate_scenarios(
-        None,
-        None,
-        config.scenarios,
-        config.scenario_episodes,
-        dynamics=config.scenario_dynamics,
-        **world,
-    )
+    baselines = {
+        name: {
+            b: Evaluation.from_json(config.output / "baselines" / f"{name}_{b}.json")
+            for b in BASELINES
+        }
+        for name in config.scenarios
+    }
     head = "| scenario | controller | arm | success | " + " | ".join(c[0] for c in COLUMNS)
     lines = [head + " |", "|---|---|---|---|" + "---|" * len(COLUMNS)]
     pooled: dict[str, dict[str, Evaluation]] = {}
@@ -290,12 +322,12 @@ def _scenarios(config: ExperimentConfig, runs: list[Path]) -> str:
             for e in ev.episodes
         ]
         pooled[name] = {"learned": Evaluation({}, episodes, seeds[0].period)}
-        pooled[name].update(baselines.results[name])
+        pooled[name].update(baselines[name])
         for agent in AGENTS:
             cells = [_spread([ev.metrics[agent]["success_rate"] for ev in seeds], "{:.0%}")]
             cells += [_spread([ev.metrics[agent][k] for ev in seeds], f) for _, k, f in COLUMNS]
             lines.append(f"| {name} | learned | {agent} | " + " | ".join(cells) + " |")
-        for controller, ev in baselines.results[name].items():
+        for controller, ev in baselines[name].items():
             for agent in AGENTS:
                 m = ev.metrics[agent]
                 cells = [_spread([m["success_rate"]], "{:.0%}")]

@@ -41,6 +41,8 @@ COLUMNS = (
     ("person contacts, moving", "person_contacts_moving", "{:.0f}"),
     ("person contacts, at rest", "person_contacts_resting", "{:.0f}"),
     ("table contact episodes", "arm_table_episodes", "{:.0f}"),
+    ("min mate distance, m", "min_mate_distance", "{:.2f}"),
+    ("arm-arm contact episodes", "arm_arm_episodes", "{:.0f}"),
 )
 
 
@@ -95,10 +97,14 @@ class ScenarioReport:
         import matplotlib.pyplot as plt
 
         scenarios = list(self.results)
+        cols = min(len(scenarios), 3)
+        rows = -(-len(scenarios) // cols)
         fig, axes = plt.subplots(
-            1, len(scenarios), figsize=(3.6 * len(scenarios), 3.2), squeeze=False, sharey=True
+            rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False, sharey=True
         )
-        for ax, scenario in zip(axes[0], scenarios, strict=True):
+        for ax in axes.flat[len(scenarios) :]:
+            ax.set_visible(False)
+        for ax, scenario in zip(axes.flat, scenarios, strict=False):
             by = self.results[scenario]
             for controller in controllers or list(by):
                 curves = nearer_arm_curves(by[controller])
@@ -114,8 +120,9 @@ class ScenarioReport:
             ax.axhline(0.0, color="k", lw=0.6)
             ax.set_title(scenario)
             ax.set_xlabel("time in episode, s")
-        axes[0][0].set_ylabel("true person distance, m")
-        axes[0][-1].legend(fontsize="small")
+        for row in axes:
+            row[0].set_ylabel("true person distance, m")
+        axes.flat[0].legend(fontsize="small")
         fig.tight_layout()
         out = Path(path)
         fig.savefig(out, dpi=110)
