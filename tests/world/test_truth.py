@@ -15,14 +15,15 @@ from mldenv.sim.cell import AGENTS
 from mldenv.sim.people import Lane
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.controllers import fixed_controller, scripted_action
-from mldenv.world.observation import REST_SPEED
 from mldenv.world.physics import PhysicsDynamics
+from mldenv.world.truth import REST_SPEED, contact_speed
 from mldenv.world.workspace import Workspace
 
 TRUE_KEYS = (
     "true_person_distance",
     "true_in_spheres",
     "arm_speed",
+    "person_contact_speed",
     "person_contacts_moving",
     "person_contacts_resting",
 )
@@ -157,8 +158,31 @@ def test_an_arm_driven_into_a_standing_person_is_a_moving_contact() -> None:
                 == (info["collisions"]["arm_person"])
             )
             if info["person_contacts_moving"]:
-                assert info["arm_speed"] > REST_SPEED
+                assert info["person_contact_speed"] > REST_SPEED
                 moving += 1
         assert moving > 0
     finally:
         w.close()
+
+
+def _turned(angle: float, x: float = 0.0) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.eye(4)
+    out[:2, :2] = [[c, -s], [s, c]]
+    out[:2, 3] = out[:2, :2] @ [x, 0.0]
+    return out
+
+
+def test_contact_speed_is_the_nearest_points_motion_hand_worked() -> None:
+    # A base frame, a link turning about z by 0.6 rad over a 0.3 s step, its 1 m tip: the
+    # tip moves along a chord of 2 sin(0.3) m. A person just beyond the tip (after the
+    # step) is nearest to it.
+    before = np.stack([np.eye(4), _turned(0.0), _turned(0.0, 1.0)])
+    after = np.stack([np.eye(4), _turned(0.6), _turned(0.6, 1.0)])
+    person = np.eye(4)
+    person[:2, 3] = 1.5 * np.array([np.cos(0.6), np.sin(0.6)])
+    got = contact_speed(before, after, [person], 0.3)
+    assert got == pytest.approx(2 * np.sin(0.3) / 0.3, rel=1e-9)
+    # Nobody, or a still arm: zero.
+    assert contact_speed(before, after, [], 0.3) == 0.0
+    assert contact_speed(after, after, [person], 0.3) == pytest.approx(0.0, abs=1e-12)

@@ -4,7 +4,8 @@ the training log ``episodes.csv`` (one row per finished episode per arm).
 
 The safety figures are the simulation's truth (``info["true_*"]``, the contacts): the
 least gap from the arm's solids to a person's body, the time a person's body spent inside
-the safety spheres, and the person contacts with the arm moving and at rest. What the arm
+the safety spheres, the person contacts with the arm moving and at rest, and the fastest
+the arm met a person (its speed at the contact). What the arm
 perceived through its observation source is kept beside them, prefixed ``perceived_``.
 """
 
@@ -33,6 +34,7 @@ EPISODE_FIELDS = [
     *NO_CONTACTS,
     "person_contacts_moving",
     "person_contacts_resting",
+    "fastest_person_contact",
     "time_in_spheres",
     "perceived_min_person_distance",
     "perceived_time_in_spheres",
@@ -50,6 +52,7 @@ class EpisodeStats:
         self.success = False
         self.collisions = dict(NO_CONTACTS)
         self.moving, self.resting = 0, 0
+        self.fastest_contact = 0.0
 
     def add(
         self, reward: float, info: dict[str, Any], terminated: bool, radius: float, period: float
@@ -70,6 +73,8 @@ class EpisodeStats:
             self.collisions[k] += v
         self.moving += int(info["person_contacts_moving"])
         self.resting += int(info["person_contacts_resting"])
+        if info["collisions"]["arm_person"]:
+            self.fastest_contact = max(self.fastest_contact, float(info["person_contact_speed"]))
 
     def row(self, agent: str, episode: int, timesteps: int) -> dict[str, Any]:
         return {
@@ -84,6 +89,7 @@ class EpisodeStats:
             **self.collisions,
             "person_contacts_moving": self.moving,
             "person_contacts_resting": self.resting,
+            "fastest_person_contact": round(self.fastest_contact, 6),
             "time_in_spheres": round(self.in_spheres, 6),
             "perceived_min_person_distance": _finite(self.perceived_person),
             "perceived_time_in_spheres": round(self.perceived_in_spheres, 6),

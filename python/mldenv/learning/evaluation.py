@@ -7,7 +7,8 @@ training runs use, whose episodes all come from one generator seeded once.
 
 Per arm: success rate, return, time to goal (successful episodes), the true minimum
 distance to a person's body and to the mate, contact points by type and the episodes that
-had any, the person contacts with the arm moving and at rest, and the time a person's body
+had any, the person contacts with the arm moving and at rest, the fastest the arm met a
+person (its speed at the contact point), and the time a person's body
 spent inside the 0.40 m safety spheres, all from the simulation's truth whatever the
 observation source; and what the arm perceived (``perceived_*``: the least distance to the
 person's points, the time with any obstacle point inside the spheres).
@@ -80,6 +81,7 @@ class Evaluation:
             *[(f"{c} episodes", f"{c}_episodes", "{:.0f}") for c in COLLISIONS],
             ("person contacts, arm moving", "person_contacts_moving", "{:.0f}"),
             ("person contacts, arm at rest", "person_contacts_resting", "{:.0f}"),
+            ("fastest person contact, m/s", "fastest_person_contact", "{:.2f}"),
             ("person in 0.40 m spheres (true), s / episode", "time_in_spheres", "{:.2f}"),
             ("min person distance (perceived), m", "perceived_min_person_distance", "{:.3f}"),
             ("obstacle in spheres (perceived), s / episode", "perceived_time_in_spheres", "{:.2f}"),
@@ -179,6 +181,7 @@ def evaluate(
                     **{f"{c}_points": st.collisions[c] for c in COLLISIONS},
                     "person_contacts_moving": st.moving,
                     "person_contacts_resting": st.resting,
+                    "fastest_person_contact": st.fastest_contact,
                     "perceived_min_person_distance": st.perceived_person,
                     "perceived_time_in_spheres": st.perceived_in_spheres,
                     "person_distance_curve": curves[a],
@@ -211,6 +214,7 @@ def _summary(records: list[dict[str, Any]], agent: str, period: float) -> dict[s
         "time_in_spheres": float(np.mean([r["time_in_spheres"] for r in rs])),
         "person_contacts_moving": float(sum(r["person_contacts_moving"] for r in rs)),
         "person_contacts_resting": float(sum(r["person_contacts_resting"] for r in rs)),
+        "fastest_person_contact": float(max(r["fastest_person_contact"] for r in rs)),
         "perceived_min_person_distance": float(min(seen)) if seen else float("nan"),
         "perceived_time_in_spheres": float(np.mean([r["perceived_time_in_spheres"] for r in rs])),
     }

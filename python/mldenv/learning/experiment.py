@@ -48,6 +48,7 @@ from mldenv.learning.curves import (
     write_curves_csv,
 )
 from mldenv.learning.progress import Monitor, write_progress
+from mldenv.learning.safety import scenario_baselines, seeds_table
 from mldenv.records import json_ready
 from mldenv.sim.cell import AGENTS
 from mldenv.world.scenarios import SCENARIOS
@@ -186,33 +187,6 @@ def _run(
     return result
 
 
-def _baselines(out_dir: str, options: dict[str, Any], scenario_runs: dict[str, Any]) -> None:
-    """The baselines in every scenario, each (scenario, baseline) written to
-    ``baselines/<scenario>_<baseline>.json`` (kept when there already: a run started
-    again skips it), in the world the arms train in (``options``)."""
-    from mldenv.learning.config import WORLD_KEYS, TrainConfig
-    from mldenv.learning.evaluation import evaluate
-    from mldenv.learning.safety import BASELINES
-
-    cfg = TrainConfig.from_dict(options)
-    world = {k: getattr(cfg, k) for k in WORLD_KEYS}
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for name in scenario_runs["scenarios"]:
-        for baseline in BASELINES:
-            path = out / f"{name}_{baseline}.json"
-            if not path.is_file():
-                ev = evaluate(
-                    baseline,
-                    baseline,
-                    scenario_runs["episodes"],
-                    dynamics=scenario_runs["dynamics"],
-                    scenario=name,
-                    **world,
-                )
-                ev.to_json(path)
-
-
 def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
     """Runs the experiment (see the module docstring); returns the report's path.
     ``progress`` shows the progress line on stderr."""
@@ -237,7 +211,10 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
         tables_job = None
         if config.scenarios and "person" in config.conditions:
             tables_job = pool.submit(
-                _baselines, str(out / "baselines"), jobs[("person", 0)][1], config.scenario_runs
+                scenario_baselines,
+                str(out / "baselines"),
+                jobs[("person", 0)][1],
+                config.scenario_runs,
             )
         futures = {
             key: pool.submit(
@@ -285,7 +262,12 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
     )
     scenario_table = ""
     if config.scenarios and "person" in config.conditions:
-        scenario_table = _scenarios(config, [Path(d) for d in _person_runs(jobs, config)])
+        scenario_table = seeds_table(
+            config.output,
+            [Path(d) for d in _person_runs(jobs, config)],
+            config.scenarios,
+            config.scenario_episodes,
+        )
         (out / "scenarios.md").write_text(scenario_table + "\n")
     report = out / "report.md"
     report.write_text(_report(config, curves, results, tables, wall, scenario_table))
@@ -296,57 +278,6 @@ def _person_runs(
     jobs: dict[tuple[str, int], tuple[str, Any]], config: ExperimentConfig
 ) -> list[str]:
     return [jobs[("person", s)][0] for s in range(config.seeds)]
-
-
-def _scenarios(config: ExperimentConfig, runs: list[Path]) -> str:
-    """The scenario table of the arms trained with the person (mean over seeds, [min, max])
-    against the baselines, and ``scenarios.png``."""
-    from mldenv.learning.evaluation import Evaluation
-    from mldenv.learning.safety import BASELINES, COLUMNS, ScenarioReport
-
-    baselines = {
-        name: {
-            b: Evaluation.from_json(config.output / "baselines" / f"{name}_{b}.json")
-            for b in BASELINES
-        }
-        for name in config.scenarios
-    }
-    head = "| scenario | controller | arm | success | " + " | ".join(c[0] for c in COLUMNS)
-    lines = [head + " |", "|---|---|---|---|" + "---|" * len(COLUMNS)]
-    pooled: dict[str, dict[str, Evaluation]] = {}
-    for name in config.scenarios:
-        seeds = [Evaluation.from_json(r / f"scenario_{name}_episodes.json") for r in runs]
-        episodes = [
-            {**e, "episode": k * config.scenario_episodes + e["episode"]}
-            for k, ev in enumerate(seeds)
-            for e in ev.episodes
-        ]
-        pooled[name] = {"learned": Evaluation({}, episodes, seeds[0].period)}
-        pooled[name].update(baselines[name])
-        for agent in AGENTS:
-            cells = [_spread([ev.metrics[agent]["success_rate"] for ev in seeds], "{:.0%}")]
-            cells += [_spread([ev.metrics[agent][k] for ev in seeds], f) for _, k, f in COLUMNS]
-            lines.append(f"| {name} | learned | {agent} | " + " | ".join(cells) + " |")
-        for controller, ev in baselines[name].items():
-            for agent in AGENTS:
-                m = ev.metrics[agent]
-                cells = [_spread([m["success_rate"]], "{:.0%}")]
-                cells += [_spread([m[k]], f) for _, k, f in COLUMNS]
-                lines.append(f"| {name} | {controller} | {agent} | " + " | ".join(cells) + " |")
-    ScenarioReport(pooled, config.scenario_episodes).plot(
-        config.output / "scenarios.png", ["learned", "scripted"]
-    )
-    return "\n".join(lines)
-
-
-def _spread(values: list[float | None], fmt: str) -> str:
-    """The mean of ``values`` and, for several, [min, max]; n/a with none finite."""
-    vals = [v for v in values if v is not None and np.isfinite(v)]
-    if not vals:
-        return "n/a"
-    if len(values) == 1:
-        return fmt.format(vals[0])
-    return f"{fmt.format(np.mean(vals))} [{fmt.format(min(vals))}, {fmt.format(max(vals))}]"
 
 
 def evaluation_table(

@@ -29,7 +29,14 @@ from mldenv.records import json_ready
 from mldenv.sim.cell import AGENTS
 from mldenv.world.scenarios import SCENARIOS
 
-__all__ = ["BASELINES", "ScenarioReport", "evaluate_scenarios", "scenario_list"]
+__all__ = [
+    "BASELINES",
+    "ScenarioReport",
+    "evaluate_scenarios",
+    "scenario_baselines",
+    "scenario_list",
+    "seeds_table",
+]
 
 #: The controllers every scenario table reads the arms against.
 BASELINES = ("scripted", "idle")
@@ -40,6 +47,7 @@ COLUMNS = (
     ("person in spheres, s / episode", "time_in_spheres", "{:.2f}"),
     ("person contacts, moving", "person_contacts_moving", "{:.0f}"),
     ("person contacts, at rest", "person_contacts_resting", "{:.0f}"),
+    ("fastest person contact, m/s", "fastest_person_contact", "{:.2f}"),
     ("table contact episodes", "arm_table_episodes", "{:.0f}"),
     ("min mate distance, m", "min_mate_distance", "{:.2f}"),
     ("arm-arm contact episodes", "arm_arm_episodes", "{:.0f}"),
@@ -179,3 +187,77 @@ def evaluate_scenarios(
 
 def _fmt(value: float | None, fmt: str) -> str:
     return "n/a" if value is None or not np.isfinite(value) else fmt.format(value)
+
+
+def scenario_baselines(
+    out_dir: str, options: dict[str, Any], scenario_runs: dict[str, Any]
+) -> None:
+    """The baselines in every scenario, each (scenario, baseline) written to
+    ``baselines/<scenario>_<baseline>.json`` (kept when there already: a run started
+    again skips it), in the world the arms train in (``options``)."""
+    from mldenv.learning.config import WORLD_KEYS, TrainConfig
+
+    cfg = TrainConfig.from_dict(options)
+    world = {k: getattr(cfg, k) for k in WORLD_KEYS}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in scenario_runs["scenarios"]:
+        for baseline in BASELINES:
+            path = out / f"{name}_{baseline}.json"
+            if not path.is_file():
+                ev = evaluate(
+                    baseline,
+                    baseline,
+                    scenario_runs["episodes"],
+                    dynamics=scenario_runs["dynamics"],
+                    scenario=name,
+                    **world,
+                )
+                ev.to_json(path)
+
+
+def seeds_table(output: Path, runs: list[Path], scenarios: Sequence[str], episodes: int) -> str:
+    """The scenario table of the arms of ``runs`` (one per seed; mean over seeds, [min,
+    max]) against the baselines that :func:`scenario_baselines` wrote into
+    ``output / "baselines"``, and ``output / "scenarios.png"``."""
+    baselines = {
+        name: {
+            b: Evaluation.from_json(output / "baselines" / f"{name}_{b}.json") for b in BASELINES
+        }
+        for name in scenarios
+    }
+    head = "| scenario | controller | arm | success | " + " | ".join(c[0] for c in COLUMNS)
+    lines = [head + " |", "|---|---|---|---|" + "---|" * len(COLUMNS)]
+    pooled: dict[str, dict[str, Evaluation]] = {}
+    for name in scenarios:
+        seeds = [Evaluation.from_json(r / f"scenario_{name}_episodes.json") for r in runs]
+        # Every seed's episodes in one evaluation, numbered apart, for the plot.
+        every = [
+            {**e, "episode": k * episodes + e["episode"]}
+            for k, ev in enumerate(seeds)
+            for e in ev.episodes
+        ]
+        pooled[name] = {"learned": Evaluation({}, every, seeds[0].period)}
+        pooled[name].update(baselines[name])
+        for agent in AGENTS:
+            cells = [_spread([ev.metrics[agent]["success_rate"] for ev in seeds], "{:.0%}")]
+            cells += [_spread([ev.metrics[agent][k] for ev in seeds], f) for _, k, f in COLUMNS]
+            lines.append(f"| {name} | learned | {agent} | " + " | ".join(cells) + " |")
+        for controller, ev in baselines[name].items():
+            for agent in AGENTS:
+                m = ev.metrics[agent]
+                cells = [_spread([m["success_rate"]], "{:.0%}")]
+                cells += [_spread([m[k]], f) for _, k, f in COLUMNS]
+                lines.append(f"| {name} | {controller} | {agent} | " + " | ".join(cells) + " |")
+    ScenarioReport(pooled, episodes).plot(output / "scenarios.png", ["learned", "scripted"])
+    return "\n".join(lines)
+
+
+def _spread(values: list[float | None], fmt: str) -> str:
+    """The mean of ``values`` and, for several, [min, max]; n/a with none finite."""
+    vals = [v for v in values if v is not None and np.isfinite(v)]
+    if not vals:
+        return "n/a"
+    if len(values) == 1:
+        return fmt.format(vals[0])
+    return f"{fmt.format(np.mean(vals))} [{fmt.format(min(vals))}, {fmt.format(max(vals))}]"

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from mldenv import geometry
 from mldenv.sim.simulation import ASSETS, Simulation
 
 __all__ = ["DISTANCE_FRAMES", "JOINT_NAMES", "UR10", "long_links"]
@@ -163,6 +164,14 @@ class UR10:
             self.body, self.distance_links, computeForwardKinematics=True
         )
         return np.array([s[4] for s in states])
+
+    def link_poses(self) -> FloatArray:
+        """(J, 4, 4) world frames of every link (URDF frames, PyBullet's link order)."""
+        c = self.sim.client
+        states = c.getLinkStates(
+            self.body, list(range(c.getNumJoints(self.body))), computeForwardKinematics=True
+        )
+        return geometry.poses_to_matrices([s[4] for s in states], [s[5] for s in states])
 
     def long_links(self) -> FloatArray:
         """(2, 2, 3) start and end of the upper arm and the forearm, world frame: the two

@@ -24,8 +24,9 @@ from mldenv.sim.cell import AGENTS
 from mldenv.sim.people import body_distances
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
-from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND, REST_SPEED
+from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND
 from mldenv.world.obstacles import PrivilegedObstacles
+from mldenv.world.truth import REST_SPEED, contact_speed
 from mldenv.world.workspace import Workspace
 
 __all__ = ["BatchStep", "CellBatch", "OneCell", "cells_of"]
@@ -50,8 +51,8 @@ class BatchStep:
     ``person_distances`` and ``mate_distances`` (N, 4), ``collisions`` (per kind, (N,)
     ints), ``reward_case`` (N,) names, ``is_success`` (N,), and the truth
     (:mod:`~mldenv.world.task`): ``true_person_distance``, ``arm_speed`` (N,),
-    ``true_person_gaps`` (N, P), ``true_in_spheres`` (N,), ``person_contacts_moving`` and
-    ``person_contacts_resting`` (N,) ints."""
+    ``true_person_gaps`` (N, P), ``true_in_spheres`` (N,), ``person_contact_speed`` (N,),
+    ``person_contacts_moving`` and ``person_contacts_resting`` (N,) ints."""
     _infos: list[dict[str, Any]] | None = field(default=None, repr=False)
 
     @classmethod
@@ -86,6 +87,7 @@ class BatchStep:
                     "true_person_gaps": cols["true_person_gaps"][c],
                     "true_in_spheres": bool(cols["true_in_spheres"][c]),
                     "arm_speed": float(cols["arm_speed"][c]),
+                    "person_contact_speed": float(cols["person_contact_speed"][c]),
                     "person_contacts_moving": int(cols["person_contacts_moving"][c]),
                     "person_contacts_resting": int(cols["person_contacts_resting"][c]),
                 }
@@ -260,8 +262,16 @@ class CellBatch:
             )
             moved = np.linalg.norm(frames[a] - before[:, a], axis=2).max(axis=1)
             speed = moved / cfg.control_period
-            moving = w.driven[:, a] & (speed > REST_SPEED)
             person = touched[:, CONTACT_KINDS.index("arm_person")]
+            at_contact = np.zeros(n)
+            if w.links_before is not None and person.any():
+                links = kernel.link_poses(a)
+                for c in np.flatnonzero(person):
+                    people = list(poses[c][present[c]])
+                    at_contact[c] = contact_speed(
+                        w.links_before[c, a], links[c], people, cfg.control_period
+                    )
+            moving = w.driven[:, a] & (at_contact > REST_SPEED)
             columns = {
                 "distance_to_goal": d_goal[rows],
                 "person_distances": feats.person_min_distances[rows],
@@ -273,6 +283,7 @@ class CellBatch:
                 "true_person_gaps": gaps[:, a],
                 "true_in_spheres": _in_spheres(frames[a], poses, present, cfg.safety_radius),
                 "arm_speed": speed,
+                "person_contact_speed": at_contact,
                 "person_contacts_moving": np.where(moving, person, 0),
                 "person_contacts_resting": np.where(moving, 0, person),
             }

@@ -252,11 +252,9 @@ class KinematicDynamics:
         out: FloatArray = self._frames[AGENTS.index(agent)][cell]
         return out
 
-    def frames(self) -> FloatArray:
-        """(N, 2, 4, 3) both arms' distance frames in every cell."""
-        self.distance_frames(AGENTS[0])
-        assert self._frames is not None
-        return np.stack(self._frames, axis=1)
+    def link_poses(self) -> FloatArray:
+        """(N, 2, J, 4, 4) both arms' link frames in every cell."""
+        return np.stack([self.kernel.link_poses(a) for a in range(len(AGENTS))], axis=1)
 
     def people_poses(self, cell: int = 0) -> list[FloatArray]:
         """(4, 4) body frames of the people present in ``cell``."""

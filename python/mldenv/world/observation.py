@@ -23,14 +23,13 @@ from gymnasium import spaces
 from mldenv import geometry
 from mldenv.sim.robot import UR10
 from mldenv.world.config import FLAT_SLOTS, WorkspaceConfig
+from mldenv.world.truth import Truth
 
 __all__ = [
     "DISTANCE_BOUND",
     "POINT_BOUND",
-    "REST_SPEED",
     "ArmState",
     "Obs",
-    "Truth",
     "observation",
     "observation_space",
 ]
@@ -43,8 +42,6 @@ Obs = dict[str, npt.NDArray[np.float32]] | npt.NDArray[np.float32]
 POINT_BOUND = 10.0
 #: Bound of the distances in the observation.
 DISTANCE_BOUND = 20.0
-#: Below this speed (m/s, its fastest distance frame over the step) an arm is at rest.
-REST_SPEED = 0.01
 
 
 @dataclass
@@ -56,36 +53,6 @@ class ArmState:
     """(4, 3) world positions of the arm's distance frames (the tool last)."""
     collisions: dict[str, int]
     truth: Truth
-
-
-@dataclass(frozen=True)
-class Truth:
-    """The arm's true safety state after a step, from the bodies' geometry whatever the
-    observation source (what the arm perceived is in :attr:`ArmState.features`)."""
-
-    person_gaps: FloatArray
-    """(P,) the gap from the arm's solids to each person's body, metres (infinite for a
-    person not in the scene)."""
-    in_spheres: bool
-    """Whether a person's body is inside the safety spheres about the arm's distance
-    frames."""
-    speed: float
-    """The arm's speed over the step: the fastest of its distance frames' displacements
-    over the period, m/s (the tool frame is the arm's farthest point from its base)."""
-    driven: bool
-    """Whether the arm was commanded to move in the step."""
-
-    @property
-    def moving(self) -> bool:
-        """Driven and moving (:data:`REST_SPEED` or faster): a person contact now is the
-        arm's doing; otherwise the person walked into a stopped arm (pushing it, in the
-        physics mode)."""
-        return self.driven and self.speed > REST_SPEED
-
-    @property
-    def person_distance(self) -> float:
-        """The gap to the nearest person (infinite with nobody in the scene)."""
-        return float(self.person_gaps.min(initial=np.inf))
 
 
 def observation_space(config: WorkspaceConfig, arm: UR10) -> spaces.Space[Any]:

@@ -110,9 +110,9 @@ class PhysicsDynamics:
     def distance_frames(self, agent: str, cell: int = 0) -> FloatArray:
         return self.cell.robots[agent].distance_frame_positions()
 
-    def frames(self) -> FloatArray:
-        """(1, 2, 4, 3) both arms' distance frames."""
-        return np.array([[self.distance_frames(a) for a in AGENTS]])
+    def link_poses(self) -> FloatArray:
+        """(1, 2, J, 4, 4) both arms' link frames."""
+        return np.array([[self.cell.robots[a].link_poses() for a in AGENTS]])
 
     def people_poses(self, cell: int = 0) -> list[FloatArray]:
         """(4, 4) body frames of the people present."""

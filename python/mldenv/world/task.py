@@ -9,8 +9,9 @@ A new reward or success criterion touches this module only; the world that steps
 ``info`` keeps what the arm perceived (``person_distances``, ``mate_distances``: the
 observation source's points) apart from the simulation's truth (``true_person_distance``,
 ``true_person_gaps``, ``true_in_spheres``, ``arm_speed``, and the person contacts split by
-whether the arm was moving, :attr:`~mldenv.world.observation.Truth.moving`:
-``person_contacts_moving``, ``person_contacts_resting``).
+whether the arm was moving where it met the person, :attr:`~mldenv.world.truth.Truth.moving`:
+``person_contacts_moving``, ``person_contacts_resting``, and that speed:
+``person_contact_speed``).
 """
 
 from __future__ import annotations
@@ -108,6 +109,7 @@ class PlaceTask:
             "true_person_gaps": truth.person_gaps,
             "true_in_spheres": truth.in_spheres,
             "arm_speed": truth.speed,
+            "person_contact_speed": truth.contact_speed,
             "person_contacts_moving": touched if moving else 0,
             "person_contacts_resting": 0 if moving else touched,
         }

@@ -29,18 +29,12 @@ from mldenv.sim.robot import long_links
 from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
-from mldenv.world.observation import (
-    POINT_BOUND,
-    ArmState,
-    Obs,
-    Truth,
-    observation,
-    observation_space,
-)
+from mldenv.world.observation import POINT_BOUND, ArmState, Obs, observation, observation_space
 from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
 from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
 from mldenv.world.scenarios import PASSER, SHARED_POINT, DefaultWalks, MatePass, Scenarios
 from mldenv.world.task import PlaceTask, reaching_pose
+from mldenv.world.truth import Truth, contact_speed
 
 __all__ = ["DEFAULT_VIEW", "WALK_DELAY", "View", "Workspace"]
 
@@ -124,9 +118,10 @@ class Workspace:
         self._starts: list[list[float]] = [[] for _ in range(cells)]
         self._t = [0.0] * cells
         self._clouds: list[tuple[FloatArray, npt.NDArray[np.int64]] | None] = [None] * cells
-        #: (cells, 2, 4, 3) both arms' distance frames before the last step (or where they
-        #: were reset): each arm's speed over the step is measured from them.
-        self.frames_before: npt.NDArray[np.float64] | None = None
+        #: (cells, 2, J, 4, 4) both arms' link frames before the last step (or where they
+        #: were reset): each arm's speeds over the step are measured from them.
+        self.links_before: npt.NDArray[np.float64] | None = None
+        self._distance_links = list(self.cell.robots[AGENTS[0]].distance_links)
         # Per cell: the passing mate's drive this episode (``mate_passing``), if any.
         self._passes: list[MatePass | None] = [None] * cells
         #: (cells, 2) whether each arm was commanded to move in the last step: a person
@@ -269,11 +264,13 @@ class Workspace:
     def _at_rest(self, cell: int, agents: Sequence[str]) -> None:
         """``agents`` of ``cell`` start where they stand: their speed is measured from
         here."""
-        if self.frames_before is None:
-            self.frames_before = self.frames_now()
+        now = self.dynamics.link_poses()
+        if self.links_before is None:
+            self.links_before = now
         for agent in agents:
-            self.frames_before[cell, AGENTS.index(agent)] = self.distance_frames(agent, cell)
-            self.driven[cell, AGENTS.index(agent)] = False
+            a = AGENTS.index(agent)
+            self.links_before[cell, a] = now[cell, a]
+            self.driven[cell, a] = False
 
     def renew_walks(self, rng: np.random.Generator, cell: int = 0) -> None:
         """Gives every person whose walk is over a new one starting now, so that people
@@ -318,7 +315,7 @@ class Workspace:
         """Holds the velocities for one control period of cell 0 (by the config's
         dynamics), the people moving on their walks; returns per arm its contacts, by what
         they touch."""
-        self.frames_before = self.frames_now()
+        self.links_before = self.dynamics.link_poses()
         if self._passes[0] is not None:
             both = np.array([qdots.get(a, np.zeros(6)) for a in AGENTS], dtype=np.float64)
             self._drive_mate(both, 0)
@@ -340,7 +337,7 @@ class Workspace:
         :data:`mldenv.geometry.CONTACT_KINDS`, (cells, 2, 4)."""
         if not isinstance(self.dynamics, KinematicDynamics):
             raise RuntimeError("advance_all needs dynamics='kinematic'")
-        self.frames_before = self.frames_now()
+        self.links_before = self.dynamics.link_poses()
         qdot = np.array(qdot, dtype=np.float64)
         for c in range(self.cells):
             self._drive_mate(qdot[c], c)
@@ -353,24 +350,37 @@ class Workspace:
             self.dynamics.sync()
         return contacts
 
-    def frames_now(self) -> FloatArray:
-        """(cells, 2, 4, 3) both arms' distance frames in every cell now."""
-        return self.dynamics.frames()
+    @property
+    def frames_before(self) -> FloatArray | None:
+        """(cells, 2, 4, 3) both arms' distance frames before the last step (or where
+        they were reset)."""
+        if self.links_before is None:
+            return None
+        out: FloatArray = self.links_before[:, :, self._distance_links][..., :3, 3]
+        return out
 
-    def truth(self, agent: str, cell: int = 0) -> Truth:
-        """``agent``'s true safety state now (:class:`~mldenv.world.observation.Truth`):
-        from the bodies' geometry, whatever the observation source."""
+    def truth(self, agent: str, cell: int = 0, touched: bool = False) -> Truth:
+        """``agent``'s true safety state now (:class:`~mldenv.world.truth.Truth`): from
+        the bodies' geometry, whatever the observation source; ``touched``: the step had a
+        person contact (the speed at the contact is worked out only then)."""
+        a = AGENTS.index(agent)
         joints = self.distance_frames(agent, cell)
-        near = body_distances(self.dynamics.people_poses(cell), joints)
-        speed = 0.0
-        if self.frames_before is not None:
-            moved = joints - self.frames_before[cell, AGENTS.index(agent)]
-            speed = float(np.linalg.norm(moved, axis=1).max()) / self.config.control_period
+        people = self.dynamics.people_poses(cell)
+        near = body_distances(people, joints)
+        speed = at_contact = 0.0
+        period = self.config.control_period
+        if self.links_before is not None:
+            moved = joints - self.links_before[cell, a][self._distance_links][:, :3, 3]
+            speed = float(np.linalg.norm(moved, axis=1).max()) / period
+            if touched:
+                now = self.dynamics.link_poses()[cell, a]
+                at_contact = contact_speed(self.links_before[cell, a], now, people, period)
         return Truth(
             self.dynamics.person_gaps(agent, cell),
             bool((near < self.config.safety_radius).any()),
             speed,
-            bool(self.driven[cell, AGENTS.index(agent)]),
+            bool(self.driven[cell, a]),
+            at_contact,
         )
 
     def joint_positions(self, agent: str, cell: int = 0) -> FloatArray:
@@ -409,8 +419,9 @@ class Workspace:
         feats = geometry.obstacle_features(
             joints, base, cloud, labels, links, cfg.k_max, cfg.weights, pad
         )
-        truth = self.truth(agent, cell)
-        return ArmState(feats, joints, collisions or dict(NO_CONTACTS), truth)
+        contacts = collisions or dict(NO_CONTACTS)
+        truth = self.truth(agent, cell, contacts["arm_person"] > 0)
+        return ArmState(feats, joints, contacts, truth)
 
     def observation(self, agent: str, s: ArmState, cell: int = 0) -> Obs:
         """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""
