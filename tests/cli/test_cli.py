@@ -152,6 +152,12 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     result = json.loads((run / "evaluation.json").read_text())
     assert set(result["evaluations"]) == {"physics", "kinematic"}
     assert set(result["scenarios"]) == {"in_the_way", "crossing"}
+    assert not list(out.rglob("*.tmp")), "a file was left half written"
+    # Started again with other scenario episodes: those are evaluated anew, the rest kept.
+    assert main([*args[:-1], "1", "--conditions", "person", "--quiet"]) == 0
+    result = json.loads((run / "evaluation.json").read_text())
+    assert {s["tag"] for s in result["scenarios"].values()} == {"kinematic_1"}
+    assert len(list((out / "baselines").glob("*_kinematic_1.json"))) == 4
     assert json.loads((run / "config.json").read_text())["dynamics"] == "kinematic"
     assert json.loads((run / "progress.json").read_text())["phase"] == "done"
     # Not a terminal: the progress goes to stderr as plain lines, the last one at 100%.

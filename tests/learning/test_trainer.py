@@ -210,6 +210,7 @@ def test_resume_cuts_the_log_back_to_the_checkpoint(tmp_path: Path) -> None:
         ({"clip_range": float("inf")}, r"clip_range must be a finite number in \(0.0, inf\)"),
         ({"ent_coef": -0.01}, r"ent_coef must be a finite number in \[0.0, inf\), got -0.01"),
         ({"scenario": "stampede"}, "scenario must be among"),
+        ({"scenario": ("default", "mate_passing")}, "robot_2 cannot learn"),
     ],
 )
 def test_bad_config(options: dict[str, Any], match: str) -> None:

@@ -199,6 +199,8 @@ def test_the_same_seed_gives_the_same_people_in_another_process() -> None:
         ({"scenario": ()}, "scenario must name at least one"),
         ({"scenario": ("default", "nope")}, r"\['nope'\]"),
         ({"scenario": "crossing", "fixed_path": True}, "fixed_path"),
+        ({"scenario": None}, "scenario must be a name or a sequence of names"),
+        ({"scenario": ("default", 3)}, "scenario must be a name or a sequence of names"),
     ],
 )
 def test_bad_scenarios_are_named(options: dict, message: str) -> None:

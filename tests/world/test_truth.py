@@ -113,16 +113,20 @@ def test_spheres_and_speed_from_the_geometry(kinematic: Workspace) -> None:
     assert inside > 5
 
 
+@pytest.mark.parametrize("command", [0.0, 1e-6])
 @pytest.mark.parametrize("dynamics", ["kinematic", "physics"])
-def test_a_person_walking_into_a_still_arm_is_a_resting_contact(dynamics: str) -> None:
-    # The lane passes through robot-1's upper arm at its start pose; both arms stay still.
+def test_a_person_walking_into_a_still_arm_is_a_resting_contact(
+    dynamics: str, command: float
+) -> None:
+    # The lane passes through robot-1's upper arm at its start pose; both arms stay still
+    # (or are told to creep, as a policy's near-zero actions do).
     lane = Lane((-0.85, -3.0), (-0.85, 3.0))
     w = Workspace(WorkspaceConfig(dynamics=dynamics, lanes=[lane], speed_range=(1.0, 1.0)))
     try:
         w.reset(np.random.default_rng(2))
         resting = 0
         for _ in range(40):
-            collisions = w.advance({a: np.zeros(6) for a in AGENTS})
+            collisions = w.advance({a: np.full(6, command) for a in AGENTS})
             s = w.state("robot_1", collisions["robot_1"])
             _, info = w.task.reward_and_info("robot_1", s)
             # Pushed by the person in the physics mode, but not driven: at rest.

@@ -132,7 +132,7 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             dynamics=dynamics,
             human=human,
             people=people,
-            scenario=scenario if isinstance(scenario, str) else tuple(scenario),
+            scenario=scenario,
             fixed_path=fixed_path,
             obstacle_source=obstacle_source,
             max_obstacles=max_obstacles,

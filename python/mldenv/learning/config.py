@@ -14,6 +14,7 @@ from mldenv.records import Options
 from mldenv.sim.cell import AGENTS
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.controllers import FIXED_CONTROLLERS
+from mldenv.world.scenarios import PASSER, scenario_names
 
 __all__ = ["CONTROLLERS", "POLICIES", "TRAINING_JOINT_LIMITS", "WORLD_KEYS", "TrainConfig"]
 
@@ -123,6 +124,11 @@ class TrainConfig(Options):
         self.pi, self.vf = tuple(self.pi), tuple(self.vf)
         if not isinstance(self.scenario, str):
             self.scenario = tuple(self.scenario)
+        if "mate_passing" in scenario_names(self.scenario) and getattr(self, PASSER) == "learn":
+            raise ValueError(
+                f"scenario 'mate_passing' drives {PASSER} itself, so {PASSER} cannot learn in "
+                f"it: set {PASSER} to a controller or a trained arm"
+            )
         if self.policy not in POLICIES:
             raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
         for agent in AGENTS:

@@ -17,6 +17,7 @@ person's points, the time with any obstacle point inside the spheres).
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,7 +54,12 @@ class Evaluation:
         data = {"metrics": metrics, "episodes": self.episodes, "period": self.period}
         text = json.dumps(data, indent=2)
         if path is not None:
-            Path(path).write_text(text + "\n")
+            # Whole or not at all: a run killed while writing leaves no half file that a
+            # resumed experiment would take for a finished one.
+            out = Path(path)
+            tmp = out.with_name(out.name + ".tmp")
+            tmp.write_text(text + "\n")
+            os.replace(tmp, out)
         return text
 
     @classmethod

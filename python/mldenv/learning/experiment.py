@@ -48,7 +48,7 @@ from mldenv.learning.curves import (
     write_curves_csv,
 )
 from mldenv.learning.progress import Monitor, write_progress
-from mldenv.learning.safety import scenario_baselines, seeds_table
+from mldenv.learning.safety import scenario_baselines, scenario_tag, seeds_table
 from mldenv.records import json_ready
 from mldenv.sim.cell import AGENTS
 from mldenv.world.scenarios import SCENARIOS
@@ -168,8 +168,9 @@ def _run(
         evaluations[dynamics] = {"metrics": ev.metrics, "seconds": time.perf_counter() - start}
         done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
     scenarios = result.setdefault("scenarios", {})
+    tag = scenario_tag(scenario_runs)
     for name in scenario_runs["scenarios"] if options.get("human", True) else ():
-        if name in scenarios:
+        if scenarios.get(name, {}).get("tag") == tag:
             continue
         write_progress(run, total, total, {}, f"scenario {name}")
         ev = evaluate(
@@ -180,8 +181,8 @@ def _run(
             scenario=name,
             **trained_world(str(run / "robot_1")),
         )
-        ev.to_json(run / f"scenario_{name}_episodes.json")
-        scenarios[name] = ev.metrics
+        ev.to_json(run / f"scenario_{name}_{tag}_episodes.json")
+        scenarios[name] = {"tag": tag, "metrics": ev.metrics}
         done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
     write_progress(run, total, total, {}, "done")
     return result
@@ -263,10 +264,7 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
     scenario_table = ""
     if config.scenarios and "person" in config.conditions:
         scenario_table = seeds_table(
-            config.output,
-            [Path(d) for d in _person_runs(jobs, config)],
-            config.scenarios,
-            config.scenario_episodes,
+            config.output, [Path(d) for d in _person_runs(jobs, config)], config.scenario_runs
         )
         (out / "scenarios.md").write_text(scenario_table + "\n")
     report = out / "report.md"

@@ -35,6 +35,7 @@ __all__ = [
     "evaluate_scenarios",
     "scenario_baselines",
     "scenario_list",
+    "scenario_tag",
     "seeds_table",
 ]
 
@@ -203,7 +204,7 @@ def scenario_baselines(
     out.mkdir(parents=True, exist_ok=True)
     for name in scenario_runs["scenarios"]:
         for baseline in BASELINES:
-            path = out / f"{name}_{baseline}.json"
+            path = out / f"{name}_{baseline}_{scenario_tag(scenario_runs)}.json"
             if not path.is_file():
                 ev = evaluate(
                     baseline,
@@ -216,13 +217,22 @@ def scenario_baselines(
                 ev.to_json(path)
 
 
-def seeds_table(output: Path, runs: list[Path], scenarios: Sequence[str], episodes: int) -> str:
+def scenario_tag(scenario_runs: dict[str, Any]) -> str:
+    """What names a scenario evaluation's files: its mode and episodes (a run started
+    again with others makes its own)."""
+    return f"{scenario_runs['dynamics']}_{scenario_runs['episodes']}"
+
+
+def seeds_table(output: Path, runs: list[Path], scenario_runs: dict[str, Any]) -> str:
     """The scenario table of the arms of ``runs`` (one per seed; mean over seeds, [min,
-    max]) against the baselines that :func:`scenario_baselines` wrote into
-    ``output / "baselines"``, and ``output / "scenarios.png"``."""
+    max]) in ``scenario_runs`` against the baselines that :func:`scenario_baselines` wrote
+    into ``output / "baselines"``, and ``output / "scenarios.png"``."""
+    tag = scenario_tag(scenario_runs)
+    scenarios, episodes = scenario_runs["scenarios"], scenario_runs["episodes"]
     baselines = {
         name: {
-            b: Evaluation.from_json(output / "baselines" / f"{name}_{b}.json") for b in BASELINES
+            b: Evaluation.from_json(output / "baselines" / f"{name}_{b}_{tag}.json")
+            for b in BASELINES
         }
         for name in scenarios
     }
@@ -230,7 +240,7 @@ def seeds_table(output: Path, runs: list[Path], scenarios: Sequence[str], episod
     lines = [head + " |", "|---|---|---|---|" + "---|" * len(COLUMNS)]
     pooled: dict[str, dict[str, Evaluation]] = {}
     for name in scenarios:
-        seeds = [Evaluation.from_json(r / f"scenario_{name}_episodes.json") for r in runs]
+        seeds = [Evaluation.from_json(r / f"scenario_{name}_{tag}_episodes.json") for r in runs]
         # Every seed's episodes in one evaluation, numbered apart, for the plot.
         every = [
             {**e, "episode": k * episodes + e["episode"]}

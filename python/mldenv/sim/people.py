@@ -70,7 +70,9 @@ def body_distances(
     """(P, N) signed distance from (N, 3) world points (or each body's own: (P, N, 3)) to
     each of P bodies at the (4, 4) ``poses``: the nearest of its capsules' surfaces,
     negative inside (:func:`mldenv.geometry.body_distances`)."""
-    frames = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+    frames = np.asarray(poses, dtype=np.float64)
+    if frames.size == 0:
+        frames = frames.reshape(0, 4, 4)
     return geometry.body_distances(frames, points, CAPSULES)
 
 

@@ -36,7 +36,7 @@ class WorkspaceConfig:
     human: bool = True
     people: int = 1
     """People walking in the cell when ``human`` is on, each on a walk of their own."""
-    scenario: str | tuple[str, ...] = "default"
+    scenario: str | Sequence[str] = "default"
     """What the people do (:mod:`~mldenv.world.scenarios`): ``default``, ``in_the_way``,
     ``crossing``, ``lingering`` or ``two_people``; several names: a mix, one drawn per
     walk. ``two_people`` brings a second person (``people`` is raised to 2)."""

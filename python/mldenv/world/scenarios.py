@@ -91,7 +91,12 @@ class DefaultWalks:
 def scenario_names(value: str | Sequence[str]) -> tuple[str, ...]:
     """``value`` (a scenario's name or a sequence of them: a mix, one drawn per walk) as a
     tuple of names; raises ValueError naming what is wrong."""
-    names = (value,) if isinstance(value, str) else tuple(value)
+    if isinstance(value, str):
+        names: tuple[str, ...] = (value,)
+    elif isinstance(value, Sequence) and all(isinstance(v, str) for v in value):
+        names = tuple(value)
+    else:
+        raise ValueError(f"scenario must be a name or a sequence of names, got {value!r}")
     if not names:
         raise ValueError("scenario must name at least one scenario")
     unknown = [n for n in names if n not in SCENARIOS]

@@ -20,12 +20,15 @@ import numpy.typing as npt
 
 from mldenv.sim.people import body_distances
 
-__all__ = ["REST_SPEED", "Truth", "contact_speed"]
+__all__ = ["REACH", "REST_SPEED", "Truth", "contact_speed", "driven"]
 
 FloatArray = npt.NDArray[np.float64]
 
 #: Below this speed (m/s) an arm, or a point of it, is at rest.
 REST_SPEED = 0.01
+#: The farthest a point of the arm lies from any of its joint axes, m (the UR10's reach):
+#: joint speeds under ``REST_SPEED / REACH`` move no point of it faster than REST_SPEED.
+REACH = 1.3
 #: Points per segment of the arm's skeleton that :func:`contact_speed` measures.
 SKELETON_SAMPLES = 8
 
@@ -44,7 +47,7 @@ class Truth:
     """The arm's speed over the step: the fastest of its distance frames' displacements
     over the period, m/s (the tool frame is the arm's farthest point from its base)."""
     driven: bool
-    """Whether the arm was commanded to move in the step."""
+    """Whether the arm was commanded to move in the step (:func:`driven`)."""
     contact_speed: float = 0.0
     """On a step with a person contact, the speed over the step of the arm's point nearest
     to a person (:func:`contact_speed`), m/s; 0 otherwise."""
@@ -60,6 +63,13 @@ class Truth:
         person contact now is the arm's doing; otherwise the person walked into a stopped
         arm (pushing it, in the physics mode)."""
         return self.driven and self.contact_speed > REST_SPEED
+
+
+def driven(qdot: npt.ArrayLike) -> bool:
+    """Whether joint velocities ``qdot`` (rad/s) command the arm to move: fast enough to
+    move some point of it at :data:`REST_SPEED` (a policy's tiny commands count as
+    still)."""
+    return bool(np.abs(np.asarray(qdot, dtype=np.float64)).max(initial=0.0) * REACH > REST_SPEED)
 
 
 def contact_speed(

@@ -34,7 +34,7 @@ from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedOb
 from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
 from mldenv.world.scenarios import PASSER, SHARED_POINT, DefaultWalks, MatePass, Scenarios
 from mldenv.world.task import PlaceTask, reaching_pose
-from mldenv.world.truth import Truth, contact_speed
+from mldenv.world.truth import REACH, REST_SPEED, Truth, contact_speed, driven
 
 __all__ = ["DEFAULT_VIEW", "WALK_DELAY", "View", "Workspace"]
 
@@ -124,9 +124,10 @@ class Workspace:
         self._distance_links = list(self.cell.robots[AGENTS[0]].distance_links)
         # Per cell: the passing mate's drive this episode (``mate_passing``), if any.
         self._passes: list[MatePass | None] = [None] * cells
-        #: (cells, 2) whether each arm was commanded to move in the last step: a person
-        #: contact with an arm commanded still (pushed, in the physics mode, or held by its
-        #: protective stop) is the person walking into a stopped arm.
+        #: (cells, 2) whether each arm was commanded to move in the last step
+        #: (:func:`~mldenv.world.truth.driven`): a person contact with an arm commanded
+        #: still (pushed, in the physics mode, or held by its protective stop) is the
+        #: person walking into a stopped arm.
         self.driven = np.zeros((cells, len(AGENTS)), dtype=bool)
         self.task = PlaceTask(self.sim, self.cell, config)
         # Where no person may stand: the table, the stands and the boxes, on the floor.
@@ -320,7 +321,7 @@ class Workspace:
             both = np.array([qdots.get(a, np.zeros(6)) for a in AGENTS], dtype=np.float64)
             self._drive_mate(both, 0)
             qdots = dict(zip(AGENTS, both, strict=True))
-        self.driven[0] = [bool(np.any(qdots.get(a, 0.0) != 0.0)) for a in AGENTS]
+        self.driven[0] = [driven(qdots.get(a, np.zeros(6))) for a in AGENTS]
         collisions, self._t[0] = self.dynamics.advance(
             qdots, self._walks[0], self._starts[0], self._t[0]
         )
@@ -341,7 +342,7 @@ class Workspace:
         qdot = np.array(qdot, dtype=np.float64)
         for c in range(self.cells):
             self._drive_mate(qdot[c], c)
-        self.driven = np.any(qdot != 0.0, axis=2)
+        self.driven = np.abs(qdot).max(axis=2) * REACH > REST_SPEED
         contacts, _, _ = self.dynamics.advance_all(qdot)
         for c in range(self.cells):
             self._t[c] += self.config.control_period
