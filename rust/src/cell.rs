@@ -578,6 +578,8 @@ impl Cell {
     fn arm_gaps(&self, a: usize, s: &Scene) -> [f64; 4] {
         let mut pairs = Vec::new();
         self.pairs(a, s, None, &mut pairs);
+        // Nearest bound first: a pair whose bound is past the gap found needs no exact test.
+        pairs.sort_unstable_by(|x, y| x.lb.total_cmp(&y.lb));
         let mut best = [f64::INFINITY; 4];
         for pair in &pairs {
             if pair.lb < best[pair.k] {
@@ -621,6 +623,7 @@ impl Cell {
             let skip = vec![[true, true, true, false]; self.arms[a].parts.len()];
             pairs.clear();
             self.pairs(a, &s, Some(&skip), &mut pairs);
+            pairs.sort_unstable_by(|x, y| x.lb.total_cmp(&y.lb));
             for pair in &pairs {
                 let j = match pair.target {
                     Target::Person(i) => i / n_body,

@@ -367,18 +367,20 @@ class Workspace:
         a = AGENTS.index(agent)
         joints = self.distance_frames(agent, cell)
         people = self.dynamics.people_poses(cell)
-        near = body_distances(people, joints)
+        inside = bool(people) and bool(
+            (body_distances(people, joints) < self.config.safety_radius).any()
+        )
         speed = at_contact = 0.0
         period = self.config.control_period
         if self.links_before is not None:
             moved = joints - self.links_before[cell, a][self._distance_links][:, :3, 3]
-            speed = float(np.linalg.norm(moved, axis=1).max()) / period
+            speed = float(np.sqrt(np.einsum("ij,ij->i", moved, moved).max())) / period
             if touched:
                 now = self.dynamics.link_poses()[cell, a]
                 at_contact = contact_speed(self.links_before[cell, a], now, people, period)
         return Truth(
             self.dynamics.person_gaps(agent, cell),
-            bool((near < self.config.safety_radius).any()),
+            inside,
             speed,
             bool(self.driven[cell, a]),
             at_contact,
