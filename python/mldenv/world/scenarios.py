@@ -49,7 +49,6 @@ __all__ = [
     "DefaultWalks",
     "MatePass",
     "Scenarios",
-    "check_scenario",
     "scenario_names",
     "scenario_people",
 ]
@@ -103,10 +102,6 @@ def scenario_names(value: str | Sequence[str]) -> tuple[str, ...]:
     if unknown:
         raise ValueError(f"scenario must be among {SCENARIOS}, got {unknown}")
     return names
-
-
-def check_scenario(value: str | Sequence[str]) -> None:
-    scenario_names(value)
 
 
 def scenario_people(names: Sequence[str]) -> int:
