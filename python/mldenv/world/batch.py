@@ -21,12 +21,11 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.geometry import CONTACT_KINDS, RewardCase
 from mldenv.sim.cell import AGENTS
-from mldenv.sim.people import body_distances
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
 from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND
 from mldenv.world.obstacles import PrivilegedObstacles
-from mldenv.world.truth import REST_SPEED, contact_speed
+from mldenv.world.truth import contact_speed, frame_speeds, in_spheres, moving
 from mldenv.world.workspace import Workspace
 
 __all__ = ["BatchStep", "CellBatch", "OneCell", "cells_of"]
@@ -94,19 +93,6 @@ class BatchStep:
                 for c in range(n)
             ]
         return self._infos
-
-
-def _in_spheres(
-    frames: FloatArray, poses: FloatArray, present: npt.NDArray[np.bool_], radius: float
-) -> npt.NDArray[np.bool_]:
-    """(N,) whether a person present in each cell has their body within ``radius`` of one
-    of the arm's (N, 4, 3) distance frames; ``poses`` (N, P, 4, 4), ``present`` (N, P)."""
-    n, p = present.shape
-    if not p:
-        return np.zeros(n, dtype=bool)
-    near = body_distances(poses.reshape(-1, 4, 4), np.repeat(frames, p, axis=0)).reshape(n, p, 4)
-    inside = (near < radius) & present[:, :, None]
-    return np.asarray(inside.any(axis=(1, 2)), dtype=bool)
 
 
 class CellBatch:
@@ -260,8 +246,7 @@ class CellBatch:
             touched = (
                 np.zeros((n, len(CONTACT_KINDS)), np.int64) if contacts is None else contacts[:, a]
             )
-            moved = np.linalg.norm(frames[a] - before[:, a], axis=2).max(axis=1)
-            speed = moved / cfg.control_period
+            speed = frame_speeds(frames[a], before[:, a], cfg.control_period)
             person = touched[:, CONTACT_KINDS.index("arm_person")]
             at_contact = np.zeros(n)
             if w.links_before is not None and person.any():
@@ -271,7 +256,7 @@ class CellBatch:
                     at_contact[c] = contact_speed(
                         w.links_before[c, a], links[c], people, cfg.control_period
                     )
-            moving = w.driven[:, a] & (at_contact > REST_SPEED)
+            arm_moving = moving(w.driven[:, a], at_contact)
             columns = {
                 "distance_to_goal": d_goal[rows],
                 "person_distances": feats.person_min_distances[rows],
@@ -281,11 +266,11 @@ class CellBatch:
                 "is_success": success,
                 "true_person_distance": gaps[:, a].min(axis=1, initial=np.inf),
                 "true_person_gaps": gaps[:, a],
-                "true_in_spheres": _in_spheres(frames[a], poses, present, cfg.safety_radius),
+                "true_in_spheres": in_spheres(frames[a], poses, present, cfg.safety_radius),
                 "arm_speed": speed,
                 "person_contact_speed": at_contact,
-                "person_contacts_moving": np.where(moving, person, 0),
-                "person_contacts_resting": np.where(moving, 0, person),
+                "person_contacts_moving": np.where(arm_moving, person, 0),
+                "person_contacts_resting": np.where(arm_moving, 0, person),
             }
             out[agent] = BatchStep(obs, rewards[rows].copy(), success, columns)
         return out

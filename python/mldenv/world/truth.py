@@ -20,7 +20,16 @@ import numpy.typing as npt
 
 from mldenv.sim.people import body_distances
 
-__all__ = ["REACH", "REST_SPEED", "Truth", "contact_speed", "driven"]
+__all__ = [
+    "REACH",
+    "REST_SPEED",
+    "Truth",
+    "contact_speed",
+    "driven",
+    "frame_speeds",
+    "in_spheres",
+    "moving",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -62,14 +71,42 @@ class Truth:
         """Driven and moving where it meets the person (:data:`REST_SPEED` or faster): a
         person contact now is the arm's doing; otherwise the person walked into a stopped
         arm (pushing it, in the physics mode)."""
-        return self.driven and self.contact_speed > REST_SPEED
+        return bool(moving(self.driven, self.contact_speed))
 
 
-def driven(qdot: npt.ArrayLike) -> bool:
-    """Whether joint velocities ``qdot`` (rad/s) command the arm to move: fast enough to
-    move some point of it at :data:`REST_SPEED` (a policy's tiny commands count as
-    still)."""
-    return bool(np.abs(np.asarray(qdot, dtype=np.float64)).max(initial=0.0) * REACH > REST_SPEED)
+def moving(driven: npt.ArrayLike, contact_speed: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+    """Whether each arm met its person contact driven and moving (:attr:`Truth.moving`)."""
+    return np.logical_and(driven, np.asarray(contact_speed) > REST_SPEED)
+
+
+def driven(qdot: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+    """Whether joint velocities ``qdot`` (..., 6), rad/s, command each arm to move: fast
+    enough to move some point of it at :data:`REST_SPEED` (a policy's tiny commands count
+    as still)."""
+    q = np.abs(np.asarray(qdot, dtype=np.float64))
+    return np.asarray(q.max(axis=-1, initial=0.0) * REACH > REST_SPEED)
+
+
+def frame_speeds(now: FloatArray, before: FloatArray, period: float) -> FloatArray:
+    """(...) the arm's speed over a step of ``period`` seconds: the fastest of its (..., 4,
+    3) distance frames from ``before`` to ``now``, m/s."""
+    moved = now - before
+    out: FloatArray = np.sqrt(np.einsum("...ij,...ij->...i", moved, moved).max(axis=-1))
+    return out / period
+
+
+def in_spheres(
+    frames: FloatArray, poses: FloatArray, present: npt.NDArray[np.bool_], radius: float
+) -> npt.NDArray[np.bool_]:
+    """(N,) whether a person present in each of N cells has their body within ``radius``
+    of one of the arm's (N, 4, 3) distance frames; ``poses`` (N, P, 4, 4), ``present``
+    (N, P)."""
+    n, p = present.shape
+    if not p:
+        return np.zeros(n, dtype=bool)
+    near = body_distances(poses.reshape(-1, 4, 4), np.repeat(frames, p, axis=0)).reshape(n, p, 4)
+    inside = (near < radius) & present[:, :, None]
+    return np.asarray(inside.any(axis=(1, 2)), dtype=bool)
 
 
 def contact_speed(

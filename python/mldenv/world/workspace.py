@@ -24,7 +24,7 @@ from mldenv.sensing.camera import Camera
 from mldenv.sensing.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
 from mldenv.sensing.pointcloud import BodyClasses, CloudConfig, PointCloudSensor
 from mldenv.sim.cell import AGENTS, Cell, CellLayout
-from mldenv.sim.people import ORIGINAL_WALK, Person, Walk, body_distances
+from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
 from mldenv.sim.robot import long_links
 from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
@@ -34,7 +34,7 @@ from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedOb
 from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
 from mldenv.world.scenarios import PASSER, SHARED_POINT, DefaultWalks, MatePass, Scenarios
 from mldenv.world.task import PlaceTask, reaching_pose
-from mldenv.world.truth import REACH, REST_SPEED, Truth, contact_speed, driven
+from mldenv.world.truth import Truth, contact_speed, driven, frame_speeds, in_spheres
 
 __all__ = ["DEFAULT_VIEW", "WALK_DELAY", "View", "Workspace"]
 
@@ -317,11 +317,11 @@ class Workspace:
         dynamics), the people moving on their walks; returns per arm its contacts, by what
         they touch."""
         self.links_before = self.dynamics.link_poses()
+        both = np.array([qdots.get(a, np.zeros(6)) for a in AGENTS], dtype=np.float64)
         if self._passes[0] is not None:
-            both = np.array([qdots.get(a, np.zeros(6)) for a in AGENTS], dtype=np.float64)
             self._drive_mate(both, 0)
             qdots = dict(zip(AGENTS, both, strict=True))
-        self.driven[0] = [driven(qdots.get(a, np.zeros(6))) for a in AGENTS]
+        self.driven[0] = driven(both)
         collisions, self._t[0] = self.dynamics.advance(
             qdots, self._walks[0], self._starts[0], self._t[0]
         )
@@ -342,7 +342,7 @@ class Workspace:
         qdot = np.array(qdot, dtype=np.float64)
         for c in range(self.cells):
             self._drive_mate(qdot[c], c)
-        self.driven = np.abs(qdot).max(axis=2) * REACH > REST_SPEED
+        self.driven = driven(qdot)
         contacts, _, _ = self.dynamics.advance_all(qdot)
         for c in range(self.cells):
             self._t[c] += self.config.control_period
@@ -367,20 +367,20 @@ class Workspace:
         a = AGENTS.index(agent)
         joints = self.distance_frames(agent, cell)
         people = self.dynamics.people_poses(cell)
-        inside = bool(people) and bool(
-            (body_distances(people, joints) < self.config.safety_radius).any()
-        )
+        poses = np.asarray(people, dtype=np.float64).reshape(1, -1, 4, 4)
+        present = np.ones(poses.shape[:2], dtype=bool)
+        inside = in_spheres(joints[None], poses, present, self.config.safety_radius)
         speed = at_contact = 0.0
         period = self.config.control_period
         if self.links_before is not None:
-            moved = joints - self.links_before[cell, a][self._distance_links][:, :3, 3]
-            speed = float(np.sqrt(np.einsum("ij,ij->i", moved, moved).max())) / period
+            before = self.links_before[cell, a][self._distance_links][:, :3, 3]
+            speed = float(frame_speeds(joints, before, period))
             if touched:
                 now = self.dynamics.link_poses()[cell, a]
                 at_contact = contact_speed(self.links_before[cell, a], now, people, period)
         return Truth(
             self.dynamics.person_gaps(agent, cell),
-            inside,
+            bool(inside[0]),
             speed,
             bool(self.driven[cell, a]),
             at_contact,
