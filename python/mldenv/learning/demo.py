@@ -75,18 +75,19 @@ def record(
     frames: list[Image.Image] = []
     try:
         controllers = load_controllers(robot_1, robot_2, env, seed)
+        painter = _Painter(w, width, height)
         for i in range(episodes):
             obs, _ = env.reset(seed=seed + i)
             start_episode(controllers)
             seen = _perceived(w)
-            frames.append(_frame(w, seen, width, height, w.t))
+            frames.append(painter.frame(seen, w.t))
             while env.agents:
                 q0 = {a: w.joint_positions(a) for a in AGENTS}
                 t0 = w.t
                 obs, *_ = env.step({a: act(controllers[a], a, obs[a]) for a in env.agents})
-                frames += _between(w, q0, t0, smooth, seen, width, height)
+                frames += painter.between(q0, t0, smooth, seen)
                 seen = _perceived(w)
-                frames.append(_frame(w, seen, width, height, w.t))
+                frames.append(painter.frame(seen, w.t))
     finally:
         env.close()
     period_ms = round(1000 * w.config.control_period / smooth)
@@ -108,94 +109,87 @@ def _perceived(w: Workspace) -> dict[str, FloatArray]:
     return out
 
 
-def _between(
-    w: Workspace,
-    q0: dict[str, FloatArray],
-    t0: float,
-    smooth: int,
-    seen: dict[str, FloatArray],
-    width: int,
-    height: int,
-) -> list[Any]:
-    """The ``smooth - 1`` frames between the state at (``q0``, ``t0``) and now."""
-    if smooth == 1:
-        return []
-    w.dynamics.sync()
-    c = w.sim.client
-    q1 = {a: w.joint_positions(a) for a in AGENTS}
-    t1 = w.t
-    saved = c.saveState()
-    frames = []
-    try:
-        for k in range(1, smooth):
-            f = k / smooth
-            for a in AGENTS:
-                w.cell.robots[a].reset(q0[a] + f * (q1[a] - q0[a]))
+class _Painter:
+    """The frames of one workspace at one size: PyBullet's render from :data:`DEMO_VIEW`
+    with the overlays of the module docstring."""
+
+    def __init__(self, w: Workspace, width: int, height: int) -> None:
+        self.w, self.width, self.height = w, width, height
+        self.view, self.proj = w.view(width, height, DEMO_VIEW)
+        # Reads PyBullet's bodies as they stand: the true gaps of what is drawn, also in
+        # the frames posed by hand.
+        self.posed = PhysicsDynamics(w.sim, w.cell, w.people, 1)
+
+    def between(
+        self, q0: dict[str, FloatArray], t0: float, smooth: int, seen: dict[str, FloatArray]
+    ) -> list[Any]:
+        """The ``smooth - 1`` frames between the state at (``q0``, ``t0``) and now."""
+        if smooth == 1:
+            return []
+        w = self.w
+        w.dynamics.sync()
+        c = w.sim.client
+        q1 = {a: w.joint_positions(a) for a in AGENTS}
+        t1 = w.t
+        saved = c.saveState()
+        frames = []
+        try:
+            for k in range(1, smooth):
+                f = k / smooth
+                for a in AGENTS:
+                    w.cell.robots[a].reset(q0[a] + f * (q1[a] - q0[a]))
+                for person, walk, start in zip(w.people, w.walks, w.starts, strict=False):
+                    person.follow(walk, t0 + f * (t1 - t0) - start)
+                frames.append(self.frame(seen, t0 + f * (t1 - t0), synced=False))
+        finally:
+            c.restoreState(saved)
+            c.removeState(saved)
+            # The people's own record of where they are: put back with them.
             for person, walk, start in zip(w.people, w.walks, w.starts, strict=False):
-                person.follow(walk, t0 + f * (t1 - t0) - start)
-            frames.append(_frame(w, seen, width, height, t0 + f * (t1 - t0), synced=False))
-    finally:
-        c.restoreState(saved)
-        c.removeState(saved)
-        # The people's own record of where they are: put back with them.
-        for person, walk, start in zip(w.people, w.walks, w.starts, strict=False):
-            person.follow(walk, t1 - start)
-    return frames
+                person.follow(walk, t1 - start)
+        return frames
 
+    def frame(self, seen: dict[str, FloatArray], t: float, synced: bool = True) -> Any:
+        """The cell as PyBullet shows it at time ``t``, with the overlays;
+        ``synced=False``: PyBullet's bodies are posed by hand, draw them as they stand."""
+        from PIL import Image, ImageDraw
 
-def _frame(
-    w: Workspace,
-    seen: dict[str, FloatArray],
-    width: int,
-    height: int,
-    t: float,
-    synced: bool = True,
-) -> Any:
-    """The cell as PyBullet shows it, with the overlays (see the module docstring);
-    ``synced=False``: PyBullet's bodies are posed by hand, draw them as they stand. The
-    true gaps are PyBullet's closest points of the bodies as drawn."""
-    from PIL import Image, ImageDraw
+        w = self.w
+        img = Image.fromarray(w.render(self.width, self.height, sync=synced, camera=DEMO_VIEW))
+        draw = ImageDraw.Draw(img)
+        right = self.view[0, :3]
+        poses = [p.pose_matrix() for p in w.people if p.present]
+        radius = w.config.safety_radius
+        lines = [f"{_scenario(w)}  t = {t:4.1f} s"]
+        for agent in AGENTS:
+            centres = w.cell.robots[agent].distance_frame_positions()
+            inside = np.asarray((body_distances(poses, centres) < radius).any(axis=0), dtype=bool)
+            for centre, hit in zip(centres, inside, strict=True):
+                u, v = self._pixel(centre)
+                edge, _ = self._pixel(centre + right * radius)
+                if u is not None and v is not None and edge is not None:
+                    du = abs(edge - u)
+                    colour = (230, 40, 40) if hit else (40, 200, 80)
+                    draw.ellipse((u - du, v - du, u + du, v + du), outline=colour, width=2)
+            for p in seen[agent]:
+                u, v = self._pixel(p)
+                if u is not None and v is not None:
+                    draw.ellipse((u - 3, v - 3, u + 3, v + 3), fill=POINT_COLOURS[agent])
+            gap = float(self.posed.person_gaps(agent).min(initial=np.inf))
+            lines.append(f"{agent}: person {'-' if not np.isfinite(gap) else f'{gap:.2f} m'}")
+        draw.multiline_text((8, 6), "\n".join(lines), fill=(0, 0, 0))
+        draw.multiline_text((8, self.height - 44), LEGEND, fill=(60, 60, 60))
+        return img
 
-    img = Image.fromarray(w.render(width, height, sync=synced, camera=DEMO_VIEW))
-    view, proj = w.view(width, height, DEMO_VIEW)
-    draw = ImageDraw.Draw(img)
-    posed = PhysicsDynamics(w.sim, w.cell, w.people, 1)
-    right = view[0, :3]
-    poses = [p.pose_matrix() for p in w.people if p.present]
-    radius = w.config.safety_radius
-    lines = [f"{_scenario(w)}  t = {t:4.1f} s"]
-    for agent in AGENTS:
-        centres = w.cell.robots[agent].distance_frame_positions()
-        inside = np.asarray((body_distances(poses, centres) < radius).any(axis=0), dtype=bool)
-        for centre, hit in zip(centres, inside, strict=True):
-            u, v = _project(view, proj, centre, width, height)
-            edge, _ = _project(view, proj, centre + right * radius, width, height)
-            if u is not None and v is not None and edge is not None:
-                du = abs(edge - u)
-                colour = (230, 40, 40) if hit else (40, 200, 80)
-                draw.ellipse((u - du, v - du, u + du, v + du), outline=colour, width=2)
-        for p in seen[agent]:
-            u, v = _project(view, proj, p, width, height)
-            if u is not None and v is not None:
-                draw.ellipse((u - 3, v - 3, u + 3, v + 3), fill=POINT_COLOURS[agent])
-        gap = float(posed.person_gaps(agent).min(initial=np.inf))
-        lines.append(f"{agent}: person {'-' if not np.isfinite(gap) else f'{gap:.2f} m'}")
-    draw.multiline_text((8, 6), "\n".join(lines), fill=(0, 0, 0))
-    draw.multiline_text((8, height - 44), LEGEND, fill=(60, 60, 60))
-    return img
+    def _pixel(self, point: FloatArray) -> tuple[float | None, float | None]:
+        """The pixel of a world point (None behind the camera)."""
+        clip = self.proj @ self.view @ np.append(point, 1.0)
+        if clip[3] <= 1e-9:
+            return None, None
+        x, y = clip[0] / clip[3], clip[1] / clip[3]
+        return (x + 1) / 2 * self.width, (1 - y) / 2 * self.height
 
 
 def _scenario(w: Workspace) -> str:
     s = w.config.scenario
     return s if isinstance(s, str) else "+".join(s)
-
-
-def _project(
-    view: FloatArray, proj: FloatArray, point: FloatArray, width: int, height: int
-) -> tuple[float | None, float | None]:
-    """The pixel of a world point (None behind the camera)."""
-    clip = proj @ view @ np.append(point, 1.0)
-    if clip[3] <= 1e-9:
-        return None, None
-    x, y = clip[0] / clip[3], clip[1] / clip[3]
-    return (x + 1) / 2 * width, (1 - y) / 2 * height
