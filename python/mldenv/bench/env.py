@@ -53,9 +53,7 @@ def _single(steps: int) -> str:
                 envs["panda"] = gym.make("PandaReachJoints-v3")
             runners["panda"] = EnvRunner(envs["panda"], envs["panda"].unwrapped.sim)
             periods["panda"] = envs["panda"].unwrapped.sim.dt
-        for runner in runners.values():
-            runner.warm_up()
-        alternate(runners, steps, ENV_ROUNDS)
+        _race(runners, steps)
     finally:
         for env in envs.values():
             env.close()
@@ -73,6 +71,13 @@ def _single(steps: int) -> str:
             f"{r.rate * periods[key]:.1f} | {r.physics_share:.0%} |"
         )
     return "\n".join(lines)
+
+
+def _race(runners: dict[str, EnvRunner], steps: int) -> None:
+    """Warms every runner up, then times them in alternating blocks."""
+    for runner in runners.values():
+        runner.warm_up()
+    alternate(runners, steps, ENV_ROUNDS)
 
 
 def _batched(steps: int, copies: int) -> str:
@@ -94,9 +99,7 @@ def _batched(steps: int, copies: int) -> str:
     try:
         envs["batched"] = SharedWorkspaceVectorEnv(copies)
         runners = {k: EnvRunner(env, None, vector=True) for k, env in envs.items()}
-        for runner in runners.values():
-            runner.warm_up()
-        alternate(runners, steps, ENV_ROUNDS)
+        _race(runners, steps)
     finally:
         for env in envs.values():
             env.close()

@@ -193,6 +193,23 @@ impl KinematicCells {
     fn dof(&self) -> usize {
         self.cell.arms[0].chain.dof()
     }
+
+    /// `f` of every cell's state, on rayon's threads with the GIL released, the cells'
+    /// values one after the other.
+    fn per_cell(
+        &self,
+        py: Python<'_>,
+        f: impl Fn(&Cell, &State) -> crate::Result<Vec<f64>> + Sync,
+    ) -> PyResult<Vec<f64>> {
+        let (cell, states) = (&self.cell, &self.states);
+        let all = py.detach(|| {
+            states
+                .par_iter()
+                .map(|s| f(cell, s))
+                .collect::<crate::Result<Vec<Vec<f64>>>>()
+        })?;
+        Ok(all.concat())
+    }
 }
 
 #[pymethods]
@@ -448,37 +465,15 @@ impl KinematicCells {
     /// (N, 2, 4) gaps from each arm to the table, the other fixtures, the other arm and the
     /// people (infinite where there is none), metres.
     fn gaps<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let cell = &self.cell;
-        let states = &self.states;
-        let all = py.detach(|| {
-            states
-                .par_iter()
-                .map(|s| cell.gaps(s))
-                .collect::<crate::Result<Vec<cell::Gaps>>>()
-        })?;
-        let data = all
-            .iter()
-            .flat_map(|g| g.iter().flatten().copied())
-            .collect();
-        to_numpy(py, (states.len(), 2, 4), data)
+        let data = self.per_cell(py, |cell, s| cell.gaps(s).map(|g| g.concat()))?;
+        to_numpy(py, (self.states.len(), 2, 4), data)
     }
 
     /// (N, 2, P) gaps from each arm to each person slot (infinite where nobody is in the
     /// scene), metres.
     fn person_gaps<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let cell = &self.cell;
-        let states = &self.states;
-        let all = py.detach(|| {
-            states
-                .par_iter()
-                .map(|s| cell.person_gaps(s))
-                .collect::<crate::Result<Vec<[Vec<f64>; 2]>>>()
-        })?;
-        let data = all
-            .iter()
-            .flat_map(|g| g.iter().flatten().copied())
-            .collect();
-        to_numpy(py, (states.len(), 2, self.people()), data)
+        let data = self.per_cell(py, |cell, s| cell.person_gaps(s).map(|g| g.concat()))?;
+        to_numpy(py, (self.states.len(), 2, self.people()), data)
     }
 
     /// Every cell on by `duration` seconds at joint velocities `qdot` (N, 2, D); returns
