@@ -309,6 +309,20 @@ fn shape_of(kind: i64, p: &[f64], i: usize) -> PyResult<Shape> {
     })
 }
 
+/// The rigid transform of matrix `i` of the flat (P, 4, 4) `values` of argument `name`,
+/// an error naming it (`name[i]`) where it is not one.
+fn rigid_matrix(values: &[f64], name: &str, i: usize) -> PyResult<Isometry3<f64>> {
+    let mut m = [0.0; 16];
+    m.copy_from_slice(&values[16 * i..16 * i + 16]);
+    frames::isometry_from_matrix(&m).map_err(|e| match e {
+        GeometryError::Range { what, .. } => value_error(format!("{name}[{i}] {what}")),
+        GeometryError::NonFinite { index, .. } => value_error(format!(
+            "{name}[{i}] must be finite, found NaN or inf at flat index {index}"
+        )),
+        other => value_error(format!("{name}[{i}]: {other}")),
+    })
+}
+
 type FrameArrays<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<i32>>);
 
 /// The P primitives of `kinds`, `params` and `seg_ids`, each at its row of `poses`.
@@ -336,15 +350,7 @@ fn primitives_arg(
     crate::error::check_finite("params", pv)?;
     let mut primitives = Vec::with_capacity(n);
     for i in 0..n {
-        let mut m = [0.0; 16];
-        m.copy_from_slice(&mv[16 * i..16 * i + 16]);
-        let pose = frames::isometry_from_matrix(&m).map_err(|e| match e {
-            GeometryError::Range { what, .. } => value_error(format!("{poses_name}[{i}] {what}")),
-            GeometryError::NonFinite { index, .. } => value_error(format!(
-                "{poses_name}[{i}] must be finite, found NaN or inf at flat index {index}"
-            )),
-            other => value_error(format!("{poses_name}[{i}]: {other}")),
-        })?;
+        let pose = rigid_matrix(mv, poses_name, i)?;
         let seg = i32::try_from(segs[i]).map_err(|_| {
             value_error(format!(
                 "seg_ids must fit int32, got {} at index {i}",
@@ -753,18 +759,8 @@ fn body_distances<'py>(
     capsules: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let m = floats_shaped(poses, "poses", &[None, Some(4), Some(4)], &["P", "4", "4"])?;
-    let isos = m
-        .values()
-        .chunks_exact(16)
-        .enumerate()
-        .map(|(i, v)| {
-            let mut a = [0.0; 16];
-            a.copy_from_slice(v);
-            frames::isometry_from_matrix(&a).map_err(|e| match e {
-                GeometryError::Range { what, .. } => value_error(format!("poses[{i}] {what}")),
-                other => other.with_arg("poses").into(),
-            })
-        })
+    let isos = (0..m.shape[0])
+        .map(|i| rigid_matrix(m.values(), "poses", i))
         .collect::<PyResult<Vec<_>>>()?;
     let pts = float_array(points, "points")?;
     let per_pose = pts.shape.len() == 3;
