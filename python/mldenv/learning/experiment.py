@@ -130,7 +130,7 @@ def _run(
     again skips what is done."""
     from mldenv.learning.arms import trained_world
     from mldenv.learning.config import TrainConfig
-    from mldenv.learning.evaluation import evaluate
+    from mldenv.learning.evaluation import Evaluation, evaluate
     from mldenv.learning.trainer import Trainer
 
     run = Path(run_dir)
@@ -149,43 +149,52 @@ def _run(
         finally:
             trainer.close()
         result = {"train_seconds": time.perf_counter() - start, "evaluations": {}}
-        done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+        _save(done, result)
+    arms = (str(run / "robot_1"), str(run / "robot_2"))
+    world = trained_world(arms[0])
+
+    def evaluated(phase: str, episodes: int, episodes_file: str, **cell: Any) -> Evaluation:
+        """The arms evaluated in ``phase`` in the cell ``cell`` describes, their episodes
+        written to ``episodes_file``."""
+        write_progress(run, total, total, {}, phase)
+        ev = evaluate(arms[0], arms[1], episodes, **world, **cell)
+        ev.to_json(run / episodes_file)
+        return ev
+
     evaluations = result.setdefault("evaluations", {})
     for dynamics in eval_dynamics:
         if dynamics in evaluations:
             continue
-        write_progress(run, total, total, {}, f"evaluating ({dynamics})")
         start = time.perf_counter()
-        ev = evaluate(
-            str(run / "robot_1"),
-            str(run / "robot_2"),
+        ev = evaluated(
+            f"evaluating ({dynamics})",
             eval_episodes,
+            f"evaluation_{dynamics}_episodes.json",
             human=True,
             dynamics=dynamics,
-            **trained_world(str(run / "robot_1")),
         )
-        ev.to_json(run / f"evaluation_{dynamics}_episodes.json")
         evaluations[dynamics] = {"metrics": ev.metrics, "seconds": time.perf_counter() - start}
-        done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+        _save(done, result)
     scenarios = result.setdefault("scenarios", {})
     tag = scenario_tag(scenario_runs)
     for name in scenario_runs["scenarios"] if options.get("human", True) else ():
         if scenarios.get(name, {}).get("tag") == tag:
             continue
-        write_progress(run, total, total, {}, f"scenario {name}")
-        ev = evaluate(
-            str(run / "robot_1"),
-            str(run / "robot_2"),
+        ev = evaluated(
+            f"scenario {name}",
             scenario_runs["episodes"],
+            f"scenario_{name}_{tag}_episodes.json",
             dynamics=scenario_runs["dynamics"],
             scenario=name,
-            **trained_world(str(run / "robot_1")),
         )
-        ev.to_json(run / f"scenario_{name}_{tag}_episodes.json")
         scenarios[name] = {"tag": tag, "metrics": ev.metrics}
-        done.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+        _save(done, result)
     write_progress(run, total, total, {}, "done")
     return result
+
+
+def _save(path: Path, result: dict[str, Any]) -> None:
+    path.write_text(json.dumps(json_ready(result), indent=2) + "\n")
 
 
 def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
