@@ -144,8 +144,14 @@ impl Arm {
         })
     }
 
+    /// How far solid `part` reaches from angle `i`'s axis in any pose (0 where the joint
+    /// does not move it).
+    pub fn reach(&self, i: usize, part: usize) -> f64 {
+        self.reach[i][part]
+    }
+
     /// Each solid's world pose at link frames `frames`.
-    fn place(&self, frames: &[Isometry3<f64>], out: &mut Vec<Isometry3<f64>>) {
+    pub(crate) fn place(&self, frames: &[Isometry3<f64>], out: &mut Vec<Isometry3<f64>>) {
         out.clear();
         out.extend(self.parts.iter().map(|p| match p.link {
             Some(l) => frames[l] * p.local,
@@ -194,7 +200,7 @@ impl Arm {
     /// Per solid, how fast the joints at velocities `qdot` can change its reach from the
     /// axes before them: the `b` of [`Arm::rates`] (pose-free, so worked out once a
     /// period).
-    fn drift(&self, qdot: &[f64]) -> Vec<f64> {
+    pub(crate) fn drift(&self, qdot: &[f64]) -> Vec<f64> {
         (0..self.parts.len())
             .map(|p| {
                 qdot.iter()

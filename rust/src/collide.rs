@@ -153,6 +153,78 @@ impl Solid {
         }
     }
 
+    /// A capsule in the solid's frame that holds it: segment ends and radius. Its axis is
+    /// the solid's longest local axis through the centre of its box, its radius the
+    /// farthest a point of the core lies from that axis (plus the margin), and its ends
+    /// pulled in as far as every point stays within the radius (a capsule about a
+    /// cylinder's prism is the prism's own length, not a radius longer at each end).
+    pub fn enclosing_capsule(&self) -> (Point3<f64>, Point3<f64>, f64) {
+        let corners = |h: &[f64; 3]| -> Vec<Point3<f64>> {
+            (0..8)
+                .map(|i| {
+                    let sign = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
+                    Point3::new(sign(1) * h[0], sign(2) * h[1], sign(4) * h[2])
+                })
+                .collect()
+        };
+        let (points, margin) = match self {
+            Solid::Capsule {
+                radius,
+                half_height,
+            } => {
+                return (
+                    Point3::new(0.0, 0.0, -half_height),
+                    Point3::new(0.0, 0.0, *half_height),
+                    *radius,
+                )
+            }
+            Solid::Ball { radius } => return (Point3::origin(), Point3::origin(), *radius),
+            Solid::Cuboid { half, margin } => (corners(half), *margin),
+            Solid::Convex { hull, margin, .. } => (hull.vertices.clone(), *margin),
+        };
+        let mut lo = points[0].coords;
+        let mut hi = lo;
+        for p in &points {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let k = (hi - lo).imax();
+        let centre = (lo + hi) / 2.0;
+        // (position along the axis, distance from it) of each point.
+        let polar: Vec<(f64, f64)> = points
+            .iter()
+            .map(|p| {
+                let mut d = p.coords - centre;
+                let t = d[k];
+                d[k] = 0.0;
+                (t, d.norm())
+            })
+            .collect();
+        let reach = polar.iter().map(|&(_, r)| r).fold(0.0, f64::max);
+        let slack = |r: f64| (reach * reach - r * r).max(0.0).sqrt();
+        let t_lo = polar
+            .iter()
+            .map(|&(t, r)| t + slack(r))
+            .fold(f64::INFINITY, f64::min);
+        let t_hi = polar
+            .iter()
+            .map(|&(t, r)| t - slack(r))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let along = |t: f64| {
+            let mut c = centre;
+            c[k] += t;
+            Point3::from(c)
+        };
+        if t_lo <= t_hi {
+            (along(t_lo), along(t_hi), reach + margin)
+        } else {
+            // Shorter than it is wide: a ball about the middle.
+            let c = along((t_lo + t_hi) / 2.0);
+            let r = points.iter().map(|p| (p - c).norm()).fold(0.0, f64::max);
+            (c, c, r + margin)
+        }
+    }
+
     fn margin(&self) -> f64 {
         match self {
             Solid::Capsule { radius, .. } | Solid::Ball { radius } => *radius,
@@ -188,7 +260,7 @@ impl Hull {
     /// The vertex farthest along `d`: by a search over the rim's angles and a climb to the
     /// best neighbour for a prism (its rim is convex: the dot product rises and falls once
     /// around it), by a scan of every vertex otherwise.
-    fn support(&self, d: &Vector3<f64>) -> Point3<f64> {
+    pub(crate) fn support(&self, d: &Vector3<f64>) -> Point3<f64> {
         if let Some(p) = &self.prism {
             let n = p.rim.len();
             let dot = |i: usize| p.rim[i][0] * d.x + p.rim[i][1] * d.y;

@@ -18,6 +18,7 @@ pub mod render;
 pub mod reward;
 pub mod sampling;
 pub mod simd;
+pub mod ssm;
 pub mod walk;
 
 #[cfg(feature = "python")]
