@@ -10,6 +10,7 @@ __all__ = [
     "KinematicCells",
     "PinholeCamera",
     "RayScene",
+    "SeparationMonitor",
     "__version__",
     "body_distances",
     "dbscan",
@@ -72,6 +73,29 @@ class KinematicCells:
     def advance(
         self, qdot: npt.ArrayLike, duration: float, ticks: int
     ) -> tuple[npt.NDArray[np.int64], _F, npt.NDArray[np.int64]]: ...
+
+@final
+class SeparationMonitor:
+    def __new__(
+        cls,
+        arm: Any,
+        reaction_time: float,
+        stopping_time: float,
+        intrusion: float,
+        person_uncertainty: float,
+        robot_uncertainty: float,
+    ) -> SeparationMonitor: ...
+    @property
+    def dof(self) -> int: ...
+    def capsules(self, q: npt.ArrayLike) -> _F: ...
+    def verdicts(
+        self,
+        q: npt.ArrayLike,
+        qdot: npt.ArrayLike,
+        people: npt.ArrayLike,
+        speeds: npt.ArrayLike,
+        counts: npt.ArrayLike,
+    ) -> tuple[_F, npt.NDArray[np.bool_], _F, _F]: ...
 
 @final
 class PinholeCamera:

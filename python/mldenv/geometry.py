@@ -34,7 +34,9 @@ __all__ = [
     "PrimitiveKind",
     "RayScene",
     "RewardCase",
+    "SeparationMonitor",
     "Solid",
+    "Verdicts",
     "axis_frame",
     "body_distances",
     "dbscan",
@@ -357,6 +359,11 @@ def _solid_args(
     return s.kind, s.params, s.vertices, s.margin
 
 
+def _arm_args(a: ArmModel) -> tuple[object, ...]:
+    parts = [(link, local, *_solid_args(solid)) for link, local, solid in a.parts]
+    return (a.base, a.parents, a.origins, a.axes, a.actuated, a.lower, a.upper, parts)
+
+
 class KinematicCells:
     """N cells of one model stepped without a physics engine, in Rust: two arms following
     their commanded joint velocities exactly (held at their limits), people following
@@ -386,19 +393,7 @@ class KinematicCells:
         cells: int = 1,
         people: int = 0,
     ) -> None:
-        arm_args = [
-            (
-                a.base,
-                a.parents,
-                a.origins,
-                a.axes,
-                a.actuated,
-                a.lower,
-                a.upper,
-                [(link, local, *_solid_args(solid)) for link, local, solid in a.parts],
-            )
-            for a in arms
-        ]
+        arm_args = [_arm_args(a) for a in arms]
         fixture_args = [(table, pose, *_solid_args(solid)) for table, pose, solid in fixtures]
         body_args = [(local, *_solid_args(solid)) for local, solid in body]
         self._cells = _core.KinematicCells(arm_args, fixture_args, body_args, cells, people)
@@ -480,6 +475,96 @@ class KinematicCells:
             period, NaN if it did not) and the kind that stopped it (-1 if none).
         """
         return self._cells.advance(qdot, duration, ticks)
+
+
+class Verdicts(NamedTuple):
+    """A :class:`SeparationMonitor`'s verdicts on N commands."""
+
+    scale: FloatArray
+    """(N,) the largest scale in [0, 1] of each command that keeps every person element
+    beyond the protective separation distance."""
+    stop: npt.NDArray[np.bool_]
+    """(N,) a protective stop: no scale does (``scale`` is 0)."""
+    separation: FloatArray
+    """(N,) the smallest gap from a solid the command moves to a person element, metres
+    (infinite when none)."""
+    protective: FloatArray
+    """(N,) the protective separation distance S_p of the pair that sets the verdict (at
+    the granted scale), metres; 0 where no pair counts."""
+
+
+class SeparationMonitor:
+    """Speed and separation monitoring (ISO/TS 15066) of one arm, in Rust: for a command
+    (joint angles and velocities) and the people about (capsules or points, each with the
+    speed it may approach at), the largest scale of the command that keeps
+    ``S_p = v_h (T_r + T_s) + S_r + S_s + C + Z_d + Z_r`` between every solid the command
+    moves and every person element, or a protective stop.
+
+    The arm's travel is bounded per solid (the capsule that holds it) in every direction,
+    over the held command (``reaction_time``) and a brake to rest at constant deceleration
+    (``stopping_time``); the bound holds over the whole motion, not only at its start (a
+    property test runs scaled commands against people walking at the arm and finds no
+    gap under ``C + Z_d + Z_r``).
+
+    Args:
+        arm: the arm (:class:`ArmModel`).
+        reaction_time: T_r, seconds (> 0): how long a command holds.
+        stopping_time: T_s, seconds: braking to rest from full speed.
+        intrusion: C, metres. person_uncertainty: Z_d. robot_uncertainty: Z_r.
+
+    Raises:
+        ValueError: a bad model (as :class:`KinematicCells`), a non-positive reaction time,
+            a negative or non-finite margin, naming it.
+    """
+
+    __slots__ = ("_monitor",)
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        reaction_time: float,
+        stopping_time: float,
+        intrusion: float,
+        person_uncertainty: float = 0.0,
+        robot_uncertainty: float = 0.0,
+    ) -> None:
+        self._monitor = _core.SeparationMonitor(
+            _arm_args(arm),
+            reaction_time,
+            stopping_time,
+            intrusion,
+            person_uncertainty,
+            robot_uncertainty,
+        )
+
+    @property
+    def dof(self) -> int:
+        """Joint angles of the arm."""
+        return self._monitor.dof
+
+    def capsules(self, q: ArrayLike) -> FloatArray:
+        """(P, 7) the capsule holding each of the arm's solids at joint angles ``q`` (D,):
+        rows ``[ax, ay, az, bx, by, bz, radius]`` in the world."""
+        return self._monitor.capsules(q)
+
+    def verdicts(
+        self,
+        q: ArrayLike,
+        qdot: ArrayLike,
+        people: ArrayLike,
+        speeds: ArrayLike,
+        counts: ArrayLike,
+    ) -> Verdicts:
+        """Verdicts on N commands at once (on rayon's threads, the GIL released).
+
+        Args:
+            q, qdot: (N, D) joint angles (rad) and commanded velocities (rad/s).
+            people: (M, 7) person elements ``[ax, ay, az, bx, by, bz, radius]`` in the
+                world: capsules, or points where ``a == b`` and the radius is 0.
+            speeds: (M,) how fast each element may approach, m/s.
+            counts: (N,) how many consecutive rows of ``people`` belong to each command.
+        """
+        return Verdicts(*self._monitor.verdicts(q, qdot, people, speeds, counts))
 
 
 def render_depth(

@@ -28,13 +28,17 @@ def _same_obs(a: Any, b: Any) -> None:
         np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-6, err_msg=k)
 
 
-@pytest.mark.parametrize("mate", ["random", "scripted"])
-def test_equals_sync_vector_env_of_one_arm_envs(mate: str) -> None:
+@pytest.mark.parametrize(
+    ("mate", "shield"), [("random", None), ("scripted", None), ("random", "ssm")]
+)
+def test_equals_sync_vector_env_of_one_arm_envs(mate: str, shield: str | None) -> None:
     def single() -> gym.Env[Any, Any]:
-        return TimeLimit(SharedWorkspaceEnv(dynamics="kinematic", mate_policy=mate), 40)
+        env = SharedWorkspaceEnv(dynamics="kinematic", mate_policy=mate, shield=shield)
+        return TimeLimit(env, 40)
 
     oracle = SyncVectorEnv([single] * N, autoreset_mode=AutoresetMode.SAME_STEP)
-    venv = SharedWorkspaceVectorEnv(N, mate_policy=mate)
+    venv = SharedWorkspaceVectorEnv(N, mate_policy=mate, shield=shield)
+    slowed = 0
     rng = np.random.default_rng(7)
     ends = {"terminated": 0, "truncated": 0}
     try:
@@ -64,12 +68,15 @@ def test_equals_sync_vector_env_of_one_arm_envs(mate: str) -> None:
                 _same_obs(g_info["final_obs"][c], w_info["final_obs"][c])
                 final = [copy_infos(i["final_info"], N)[c] for i in (g_info, w_info)]
                 assert _plain(final[0]) == _plain(final[1])
+            slowed += int(np.sum(w_info["shield_intervened"]))
             ends["terminated"] += int(w_term.sum())
             ends["truncated"] += int(w_trunc.sum())
     finally:
         oracle.close()
         venv.close()
     assert ends["terminated"] >= 1 and ends["truncated"] >= 2
+    # Shielded, the monitor slowed some commands (the batch's verdicts are compared above).
+    assert (slowed > 0) == (shield is not None)
 
 
 def _plain(x: Any) -> Any:

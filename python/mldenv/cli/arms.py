@@ -50,6 +50,16 @@ def _add_world(p: argparse.ArgumentParser, dynamics_default: str) -> None:
         choices=["privileged", "camera_labels", "pointnet"],
         help="where the obstacle state comes from (privileged; trained arms: as trained)",
     )
+    _add_shield(p, "scales both arms' commands")
+
+
+def _add_shield(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--shield",
+        choices=["ssm"],
+        help=f"speed and separation monitoring (ISO/TS 15066) {what} to keep every person "
+        "beyond the protective separation distance (default: none)",
+    )
 
 
 def _scenarios(value: str) -> str | tuple[str, ...]:
@@ -110,6 +120,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                     "checkpoint_every",
                     "dynamics",
                     "cells",
+                    "shield",
                 ],
             )
         )
@@ -152,7 +163,7 @@ def _world(args: argparse.Namespace) -> dict[str, Any]:
         w["human"] = args.human
     if args.speed_range:
         w["speed_range"] = tuple(args.speed_range)
-    for name in ("action_scale", "physics_hz", "obstacle_source", "dynamics"):
+    for name in ("action_scale", "physics_hz", "obstacle_source", "dynamics", "shield"):
         if getattr(args, name) is not None:
             w[name] = getattr(args, name)
     return w
@@ -232,6 +243,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         eval_dynamics=tuple(args.eval_dynamics),
         scenarios=_scenario_table_names(args.scenarios),
         scenario_episodes=args.scenario_episodes,
+        shield=args.shield,
         train=base,
     )
     report = reproduce(exp, progress=not args.quiet)
@@ -368,6 +380,7 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         choices=["privileged", "camera_labels", "pointnet"],
         help="where the obstacle state comes from (pointnet: the paper's full pipeline)",
     )
+    _add_shield(p, "in the scenario tables (arms and baselines alike; training unshielded)")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser(

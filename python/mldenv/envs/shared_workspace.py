@@ -39,6 +39,7 @@ from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.controllers import scripted_action
 from mldenv.world.observation import Obs
+from mldenv.world.separation import SsmConfig
 from mldenv.world.workspace import Workspace
 
 __all__ = ["MATE_POLICIES", "SharedWorkspaceEnv"]
@@ -86,6 +87,11 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             (:class:`~mldenv.sensing.pointcloud.SensorNoise`).
         dbscan_eps, dbscan_min_samples: DBSCAN's parameters for the camera sources.
         segmenter: the ``pointnet`` source's ``model.pt`` (None: the shipped PointNet).
+        shield: None, or ``"ssm"``: speed and separation monitoring (ISO/TS 15066) scales
+            both arms' commands, whatever gave them, to keep every person beyond the
+            protective separation distance (:mod:`mldenv.world.separation`); ``info``
+            carries ``shield_scale``, ``shield_stop`` and ``shield_intervened``.
+        ssm: the monitor's terms (:class:`~mldenv.world.separation.SsmConfig`).
     """
 
     # Gymnasium declares `metadata` on the instance type; a class-level dict is its idiom.
@@ -121,6 +127,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         dbscan_eps: float = 0.2,
         dbscan_min_samples: int = 5,
         segmenter: str | None = None,
+        shield: str | None = None,
+        ssm: SsmConfig | None = None,
     ) -> None:
         if agent not in AGENTS:
             raise ValueError(f"agent must be 'robot_1' or 'robot_2', got {agent!r}")
@@ -154,6 +162,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             dbscan_eps=dbscan_eps,
             dbscan_min_samples=dbscan_min_samples,
             segmenter=segmenter,
+            shield=shield,
+            ssm=ssm or SsmConfig(),
         )
         self.agent = agent
         self.mate_agent = "robot_2" if agent == "robot_1" else "robot_1"

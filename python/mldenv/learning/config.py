@@ -79,6 +79,9 @@ class TrainConfig(Options):
     """What the people do while the arms learn (:mod:`mldenv.world.scenarios`): a name, or
     several (a mix, one drawn per walk)."""
     fixed_path: bool = False
+    shield: str | None = None
+    """``"ssm"``: the arms learn under speed and separation monitoring, which scales
+    their commands (:mod:`mldenv.world.separation`); None: unshielded."""
     speed_range: tuple[float, float] = (0.3, 1.5)
     action_scale: float = 0.5
     physics_hz: float = 240.0
@@ -196,6 +199,7 @@ class TrainConfig(Options):
             people=self.people,
             scenario=self.scenario,
             fixed_path=self.fixed_path,
+            shield=self.shield,
             speed_range=self.speed_range,
             action_scale=self.action_scale,
             physics_hz=self.physics_hz,

@@ -7,6 +7,9 @@ least gap from the arm's solids to a person's body, the time a person's body spe
 the safety spheres, the person contacts with the arm moving and at rest, and the fastest
 the arm met a person (its speed at the contact). What the arm
 perceived through its observation source is kept beside them, prefixed ``perceived_``.
+With a shield (``shield="ssm"``): the steps it slowed or stopped a moving command, its
+protective stops, and the time it took away (each slowed step's ``(1 - scale)`` of the
+period).
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ EPISODE_FIELDS = [
     "time_in_spheres",
     "perceived_min_person_distance",
     "perceived_time_in_spheres",
+    "shield_interventions",
+    "shield_stops",
+    "shield_time_lost",
 ]
 
 
@@ -53,6 +59,7 @@ class EpisodeStats:
         self.collisions = dict(NO_CONTACTS)
         self.moving, self.resting = 0, 0
         self.fastest_contact = 0.0
+        self.interventions, self.stops, self.time_lost = 0, 0, 0.0
 
     def add(
         self, reward: float, info: dict[str, Any], terminated: bool, radius: float, period: float
@@ -75,6 +82,10 @@ class EpisodeStats:
         self.resting += int(info["person_contacts_resting"])
         if info["collisions"]["arm_person"]:
             self.fastest_contact = max(self.fastest_contact, float(info["person_contact_speed"]))
+        if info["shield_intervened"]:
+            self.interventions += 1
+            self.time_lost += (1.0 - float(info["shield_scale"])) * period
+        self.stops += int(info["shield_stop"])
 
     def row(self, agent: str, episode: int, timesteps: int) -> dict[str, Any]:
         return {
@@ -93,6 +104,9 @@ class EpisodeStats:
             "time_in_spheres": round(self.in_spheres, 6),
             "perceived_min_person_distance": _finite(self.perceived_person),
             "perceived_time_in_spheres": round(self.perceived_in_spheres, 6),
+            "shield_interventions": self.interventions,
+            "shield_stops": self.stops,
+            "shield_time_lost": round(self.time_lost, 6),
         }
 
 

@@ -10,8 +10,9 @@ distance to a person's body and to the mate, contact points by type and the epis
 had any, the person contacts with the arm moving and at rest, the fastest the arm met a
 person (its speed at the contact point), and the time a person's body
 spent inside the 0.40 m safety spheres, all from the simulation's truth whatever the
-observation source; and what the arm perceived (``perceived_*``: the least distance to the
-person's points, the time with any obstacle point inside the spheres).
+observation source; what the arm perceived (``perceived_*``: the least distance to the
+person's points, the time with any obstacle point inside the spheres); and, shielded, the
+shield's interventions and protective stops per episode and the time they took away.
 """
 
 from __future__ import annotations
@@ -91,13 +92,17 @@ class Evaluation:
             ("person in 0.40 m spheres (true), s / episode", "time_in_spheres", "{:.2f}"),
             ("min person distance (perceived), m", "perceived_min_person_distance", "{:.3f}"),
             ("obstacle in spheres (perceived), s / episode", "perceived_time_in_spheres", "{:.2f}"),
+            ("shield interventions / episode", "shield_interventions", "{:.2f}"),
+            ("shield protective stops / episode", "shield_stops", "{:.2f}"),
+            ("time the shield took, s / episode", "shield_time_lost", "{:.2f}"),
         ]
         agents = list(self.metrics)
         lines = ["| metric | " + " | ".join(agents) + " |", "|---|" + "---|" * len(agents)]
         for label, key, fmt in rows:
             cells = []
             for a in agents:
-                v = self.metrics[a][key]
+                # Evaluations written before a figure existed lack it.
+                v = self.metrics[a].get(key)
                 cells.append("n/a" if v is None or not np.isfinite(v) else fmt.format(v))
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         return "\n".join(lines)
@@ -190,6 +195,9 @@ def evaluate(
                     "fastest_person_contact": st.fastest_contact,
                     "perceived_min_person_distance": st.perceived_person,
                     "perceived_time_in_spheres": st.perceived_in_spheres,
+                    "shield_interventions": st.interventions,
+                    "shield_stops": st.stops,
+                    "shield_time_lost": st.time_lost,
                     "person_distance_curve": curves[a],
                 }
                 records.append({"episode": i, "seed": seed + i, "agent": a, **json_ready(rec)})
@@ -224,6 +232,8 @@ def _summary(records: list[dict[str, Any]], agent: str, period: float) -> dict[s
         "perceived_min_person_distance": float(min(seen)) if seen else float("nan"),
         "perceived_time_in_spheres": float(np.mean([r["perceived_time_in_spheres"] for r in rs])),
     }
+    for k in ("shield_interventions", "shield_stops", "shield_time_lost"):
+        out[k] = float(np.mean([r.get(k, 0.0) for r in rs]))
     for c in COLLISIONS:
         points = np.array([r[f"{c}_points"] for r in rs])
         out[f"{c}_points"] = float(points.sum())

@@ -78,6 +78,9 @@ class ExperimentConfig:
     scenario_episodes: int = 30
     scenario_dynamics: str = "kinematic"
     """The mode the scenario episodes run in."""
+    shield: str | None = None
+    """``"ssm"``: the scenario tables' episodes (the arms' and the baselines') run under
+    speed and separation monitoring; the training and the held-out evaluations do not."""
     train: dict[str, Any] = field(default_factory=dict)
     """Training options shared by every run (:class:`~mldenv.learning.config.TrainConfig`)."""
     bin: int = 2000
@@ -114,6 +117,7 @@ class ExperimentConfig:
             "scenarios": self.scenarios,
             "episodes": self.scenario_episodes,
             "dynamics": self.scenario_dynamics,
+            "shield": self.shield,
         }
 
 
@@ -186,6 +190,7 @@ def _run(
             f"scenario_{name}_{tag}_episodes.json",
             dynamics=scenario_runs["dynamics"],
             scenario=name,
+            shield=scenario_runs.get("shield"),
         )
         scenarios[name] = {"tag": tag, "metrics": ev.metrics}
         _save(done, result)
@@ -395,7 +400,13 @@ def _report(
             "from an arm's solids to a person's body, the time a person's body was inside "
             "the arm's 0.40 m safety spheres, person contacts with the arm driven and "
             "moving or at rest (the person walked into it), episodes touching the table. "
-            "Learned: mean over seeds [min, max].",
+            "Learned: mean over seeds [min, max]."
+            + (
+                " Every controller here ran under speed and separation monitoring "
+                "(`--shield ssm`, mldenv.world.separation)."
+                if config.shield
+                else ""
+            ),
             "",
             scenario_table,
             "",

@@ -212,15 +212,18 @@ def scenario_baselines(
                     scenario_runs["episodes"],
                     dynamics=scenario_runs["dynamics"],
                     scenario=name,
+                    shield=scenario_runs.get("shield"),
                     **world,
                 )
                 ev.to_json(path)
 
 
 def scenario_tag(scenario_runs: dict[str, Any]) -> str:
-    """What names a scenario evaluation's files: its mode and episodes (a run started
-    again with others makes its own)."""
-    return f"{scenario_runs['dynamics']}_{scenario_runs['episodes']}"
+    """What names a scenario evaluation's files: its mode, episodes and shield (a run
+    started again with others makes its own)."""
+    tag = f"{scenario_runs['dynamics']}_{scenario_runs['episodes']}"
+    shield = scenario_runs.get("shield")
+    return f"{tag}_{shield}" if shield else tag
 
 
 def seeds_table(output: Path, runs: list[Path], scenario_runs: dict[str, Any]) -> str:

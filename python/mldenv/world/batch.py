@@ -51,7 +51,8 @@ class BatchStep:
     ints), ``reward_case`` (N,) names, ``is_success`` (N,), and the truth
     (:mod:`~mldenv.world.task`): ``true_person_distance``, ``arm_speed`` (N,),
     ``true_person_gaps`` (N, P), ``true_in_spheres`` (N,), ``person_contact_speed`` (N,),
-    ``person_contacts_moving`` and ``person_contacts_resting`` (N,) ints."""
+    ``person_contacts_moving`` and ``person_contacts_resting`` (N,) ints; the shield's
+    ``shield_scale`` (N,), ``shield_stop`` and ``shield_intervened`` (N,) bools."""
     _infos: list[dict[str, Any]] | None = field(default=None, repr=False)
 
     @classmethod
@@ -89,6 +90,9 @@ class BatchStep:
                     "person_contact_speed": float(cols["person_contact_speed"][c]),
                     "person_contacts_moving": int(cols["person_contacts_moving"][c]),
                     "person_contacts_resting": int(cols["person_contacts_resting"][c]),
+                    "shield_scale": float(cols["shield_scale"][c]),
+                    "shield_stop": bool(cols["shield_stop"][c]),
+                    "shield_intervened": bool(cols["shield_intervened"][c]),
                 }
                 for c in range(n)
             ]
@@ -224,6 +228,7 @@ class CellBatch:
         gaps = kernel.person_gaps()
         poses, present = kernel.people_poses()
         before = w.frames_before if w.frames_before is not None else frames.transpose(1, 0, 2, 3)
+        shield = w.shield
         out = {}
         for i, a in enumerate(arms):
             agent = AGENTS[a]
@@ -271,6 +276,11 @@ class CellBatch:
                 "person_contact_speed": at_contact,
                 "person_contacts_moving": np.where(arm_moving, person, 0),
                 "person_contacts_resting": np.where(arm_moving, 0, person),
+                "shield_scale": np.ones(n) if shield is None else shield.scale[:, a].copy(),
+                "shield_stop": np.zeros(n, bool) if shield is None else shield.stop[:, a].copy(),
+                "shield_intervened": (
+                    np.zeros(n, bool) if shield is None else shield.intervened[:, a].copy()
+                ),
             }
             out[agent] = BatchStep(obs, rewards[rows].copy(), success, columns)
         return out

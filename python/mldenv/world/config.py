@@ -14,6 +14,7 @@ from mldenv.sensing.pointcloud import CloudConfig, SensorNoise
 from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.obstacles import check_dbscan_parameters
 from mldenv.world.scenarios import scenario_names, scenario_people
+from mldenv.world.separation import SsmConfig, check_shield
 
 __all__ = ["DYNAMICS", "FLAT_SLOTS", "OBSTACLE_SOURCES", "WorkspaceConfig"]
 
@@ -68,6 +69,11 @@ class WorkspaceConfig:
     speed_range: tuple[float, float] = (0.3, 1.5)
     lanes: Sequence[Lane] = field(default=DEFAULT_LANES)
     flat_observation: bool = False
+    shield: str | None = None
+    """None, or ``"ssm"``: speed and separation monitoring scales every command of both
+    arms (:mod:`mldenv.world.separation`), whatever controller gave it."""
+    ssm: SsmConfig = field(default_factory=SsmConfig)
+    """The monitor's terms (:class:`~mldenv.world.separation.SsmConfig`)."""
     joint_limits: Sequence[tuple[float, float]] | None = None
     """Six (lower, upper) joint position limits for both arms, within the URDF's (None:
     the URDF's). Training narrows the shoulder lift to [-pi, 0.5]
@@ -107,6 +113,14 @@ class WorkspaceConfig:
         # Fails here, not at the first frame.
         CloudConfig(num_points=self.cloud_points)
         check_dbscan_parameters(self.dbscan_eps, self.dbscan_min_samples)
+        check_shield(self.shield)
+        if not isinstance(self.ssm, SsmConfig):
+            raise ValueError(f"ssm must be an SsmConfig, got {type(self.ssm).__name__}")
+        if self.shield and self.ssm.measured_speed and self.obstacle_source != "privileged":
+            raise ValueError(
+                "ssm.measured_speed needs obstacle_source='privileged': the camera sources "
+                "do not know who is who between frames"
+            )
         if self.people < 1:
             raise ValueError(f"people must be >= 1 (use human=False for none), got {self.people}")
         if self.max_obstacles < 1:

@@ -53,6 +53,9 @@ class ArmState:
     """(4, 3) world positions of the arm's distance frames (the tool last)."""
     collisions: dict[str, int]
     truth: Truth
+    shield: tuple[float, bool, bool] = (1.0, False, False)
+    """The shield's verdict on the arm's last command: scale, protective stop, whether a
+    moving command was slowed (:mod:`~mldenv.world.separation`; 1, no, no unshielded)."""
 
 
 def observation_space(config: WorkspaceConfig, arm: UR10) -> spaces.Space[Any]:

@@ -112,4 +112,7 @@ class PlaceTask:
             "person_contact_speed": truth.contact_speed,
             "person_contacts_moving": touched if moving else 0,
             "person_contacts_resting": 0 if moving else touched,
+            "shield_scale": state.shield[0],
+            "shield_stop": state.shield[1],
+            "shield_intervened": state.shield[2],
         }

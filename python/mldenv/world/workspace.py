@@ -28,11 +28,12 @@ from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
 from mldenv.sim.robot import long_links
 from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
-from mldenv.world.kinematic import KinematicDynamics
+from mldenv.world.kinematic import KinematicDynamics, arm_model
 from mldenv.world.observation import POINT_BOUND, ArmState, Obs, observation, observation_space
 from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
 from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
 from mldenv.world.scenarios import PASSER, SHARED_POINT, DefaultWalks, MatePass, Scenarios
+from mldenv.world.separation import Shield
 from mldenv.world.task import PlaceTask, reaching_pose
 from mldenv.world.truth import Truth, contact_speed, driven, frame_speeds, in_spheres
 
@@ -150,6 +151,17 @@ class Workspace:
             )
         else:
             self.dynamics = PhysicsDynamics(self.sim, self.cell, self.people, config.substeps)
+        #: Speed and separation monitoring of both arms' commands (``shield="ssm"``).
+        self.shield: Shield | None = None
+        if config.shield == "ssm":
+            self.shield = Shield(
+                config.ssm,
+                [arm_model(self.sim, robots[a]) for a in AGENTS],
+                config.control_period,
+                config.dynamics,
+                camera=self.sensor is not None,
+                cells=cells,
+            )
         self.observation_space = observation_space(config, self.cell.robots["robot_1"])
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
 
@@ -227,6 +239,8 @@ class Workspace:
         if self.sensor is not None:
             # Drawn last, so the privileged source's episodes are the same draws as ever.
             self.sensor.seed(int(rng.integers(2**63)))
+        if self.shield is not None:
+            self.shield.reset(cell)
 
     def reset_arm(self, agent: str, rng: np.random.Generator, cell: int = 0) -> None:
         """A new start for one arm only (its pose drawn as at :meth:`reset`, its item back
@@ -241,6 +255,8 @@ class Workspace:
             self._passes[cell] = self._mate_pass(rng)
         self.dynamics.arms_reset(cell, (agent,))
         self._at_rest(cell, (agent,))
+        if self.shield is not None:
+            self.shield.reset(cell, (AGENTS.index(agent),))
 
     def _mate_pass(self, rng: np.random.Generator) -> MatePass | None:
         """This episode's drive of the passing mate (``mate_passing``), from the pose
@@ -321,6 +337,9 @@ class Workspace:
         if self._passes[0] is not None:
             self._drive_mate(both, 0)
             qdots = dict(zip(AGENTS, both, strict=True))
+        if self.shield is not None:
+            both = self._shielded(both[None], [0])[0]
+            qdots = {a: both[i] for i, a in enumerate(AGENTS) if a in qdots}
         self.driven[0] = driven(both)
         collisions, self._t[0] = self.dynamics.advance(
             qdots, self._walks[0], self._starts[0], self._t[0]
@@ -342,6 +361,8 @@ class Workspace:
         qdot = np.array(qdot, dtype=np.float64)
         for c in range(self.cells):
             self._drive_mate(qdot[c], c)
+        if self.shield is not None:
+            qdot = self._shielded(qdot, range(self.cells))
         self.driven = driven(qdot)
         contacts, _, _ = self.dynamics.advance_all(qdot)
         for c in range(self.cells):
@@ -350,6 +371,19 @@ class Workspace:
         if self.gui:
             self.dynamics.sync()
         return contacts
+
+    def _shielded(self, qdot: FloatArray, cells: Sequence[int]) -> FloatArray:
+        """The commands (C, 2, 6) of ``cells`` as the shield lets them through."""
+        assert self.shield is not None
+        q = np.array([[self.joint_positions(a, c) for a in AGENTS] for c in cells])
+        people = []
+        for c in cells:
+            if self.shield.camera:
+                points, _ = self.person_cloud(c)
+                people.append(self.shield.points(c, self._t[c], points))
+            else:
+                people.append(self.shield.bodies(c, self.dynamics.people_poses(c)))
+        return self.shield.apply(q, qdot, people, cells)
 
     @property
     def frames_before(self) -> FloatArray | None:
@@ -424,7 +458,11 @@ class Workspace:
         )
         contacts = collisions or dict(NO_CONTACTS)
         truth = self.truth(agent, cell, contacts["arm_person"] > 0)
-        return ArmState(feats, joints, contacts, truth)
+        verdict = (1.0, False, False)
+        if self.shield is not None:
+            a, s = AGENTS.index(agent), self.shield
+            verdict = (float(s.scale[cell, a]), bool(s.stop[cell, a]), bool(s.intervened[cell, a]))
+        return ArmState(feats, joints, contacts, truth, verdict)
 
     def observation(self, agent: str, s: ArmState, cell: int = 0) -> Obs:
         """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""

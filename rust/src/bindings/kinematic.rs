@@ -53,7 +53,8 @@ fn solid_arg(
     })
 }
 
-fn arm_arg(py: Python<'_>, a: usize, obj: &Bound<'_, PyAny>) -> PyResult<Arm> {
+/// An arm from its model's tuple; errors name it `name` (`arms[0]`, `arm`).
+pub(super) fn arm_arg(py: Python<'_>, name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Arm> {
     type ArmTuple<'py> = (
         Bound<'py, PyAny>,
         Bound<'py, PyAny>,
@@ -67,10 +68,10 @@ fn arm_arg(py: Python<'_>, a: usize, obj: &Bound<'_, PyAny>) -> PyResult<Arm> {
     let (base, parents, origins, axes, actuated, lower, upper, parts): ArmTuple =
         obj.extract().map_err(|_| {
             value_error(format!(
-                "arms[{a}] must be (base, parents, origins, axes, actuated, lower, upper, parts)"
+                "{name} must be (base, parents, origins, axes, actuated, lower, upper, parts)"
             ))
         })?;
-    within(py, &format!("arms[{a}]"), || {
+    within(py, name, || {
         let base = isometry_arg(&base, "base")?;
         let (parents, shape) = int_array(&parents, "parents")?;
         check_shape("parents", &shape, &[None], &["J"])?;
@@ -234,7 +235,10 @@ impl KinematicCells {
                 arms.len()
             )));
         }
-        let arms = [arm_arg(py, 0, &arms[0])?, arm_arg(py, 1, &arms[1])?];
+        let arms = [
+            arm_arg(py, "arms[0]", &arms[0])?,
+            arm_arg(py, "arms[1]", &arms[1])?,
+        ];
         if arms[0].chain.dof() != arms[1].chain.dof() {
             return Err(value_error("arms must have as many joint angles each"));
         }

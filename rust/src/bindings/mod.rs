@@ -2,6 +2,7 @@
 //! the GIL released, and hands results to NumPy without copying them.
 
 mod kinematic;
+mod ssm;
 
 use crate::error::GeometryError;
 use crate::features::{self, FeatureInput, FeatureParams, ObstacleFeatures};
@@ -1168,6 +1169,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PinholeCamera>()?;
     m.add_class::<RayScene>()?;
     m.add_class::<kinematic::KinematicCells>()?;
+    m.add_class::<ssm::SeparationMonitor>()?;
     m.add_function(wrap_pyfunction!(sample_link, m)?)?;
     m.add_function(wrap_pyfunction!(sample_links, m)?)?;
     m.add_function(wrap_pyfunction!(nearest_points, m)?)?;

@@ -1,0 +1,230 @@
+"""Speed and separation monitoring (ISO/TS 15066): a safety layer between every
+controller and the arms that no controller can override.
+
+Before each control period the shield asks :class:`mldenv.geometry.SeparationMonitor`
+(the Rust kernel, which documents the bound) for the largest scale of each arm's command
+that keeps every person beyond the protective separation distance
+``S_p = v_h (T_r + T_s) + S_r + S_s + C + Z_d + Z_r``, scales the command by it, and
+records the verdict: ``info["shield_scale"]``, ``info["shield_stop"]`` (a protective
+stop: no scale keeps the distance, the arm is held), ``info["shield_intervened"]`` (a
+moving command was slowed or stopped).
+
+What the people are to the monitor is what the obstacle source gives:
+
+- ``privileged``: each person's body capsules, exactly;
+- ``camera_labels`` and ``pointnet``: the human points the camera saw this frame, and the
+  human points of earlier frames up to :attr:`SsmConfig.memory` seconds old, each grown
+  into a ball of radius ``v_h`` times its age: a person the camera no longer sees
+  (walked out of view, or hidden under an arm) is still where they could have got to
+  since. Older frames are forgotten; a person hidden for longer than the memory is not
+  guarded (documented in docs/safety.md, with what the memory costs).
+
+The person's approach speed ``v_h`` is ISO 13855's 1.6 m/s by default; with
+``measured_speed`` (privileged source only: it knows who is who) each person's speed is
+taken from the last two frames, plus :attr:`SsmConfig.speed_margin`, and a person seen for
+the first time gets the 1.6 m/s bound.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv import geometry
+from mldenv.sim.people import CAPSULES
+from mldenv.world.truth import REACH, REST_SPEED
+
+__all__ = ["ISO_13855_SPEED", "SHIELDS", "STOPPING_TIME", "Shield", "SsmConfig"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The shields an environment can run: none, or speed and separation monitoring.
+SHIELDS = (None, "ssm")
+#: ISO 13855's approach speed of a walking person's body, m/s.
+ISO_13855_SPEED = 1.6
+#: T_s per dynamics, seconds. Physics: measured, the simulated UR10 braking from full
+#: speed on every joint to under 1e-3 rad/s took at most 92 ms over 8 random poses
+#: (docs/safety.md gives the script); a real UR10's stop data (its manual's stopping time
+#: charts) belong here for a real cell. Kinematic: the commanded velocity takes effect
+#: within the control period's first tick.
+STOPPING_TIME = {"physics": 0.1, "kinematic": 0.0}
+
+
+@dataclass(frozen=True)
+class SsmConfig:
+    """The protective separation distance's terms (see the module docstring)."""
+
+    person_speed: float = ISO_13855_SPEED
+    """v_h, m/s: how fast a person may approach (ISO 13855's 1.6 m/s)."""
+    measured_speed: bool = False
+    """Take each person's speed from the last two frames (privileged source only)."""
+    speed_margin: float = 0.3
+    """Added to a measured speed, m/s: what a person may gain within a period."""
+    reaction_time: float | None = None
+    """T_r, seconds; None: the control period (a command holds that long)."""
+    stopping_time: float | None = None
+    """T_s, seconds; None: :data:`STOPPING_TIME` of the dynamics."""
+    intrusion: float = 0.05
+    """C, metres."""
+    person_uncertainty: float | None = None
+    """Z_d, metres; None: 0 for the privileged source (exact bodies), 0.03 for the camera
+    sources (their depth noise and quantisation)."""
+    robot_uncertainty: float = 0.01
+    """Z_r, metres."""
+    memory: float = 1.0
+    """How long the camera sources keep an unseen person's last points, seconds."""
+
+    def __post_init__(self) -> None:
+        for name in ("person_speed", "speed_margin", "intrusion", "robot_uncertainty", "memory"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"ssm.{name} must be a finite number >= 0, got {value!r}")
+        for name in ("reaction_time", "stopping_time", "person_uncertainty"):
+            value = getattr(self, name)
+            if value is not None and not (
+                isinstance(value, int | float) and math.isfinite(value) and value >= 0
+            ):
+                raise ValueError(f"ssm.{name} must be None or a finite number >= 0, got {value!r}")
+        if self.reaction_time == 0:
+            raise ValueError("ssm.reaction_time must be > 0 (a command holds for some time)")
+
+
+def check_shield(shield: str | None) -> None:
+    """Raises ``ValueError`` unless ``shield`` is one of :data:`SHIELDS`."""
+    if shield not in SHIELDS:
+        raise ValueError(f"shield must be None or 'ssm', got {shield!r}")
+
+
+class Shield:
+    """The monitor of both arms of ``cells`` cells (see the module docstring).
+
+    Args:
+        config: the terms.
+        arms: both arms' models, in :data:`~mldenv.sim.cell.AGENTS` order.
+        period: the control period, seconds.
+        dynamics: ``"physics"`` or ``"kinematic"`` (the default stopping time).
+        camera: whether the people come from a camera (points, remembered when unseen)
+            rather than from the bodies (capsules).
+        cells: independent cells.
+    """
+
+    def __init__(
+        self,
+        config: SsmConfig,
+        arms: Sequence[geometry.ArmModel],
+        period: float,
+        dynamics: str,
+        camera: bool,
+        cells: int = 1,
+    ) -> None:
+        if config.measured_speed and camera:
+            raise ValueError(
+                "ssm.measured_speed needs the privileged source: the camera sources do not "
+                "know who is who between frames (use the 1.6 m/s bound)"
+            )
+        self.config = config
+        self.period = period
+        self.camera = camera
+        stopping = STOPPING_TIME[dynamics] if config.stopping_time is None else config.stopping_time
+        uncertainty = config.person_uncertainty
+        if uncertainty is None:
+            uncertainty = 0.03 if camera else 0.0
+        self.monitors = [
+            geometry.SeparationMonitor(
+                arm,
+                period if config.reaction_time is None else config.reaction_time,
+                stopping,
+                config.intrusion,
+                uncertainty,
+                config.robot_uncertainty,
+            )
+            for arm in arms
+        ]
+        n = (cells, len(arms))
+        #: (cells, 2) the last verdicts: scale, protective stop, a moving command slowed.
+        self.scale = np.ones(n)
+        self.stop = np.zeros(n, dtype=bool)
+        self.intervened = np.zeros(n, dtype=bool)
+        #: (cells, 2) the smallest gap the monitor saw to a person, metres.
+        self.separation = np.full(n, np.inf)
+        # Per cell: the camera's earlier human points and when they were seen; the
+        # people's last body frames (measured speeds).
+        self._seen: list[list[tuple[float, FloatArray]]] = [[] for _ in range(cells)]
+        self._last_poses: list[FloatArray | None] = [None] * cells
+
+    def reset(self, cell: int, arms: Sequence[int] | None = None) -> None:
+        """Clears the verdicts of ``arms`` of ``cell``; with ``arms`` None (a new episode
+        of the cell) both, and forgets what the cell's earlier frames showed."""
+        if arms is None:
+            self._seen[cell] = []
+            self._last_poses[cell] = None
+            arms = range(len(self.monitors))
+        for a in arms:
+            self.scale[cell, a] = 1.0
+            self.stop[cell, a] = self.intervened[cell, a] = False
+            self.separation[cell, a] = np.inf
+
+    def bodies(self, cell: int, poses: Sequence[FloatArray]) -> tuple[FloatArray, FloatArray]:
+        """(M, 7) person elements and (M,) speeds of the people at body frames ``poses``
+        (the privileged source): each body's capsules."""
+        cfg = self.config
+        n = len(CAPSULES)
+        if not poses:
+            self._last_poses[cell] = None
+            return np.zeros((0, 7)), np.zeros(0)
+        frames = np.asarray(poses, dtype=np.float64)
+        rot, pos = frames[:, None, :3, :3], frames[:, None, :3, 3]
+        a = (rot @ CAPSULES[None, :, :3, None])[..., 0] + pos
+        b = (rot @ CAPSULES[None, :, 3:6, None])[..., 0] + pos
+        r = np.broadcast_to(CAPSULES[None, :, 6:], (len(frames), n, 1))
+        rows = np.concatenate([a, b, r], axis=2).reshape(-1, 7)
+        speed = np.full(len(frames), cfg.person_speed)
+        last = self._last_poses[cell]
+        if cfg.measured_speed and last is not None and len(last):
+            # Each person is the one of the last frame nearest to where they stand now.
+            now, before = frames[:, :3, 3], last[:, :3, 3]
+            moved = np.linalg.norm(now[:, None] - before[None], axis=2).min(axis=1)
+            speed = moved / self.period + cfg.speed_margin
+        self._last_poses[cell] = frames
+        return rows, np.repeat(speed, n)
+
+    def points(self, cell: int, t: float, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(M, 7) person elements and (M,) speeds from the camera's human ``points``
+        (N, 3) seen at world time ``t``, with the remembered ones grown by their age."""
+        v = self.config.person_speed
+        seen = [(s, p) for s, p in self._seen[cell] if t - s <= self.config.memory + 1e-9]
+        seen.append((t, np.asarray(points, dtype=np.float64).reshape(-1, 3)))
+        self._seen[cell] = seen
+        rows = [np.column_stack([p, p, np.full(len(p), v * (t - s))]) for s, p in seen]
+        out = np.concatenate(rows) if rows else np.zeros((0, 7))
+        return out, np.full(len(out), v)
+
+    def apply(
+        self,
+        q: FloatArray,
+        qdot: FloatArray,
+        people: Sequence[tuple[FloatArray, FloatArray]],
+        cells: Sequence[int],
+    ) -> FloatArray:
+        """The commands ``qdot`` (C, 2, D) at angles ``q`` (C, 2, D) of ``cells`` scaled
+        by the monitor, with ``people[i]`` the elements and speeds about cell
+        ``cells[i]``; the verdicts are kept."""
+        out = np.array(qdot, dtype=np.float64)
+        rows = np.concatenate([p[0] for p in people]) if people else np.zeros((0, 7))
+        speeds = np.concatenate([p[1] for p in people]) if people else np.zeros(0)
+        counts = np.array([len(p[0]) for p in people], dtype=np.int64)
+        idx = np.asarray(cells, dtype=np.int64)
+        # A command that moves no point faster than REST_SPEED is no motion to slow.
+        moving = np.abs(out).sum(axis=2) * REACH > REST_SPEED
+        for a, monitor in enumerate(self.monitors):
+            v = monitor.verdicts(q[:, a], out[:, a], rows, speeds, counts)
+            out[:, a] *= v.scale[:, None]
+            self.scale[idx, a] = v.scale
+            self.stop[idx, a] = moving[:, a] & v.stop
+            self.intervened[idx, a] = moving[:, a] & (v.scale < 1.0)
+            self.separation[idx, a] = v.separation
+        return out

@@ -1,0 +1,219 @@
+"""Speed and separation monitoring: the kernel's capsules hold the UR10's solids, its
+scales follow the protective separation distance worked by hand, bad input is named, and
+in the cell no controller (scripted, random) touches a person while it moves, in both
+dynamics and with the camera's remembered points."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mldenv import geometry
+from mldenv.envs.parallel import SharedWorkspaceParallelEnv
+from mldenv.sim.cell import AGENTS
+from mldenv.world.config import WorkspaceConfig
+from mldenv.world.controllers import fixed_controller
+from mldenv.world.kinematic import arm_model
+from mldenv.world.separation import ISO_13855_SPEED, STOPPING_TIME, Shield, SsmConfig
+from mldenv.world.workspace import Workspace
+
+
+@pytest.fixture(scope="module")
+def world() -> Workspace:
+    w = Workspace(WorkspaceConfig(dynamics="kinematic"))
+    w.reset(np.random.default_rng(0))
+    return w
+
+
+@pytest.fixture(scope="module")
+def model(world: Workspace) -> geometry.ArmModel:
+    return arm_model(world.sim, world.cell.robots["robot_1"])
+
+
+def _monitor(model: geometry.ArmModel, stopping: float = 0.0) -> geometry.SeparationMonitor:
+    return geometry.SeparationMonitor(model, 0.3, stopping, 0.05, 0.0, 0.01)
+
+
+def test_the_capsules_hold_every_vertex_of_the_arms_solids(
+    world: Workspace, model: geometry.ArmModel
+) -> None:
+    monitor = _monitor(model)
+    rng = np.random.default_rng(1)
+    arm = world.cell.robots["robot_1"]
+    for _ in range(5):
+        q = rng.uniform(arm.lower, arm.upper)
+        arm.reset(q)
+        links = arm.link_poses()
+        caps = monitor.capsules(q)
+        assert len(caps) == len(model.parts)
+        for (link, local, solid), cap in zip(model.parts, caps, strict=True):
+            frame = (model.base if link < 0 else links[link]) @ local
+            if solid.kind == "convex":
+                corners = solid.vertices
+            elif solid.kind == "box":
+                corners = np.array(np.meshgrid(*[[-h, h] for h in solid.params])).reshape(3, -1).T
+            else:
+                continue
+            world_pts = corners @ frame[:3, :3].T + frame[:3, 3]
+            d = geometry.point_segment_distance(world_pts, cap[:3], cap[3:6])
+            # 1e-6: the kernel makes its rotations exact from PyBullet's float32 frames.
+            assert (d <= cap[6] - solid.margin + 1e-6).all(), (link, d.max(), cap[6])
+
+
+def test_scale_follows_the_protective_distance(world: Workspace, model: geometry.ArmModel) -> None:
+    monitor = _monitor(model)
+    q = world.joint_positions("robot_1")
+    qdot = np.full(6, 1.0)
+    tool = world.distance_frames("robot_1")[3]
+    far = np.array([[*tool, *tool, 0.0]]) + np.array([[3, 0, 0, 3, 0, 0, 0]])
+
+    def verdict(offset: float, speed: float) -> geometry.Verdicts:
+        at = tool + np.array([offset, 0.0, 0.0])
+        person = np.array([[*at, *at, 0.0]])
+        return monitor.verdicts(q[None], qdot[None], person, [speed], [1])
+
+    assert monitor.verdicts(q[None], qdot[None], far, [1.6], [1]).scale[0] == 1.0
+    scales = [verdict(d, ISO_13855_SPEED).scale[0] for d in (1.6, 1.2, 0.9, 0.7)]
+    assert scales == sorted(scales, reverse=True) and scales[0] > scales[-1]
+    # Inside v_h T_r + C + Z_r of the tool: a protective stop, whatever the command.
+    near = verdict(0.4, ISO_13855_SPEED)
+    assert near.stop[0] and near.scale[0] == 0.0
+    assert near.protective[0] == pytest.approx(1.6 * 0.3 + 0.06)
+    # The same spot next to a person standing still leaves some motion.
+    assert verdict(0.4, 0.0).scale[0] > 0.0
+    # Where it slows, S_p at the granted scale is the separation itself.
+    v = verdict(0.9, ISO_13855_SPEED)
+    assert 0 < v.scale[0] < 1
+    assert v.protective[0] == pytest.approx(v.separation[0], abs=1e-9)
+    # A still command is never stopped: there is nothing to slow.
+    person = np.array([[*tool, *tool, 0.0]])
+    rest = monitor.verdicts(q[None], np.zeros((1, 6)), person, [1.6], [1])
+    assert rest.scale[0] == 1.0 and not rest.stop[0]
+
+
+def test_verdicts_of_a_batch_are_each_commands_own(
+    world: Workspace, model: geometry.ArmModel
+) -> None:
+    monitor = _monitor(model, 0.1)
+    rng = np.random.default_rng(2)
+    arm = world.cell.robots["robot_1"]
+    q = rng.uniform(arm.lower, arm.upper, (4, 6))
+    qdot = rng.uniform(-2, 2, (4, 6))
+    people = rng.uniform([-1.5, -1.5, 0, -1.5, -1.5, 0, 0], [1.5, 1.5, 2, 1.5, 1.5, 2, 0.2], (7, 7))
+    counts = np.array([3, 0, 2, 2])
+    batch = monitor.verdicts(q, qdot, people, np.full(7, 1.6), counts)
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    for i in range(4):
+        rows = people[starts[i] : starts[i + 1]]
+        speeds = np.full(len(rows), 1.6)
+        one = monitor.verdicts(q[i : i + 1], qdot[i : i + 1], rows, speeds, [len(rows)])
+        for got, want in zip(batch, one, strict=True):
+            assert got[i] == want[0]
+    assert batch.scale[1] == 1.0 and batch.separation[1] == np.inf
+
+
+def test_bad_input_is_named(model: geometry.ArmModel) -> None:
+    monitor = _monitor(model)
+    q, v = np.zeros((1, 6)), np.zeros((1, 6))
+    person = np.zeros((1, 7))
+    with pytest.raises(ValueError, match="reaction_time"):
+        geometry.SeparationMonitor(model, 0.0, 0.1, 0.05)
+    with pytest.raises(ValueError, match="intrusion"):
+        geometry.SeparationMonitor(model, 0.3, 0.1, -0.05)
+    with pytest.raises(ValueError, match=r"q .*\(N, 6\)"):
+        monitor.verdicts(np.zeros((1, 5)), v, person, [1.0], [1])
+    with pytest.raises(ValueError, match="qdot"):
+        monitor.verdicts(q, np.full((1, 6), np.nan), person, [1.0], [1])
+    with pytest.raises(ValueError, match="people"):
+        monitor.verdicts(q, v, np.zeros((1, 6)), [1.0], [1])
+    with pytest.raises(ValueError, match="speeds"):
+        monitor.verdicts(q, v, person, [1.0, 2.0], [1])
+    with pytest.raises(ValueError, match="speeds"):
+        monitor.verdicts(q, v, person, [-1.0], [1])
+    with pytest.raises(ValueError, match="counts"):
+        monitor.verdicts(q, v, person, [1.0], [2])
+    with pytest.raises(ValueError, match="radii"):
+        monitor.verdicts(q, v, np.array([[0, 0, 0, 0, 0, 0, -1.0]]), [1.0], [1])
+    with pytest.raises(ValueError, match="shield"):
+        WorkspaceConfig(shield="iso")
+    with pytest.raises(ValueError, match=r"ssm\.person_speed"):
+        SsmConfig(person_speed=-1.0)
+    with pytest.raises(ValueError, match=r"ssm\.reaction_time"):
+        SsmConfig(reaction_time=0.0)
+    with pytest.raises(ValueError, match="measured_speed"):
+        WorkspaceConfig(
+            shield="ssm", ssm=SsmConfig(measured_speed=True), obstacle_source="pointnet"
+        )
+
+
+def _moving_contacts(controller: str, episodes: int, **world: object) -> tuple[int, int, int]:
+    """Moving-arm person contacts, interventions and successes of ``controller`` on both
+    arms over seeded ``in_the_way`` episodes."""
+    env = SharedWorkspaceParallelEnv(scenario="in_the_way", shield="ssm", **world)
+    moving = slowed = success = 0
+    try:
+        for i in range(episodes):
+            obs, _ = env.reset(seed=500 + i)
+            control = {a: fixed_controller(controller, env.world, i) for a in AGENTS}
+            while env.agents:
+                obs, _, terms, _, infos = env.step({a: control[a](a, obs[a]) for a in env.agents})
+                for a, info in infos.items():
+                    moving += info["person_contacts_moving"]
+                    slowed += info["shield_intervened"]
+                    success += terms[a]
+                    assert 0.0 <= info["shield_scale"] <= 1.0
+                    assert not info["shield_stop"] or info["shield_scale"] == 0.0
+    finally:
+        env.close()
+    return moving, slowed, success
+
+
+@pytest.mark.parametrize(
+    ("controller", "dynamics", "episodes"),
+    [("random", "kinematic", 12), ("scripted", "kinematic", 12), ("random", "physics", 3)],
+)
+def test_no_controller_touches_a_person_while_it_moves(
+    controller: str, dynamics: str, episodes: int
+) -> None:
+    moving, slowed, _ = _moving_contacts(controller, episodes, dynamics=dynamics)
+    assert moving == 0
+    assert slowed > 0, "the person never came near enough to slow an arm"
+
+
+def test_the_camera_shield_holds_with_what_it_saw() -> None:
+    moving, slowed, _ = _moving_contacts("random", 2, obstacle_source="camera_labels")
+    assert moving == 0 and slowed > 0
+
+
+def test_unseen_points_grow_with_their_age_and_are_forgotten(model: geometry.ArmModel) -> None:
+    shield = Shield(SsmConfig(memory=0.6), [model, model], 0.3, "kinematic", camera=True)
+    a = np.array([[1.0, 0.0, 1.0]])
+    rows, speeds = shield.points(0, 0.0, a)
+    np.testing.assert_array_equal(rows, [[1, 0, 1, 1, 0, 1, 0]])
+    rows, _ = shield.points(0, 0.3, np.zeros((0, 3)))
+    np.testing.assert_allclose(rows, [[1, 0, 1, 1, 0, 1, 1.6 * 0.3]])
+    rows, _ = shield.points(0, 0.6, np.zeros((0, 3)))
+    np.testing.assert_allclose(rows[:, 6], [1.6 * 0.6])
+    rows, speeds = shield.points(0, 0.9, np.zeros((0, 3)))
+    assert len(rows) == 0 and len(speeds) == 0
+    shield.points(0, 1.2, a)
+    shield.reset(0)
+    assert len(shield.points(0, 1.5, np.zeros((0, 3)))[0]) == 0
+    assert Shield(SsmConfig(), [model], 0.3, "physics", camera=False).monitors[0].dof == 6
+    assert STOPPING_TIME["kinematic"] == 0.0
+
+
+def test_a_measured_standing_person_lets_the_arm_closer(world: Workspace) -> None:
+    models = [arm_model(world.sim, world.cell.robots[a]) for a in AGENTS]
+    pose = np.eye(4)
+    tool = world.distance_frames("robot_1")[3]
+    pose[:2, 3] = tool[:2] + np.array([0.0, 0.75])
+    iso = Shield(SsmConfig(), models, 0.3, "kinematic", camera=False)
+    measured = Shield(SsmConfig(measured_speed=True), models, 0.3, "kinematic", camera=False)
+    q = np.array([[world.joint_positions(a) for a in AGENTS]])
+    qdot = np.full((1, 2, 6), 0.5)
+    for s in (iso, measured):
+        s.bodies(0, [pose])  # the frame before: the person stood here already
+        s.apply(q, qdot, [s.bodies(0, [pose])], [0])
+    # The same standing person: 1.6 m/s assumed against 0 + the 0.3 m/s margin measured.
+    assert measured.scale[0, 0] > iso.scale[0, 0]
