@@ -12,6 +12,7 @@ from PIL import Image
 
 from mldenv.cli import main
 from mldenv.learning.curves import learning_curves
+from mldenv.learning.demo import SLOW, STOP
 
 TOML = """
 [train]
@@ -100,6 +101,27 @@ def test_evaluate_scenarios_against_the_baselines(
         main(["evaluate", "--run-dir", str(run), "--scenario", "stampede"])
 
 
+def test_evaluate_and_train_under_the_shield(tmp_path: Path) -> None:
+    out = tmp_path / "s.json"
+    args = ["evaluate", "--robot-1", "random", "--robot-2", "scripted", "--scenario", "in_the_way"]
+    args += ["--episodes", "2", "--dynamics", "kinematic", "--shield", "ssm", "--json", str(out)]
+    assert main(args) == 0
+    metrics = json.loads(out.read_text())["metrics"]["in_the_way"]
+    arms = metrics["arms"]
+    assert sum(arms[a]["shield_interventions"] for a in ("robot_1", "robot_2")) > 0
+    assert sum(arms[a]["shield_time_lost"] for a in ("robot_1", "robot_2")) > 0
+    for controller in ("arms", "scripted", "idle"):
+        for agent in ("robot_1", "robot_2"):
+            assert metrics[controller][agent]["person_contacts_moving"] == 0
+    (tmp_path / "tiny.toml").write_text(TOML)
+    run = tmp_path / "run"
+    args = ["train", "--config", str(tmp_path / "tiny.toml"), "--run-dir", str(run)]
+    assert main([*args, "--timesteps", "32", "--shield", "ssm"]) == 0
+    assert json.loads((run / "config.json").read_text())["shield"] == "ssm"
+    header = (run / "episodes.csv").read_text().splitlines()[0]
+    assert "shield_interventions" in header and "shield_time_lost" in header
+
+
 def test_plot_and_curves(run: Path, tmp_path: Path) -> None:
     png = tmp_path / "c.png"
     assert main(["plot", str(run), "--output", str(png), "--bin", "20"]) == 0
@@ -127,6 +149,28 @@ def test_demo_writes_a_gif(run: Path, tmp_path: Path) -> None:
         # by default.
         assert (img.n_frames - 1) % 3 == 0 and 1 < img.n_frames < 1 + 3 * 40
         assert img.size == (640, 480)
+        plain = img.n_frames
+
+    # Shielded, the arms wait for the person (more frames) and the slow-downs are drawn
+    # in the shield's orange or red, which nothing else in the picture is.
+    def marked_frames(shield: list[str]) -> tuple[int, int]:
+        gif = tmp_path / f"in_the_way{len(shield)}.gif"
+        args = ["demo", "--robot-1", "scripted", "--robot-2", "scripted", "--output", str(gif)]
+        args += ["--episodes", "1", "--scenario", "in_the_way", "--smooth", "1", *shield]
+        assert main([*args, "--size", "320", "240"]) == 0
+        marked = 0
+        with Image.open(gif) as img:
+            for k in range(img.n_frames):
+                img.seek(k)
+                rgb = np.asarray(img.convert("RGB")).reshape(-1, 3).astype(int)
+                marked += any(
+                    (np.abs(rgb - colour).sum(axis=1) < 30).sum() > 5 for colour in (SLOW, STOP)
+                )
+            return img.n_frames, marked
+
+    assert marked_frames([]) == (1 + (plain - 1) // 3, 0)
+    frames, marked = marked_frames(["--shield", "ssm"])
+    assert frames > 1 + (plain - 1) // 3 and marked > 0
     with pytest.raises(ValueError, match=r"output must be a \.gif or \.webp"):
         main(["demo", "--robot-1", "idle", "--robot-2", "idle", "--output", "x.mp4"])
 
@@ -158,6 +202,12 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     result = json.loads((run / "evaluation.json").read_text())
     assert {s["tag"] for s in result["scenarios"].values()} == {"kinematic_1"}
     assert len(list((out / "baselines").glob("*_kinematic_1.json"))) == 4
+    # Shielded scenario tables are their own: the arms and baselines evaluated anew.
+    assert main([*args[:-1], "1", "--conditions", "person", "--quiet", "--shield", "ssm"]) == 0
+    result = json.loads((run / "evaluation.json").read_text())
+    assert {s["tag"] for s in result["scenarios"].values()} == {"kinematic_1_ssm"}
+    assert len(list((out / "baselines").glob("*_kinematic_1_ssm.json"))) == 4
+    assert "speed and separation monitoring" in (out / "report.md").read_text()
     assert json.loads((run / "config.json").read_text())["dynamics"] == "kinematic"
     assert json.loads((run / "progress.json").read_text())["phase"] == "done"
     # Not a terminal: the progress goes to stderr as plain lines, the last one at 100%.

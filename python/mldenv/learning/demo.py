@@ -10,7 +10,9 @@ arm's 0.40 m safety spheres about its four distance frames (red where a person's
 inside one: the simulation's truth; green otherwise), the obstacle points the arm
 perceived when it chose its action (its observation source's nearest points: yellow for
 robot-1, cyan for robot-2), the scenario, the time and each arm's true distance to the
-nearest person.
+nearest person. Shielded (``shield="ssm"``), the monitor's verdict on each arm's step is
+written by its tool: ``SLOW 40%`` in orange where it scaled the command, ``STOP`` in red
+for a protective stop, and beside the arm's distance in the corner.
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ LEGEND = (
     "circles: 0.40 m safety spheres (red: a person's body inside)\n"
     "dots: the obstacle points each arm perceives (yellow robot_1, cyan robot_2)"
 )
+#: The shield's marks: a slowed command, a protective stop.
+SLOW, STOP = (235, 140, 0), (220, 0, 0)
 #: Closer than the env's view: the arms, the boxes and the people by them fill the frame.
 DEMO_VIEW = View((1.9, -2.5, 2.0), (-0.1, -0.15, 0.55), 55.0)
 
@@ -176,10 +180,30 @@ class _Painter:
                 if u is not None and v is not None:
                     draw.ellipse((u - 3, v - 3, u + 3, v + 3), fill=POINT_COLOURS[agent])
             gap = float(self.posed.person_gaps(agent).min(initial=np.inf))
-            lines.append(f"{agent}: person {'-' if not np.isfinite(gap) else f'{gap:.2f} m'}")
+            line = f"{agent}: person {'-' if not np.isfinite(gap) else f'{gap:.2f} m'}"
+            mark = self._verdict(agent)
+            if mark is not None:
+                text, colour = mark
+                u, v = self._pixel(centres[3])
+                if u is not None and v is not None:
+                    draw.text((u + 10, v - 18), text, fill=colour)
+                line += f"  ssm {text}"
+            lines.append(line)
         draw.multiline_text((8, 6), "\n".join(lines), fill=(0, 0, 0))
         draw.multiline_text((8, self.height - 44), LEGEND, fill=(60, 60, 60))
         return img
+
+    def _verdict(self, agent: str) -> tuple[str, tuple[int, int, int]] | None:
+        """The shield's mark for ``agent``'s last step (None: unshielded or not slowed)."""
+        shield = self.w.shield
+        if shield is None:
+            return None
+        a = AGENTS.index(agent)
+        if shield.stop[0, a]:
+            return "STOP", STOP
+        if shield.intervened[0, a]:
+            return f"SLOW {shield.scale[0, a]:.0%}", SLOW
+        return None
 
     def _pixel(self, point: FloatArray) -> tuple[float | None, float | None]:
         """The pixel of a world point (None behind the camera)."""
