@@ -47,11 +47,14 @@ COLUMNS = (
     ("min person distance, m", "min_person_distance", "{:.2f}"),
     ("person in spheres, s / episode", "time_in_spheres", "{:.2f}"),
     ("person contacts, moving", "person_contacts_moving", "{:.0f}"),
+    ("episodes with one, moving", "person_moving_episodes", "{:.0f}"),
     ("person contacts, at rest", "person_contacts_resting", "{:.0f}"),
     ("fastest person contact, m/s", "fastest_person_contact", "{:.2f}"),
     ("table contact episodes", "arm_table_episodes", "{:.0f}"),
     ("min mate distance, m", "min_mate_distance", "{:.2f}"),
     ("arm-arm contact episodes", "arm_arm_episodes", "{:.0f}"),
+    ("shield slowed, steps / episode", "shield_interventions", "{:.2f}"),
+    ("shield took, s / episode", "shield_time_lost", "{:.2f}"),
 )
 
 
@@ -80,7 +83,8 @@ class ScenarioReport:
             for controller, ev in by_controller.items():
                 for agent in AGENTS:
                     m = ev.metrics[agent]
-                    cells = [_fmt(m[key], fmt) for _, key, fmt in COLUMNS]
+                    # Evaluations written before a figure existed lack it.
+                    cells = [_fmt(m.get(key), fmt) for _, key, fmt in COLUMNS]
                     lines.append(
                         f"| {scenario} | {controller} | {agent} | {m['success_rate']:.0%} | "
                         + " | ".join(cells)
@@ -254,13 +258,15 @@ def seeds_table(output: Path, runs: list[Path], scenario_runs: dict[str, Any]) -
         pooled[name].update(baselines[name])
         for agent in AGENTS:
             cells = [_spread([ev.metrics[agent]["success_rate"] for ev in seeds], "{:.0%}")]
-            cells += [_spread([ev.metrics[agent][k] for ev in seeds], f) for _, k, f in COLUMNS]
+            cells += [
+                _spread([ev.metrics[agent].get(k) for ev in seeds], f) for _, k, f in COLUMNS
+            ]
             lines.append(f"| {name} | learned | {agent} | " + " | ".join(cells) + " |")
         for controller, ev in baselines[name].items():
             for agent in AGENTS:
                 m = ev.metrics[agent]
                 cells = [_spread([m["success_rate"]], "{:.0%}")]
-                cells += [_spread([m[k]], f) for _, k, f in COLUMNS]
+                cells += [_spread([m.get(k)], f) for _, k, f in COLUMNS]
                 lines.append(f"| {name} | {controller} | {agent} | " + " | ".join(cells) + " |")
     ScenarioReport(pooled, episodes).plot(output / "scenarios.png", ["learned", "scripted"])
     return "\n".join(lines)
