@@ -78,16 +78,17 @@ class KinematicCells:
 class SeparationMonitor:
     def __new__(
         cls,
-        arm: Any,
+        arms: Any,
         reaction_time: float,
         stopping_time: float,
         intrusion: float,
         person_uncertainty: float,
         robot_uncertainty: float,
     ) -> SeparationMonitor: ...
+    def __len__(self) -> int: ...
     @property
     def dof(self) -> int: ...
-    def capsules(self, q: npt.ArrayLike) -> _F: ...
+    def capsules(self, arm: int, q: npt.ArrayLike) -> _F: ...
     def verdicts(
         self,
         q: npt.ArrayLike,

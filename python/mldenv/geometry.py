@@ -478,23 +478,23 @@ class KinematicCells:
 
 
 class Verdicts(NamedTuple):
-    """A :class:`SeparationMonitor`'s verdicts on N commands."""
+    """A :class:`SeparationMonitor`'s verdicts on N commands of each of its A arms."""
 
     scale: FloatArray
-    """(N,) the largest scale in [0, 1] of each command that keeps every person element
+    """(N, A) the largest scale in [0, 1] of each command that keeps every person element
     beyond the protective separation distance."""
     stop: npt.NDArray[np.bool_]
-    """(N,) a protective stop: no scale does (``scale`` is 0)."""
+    """(N, A) a protective stop: no scale does (``scale`` is 0)."""
     separation: FloatArray
-    """(N,) the smallest gap from a solid the command moves to a person element, metres
+    """(N, A) the smallest gap from a solid the command moves to a person element, metres
     (infinite when none)."""
     protective: FloatArray
-    """(N,) the protective separation distance S_p of the pair that sets the verdict (at
+    """(N, A) the protective separation distance S_p of the pair that sets the verdict (at
     the granted scale), metres; 0 where no pair counts."""
 
 
 class SeparationMonitor:
-    """Speed and separation monitoring (ISO/TS 15066) of one arm, in Rust: for a command
+    """Speed and separation monitoring (ISO/TS 15066) of A arms, in Rust: for a command
     (joint angles and velocities) and the people about (capsules or points, each with the
     speed it may approach at), the largest scale of the command that keeps
     ``S_p = v_h (T_r + T_s) + S_r + S_s + C + Z_d + Z_r`` between every solid the command
@@ -507,7 +507,7 @@ class SeparationMonitor:
     gap under ``C + Z_d + Z_r``).
 
     Args:
-        arm: the arm (:class:`ArmModel`).
+        arms: the arms (:class:`ArmModel`), with as many joint angles each.
         reaction_time: T_r, seconds (> 0): how long a command holds.
         stopping_time: T_s, seconds: braking to rest from full speed.
         intrusion: C, metres. person_uncertainty: Z_d. robot_uncertainty: Z_r.
@@ -521,7 +521,7 @@ class SeparationMonitor:
 
     def __init__(
         self,
-        arm: ArmModel,
+        arms: Sequence[ArmModel],
         reaction_time: float,
         stopping_time: float,
         intrusion: float,
@@ -529,7 +529,7 @@ class SeparationMonitor:
         robot_uncertainty: float = 0.0,
     ) -> None:
         self._monitor = _core.SeparationMonitor(
-            _arm_args(arm),
+            [_arm_args(a) for a in arms],
             reaction_time,
             stopping_time,
             intrusion,
@@ -537,15 +537,19 @@ class SeparationMonitor:
             robot_uncertainty,
         )
 
+    def __len__(self) -> int:
+        """A, the number of arms."""
+        return len(self._monitor)
+
     @property
     def dof(self) -> int:
-        """Joint angles of the arm."""
+        """Joint angles per arm."""
         return self._monitor.dof
 
-    def capsules(self, q: ArrayLike) -> FloatArray:
-        """(P, 7) the capsule holding each of the arm's solids at joint angles ``q`` (D,):
-        rows ``[ax, ay, az, bx, by, bz, radius]`` in the world."""
-        return self._monitor.capsules(q)
+    def capsules(self, arm: int, q: ArrayLike) -> FloatArray:
+        """(P, 7) the capsule holding each of arm ``arm``'s solids at joint angles ``q``
+        (D,): rows ``[ax, ay, az, bx, by, bz, radius]`` in the world."""
+        return self._monitor.capsules(arm, q)
 
     def verdicts(
         self,
@@ -555,14 +559,16 @@ class SeparationMonitor:
         speeds: ArrayLike,
         counts: ArrayLike,
     ) -> Verdicts:
-        """Verdicts on N commands at once (on rayon's threads, the GIL released).
+        """Verdicts on N commands of every arm at once (on rayon's threads, the GIL
+        released, from 8 commands on).
 
         Args:
-            q, qdot: (N, D) joint angles (rad) and commanded velocities (rad/s).
+            q, qdot: (N, A, D) joint angles (rad) and commanded velocities (rad/s).
             people: (M, 7) person elements ``[ax, ay, az, bx, by, bz, radius]`` in the
                 world: capsules, or points where ``a == b`` and the radius is 0.
             speeds: (M,) how fast each element may approach, m/s.
-            counts: (N,) how many consecutive rows of ``people`` belong to each command.
+            counts: (N,) how many consecutive rows of ``people`` are about command ``i``
+                (of every arm).
         """
         return Verdicts(*self._monitor.verdicts(q, qdot, people, speeds, counts))
 

@@ -57,7 +57,7 @@ def test_camera_and_perception_suites_run(monkeypatch: pytest.MonkeyPatch) -> No
 def test_env_suite_alternates_and_counts_physics(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(timing, "SETTLE_S", 0.0)
     monkeypatch.setattr(env_suite, "optional", lambda name: None)
-    single, batched, resets = run_env(steps=5, copies=2).split("\n\n")
+    single, batched, resets, shield = run_env(steps=5, copies=2).split("\n\n")
     rows = [r.split("|")[1:-1] for r in single.splitlines()[2:]]
     assert [r[0].split()[1] for r in rows] == ["physics", "kinematic", "physics", "kinematic"]
     for r in rows:
@@ -72,6 +72,10 @@ def test_env_suite_alternates_and_counts_physics(monkeypatch: pytest.MonkeyPatch
     rows = [r.split("|")[1:-1] for r in resets.splitlines()[2:]]
     assert [r[0].strip() for r in rows] == list(SCENARIOS)
     assert rows[0][2].strip() == "1.00x" and all(float(r[1]) > 0 for r in rows)
+    rows = [r.split("|")[1:-1] for r in shield.splitlines()[2:]]
+    assert [r[0].strip().endswith(", ssm") for r in rows] == [False, True, False, True]
+    assert [r[3].strip() == "-" for r in rows] == [True, False, True, False]
+    assert all(float(r[1]) > 0 for r in rows)
 
 
 def test_env_runner_counts_every_copy_of_a_vector_env() -> None:

@@ -31,7 +31,18 @@ def model(world: Workspace) -> geometry.ArmModel:
 
 
 def _monitor(model: geometry.ArmModel, stopping: float = 0.0) -> geometry.SeparationMonitor:
-    return geometry.SeparationMonitor(model, 0.3, stopping, 0.05, 0.0, 0.01)
+    return geometry.SeparationMonitor([model], 0.3, stopping, 0.05, 0.0, 0.01)
+
+
+def _one(
+    monitor: geometry.SeparationMonitor,
+    q: np.ndarray,
+    qdot: np.ndarray,
+    person: np.ndarray,
+    speeds: list[float],
+) -> geometry.Verdicts:
+    """The verdict on one command of the monitor's one arm, as scalars' (1, 1) arrays."""
+    return monitor.verdicts(q[None, None], qdot[None, None], person, speeds, [len(person)])
 
 
 def test_the_capsules_hold_every_vertex_of_the_arms_solids(
@@ -44,7 +55,7 @@ def test_the_capsules_hold_every_vertex_of_the_arms_solids(
         q = rng.uniform(arm.lower, arm.upper)
         arm.reset(q)
         links = arm.link_poses()
-        caps = monitor.capsules(q)
+        caps = monitor.capsules(0, q)
         assert len(caps) == len(model.parts)
         for (link, local, solid), cap in zip(model.parts, caps, strict=True):
             frame = (model.base if link < 0 else links[link]) @ local
@@ -70,60 +81,71 @@ def test_scale_follows_the_protective_distance(world: Workspace, model: geometry
     def verdict(offset: float, speed: float) -> geometry.Verdicts:
         at = tool + np.array([offset, 0.0, 0.0])
         person = np.array([[*at, *at, 0.0]])
-        return monitor.verdicts(q[None], qdot[None], person, [speed], [1])
+        return _one(monitor, q, qdot, person, [speed])
 
-    assert monitor.verdicts(q[None], qdot[None], far, [1.6], [1]).scale[0] == 1.0
-    scales = [verdict(d, ISO_13855_SPEED).scale[0] for d in (1.6, 1.2, 0.9, 0.7)]
+    assert _one(monitor, q, qdot, far, [1.6]).scale[0, 0] == 1.0
+    scales = [verdict(d, ISO_13855_SPEED).scale[0, 0] for d in (1.6, 1.2, 0.9, 0.7)]
     assert scales == sorted(scales, reverse=True) and scales[0] > scales[-1]
     # Inside v_h T_r + C + Z_r of the tool: a protective stop, whatever the command.
     near = verdict(0.4, ISO_13855_SPEED)
-    assert near.stop[0] and near.scale[0] == 0.0
-    assert near.protective[0] == pytest.approx(1.6 * 0.3 + 0.06)
+    assert near.stop[0, 0] and near.scale[0, 0] == 0.0
+    assert near.protective[0, 0] == pytest.approx(1.6 * 0.3 + 0.06)
     # The same spot next to a person standing still leaves some motion.
-    assert verdict(0.4, 0.0).scale[0] > 0.0
+    assert verdict(0.4, 0.0).scale[0, 0] > 0.0
     # Where it slows, S_p at the granted scale is the separation itself.
     v = verdict(0.9, ISO_13855_SPEED)
-    assert 0 < v.scale[0] < 1
-    assert v.protective[0] == pytest.approx(v.separation[0], abs=1e-9)
+    assert 0 < v.scale[0, 0] < 1
+    assert v.protective[0, 0] == pytest.approx(v.separation[0, 0], abs=1e-9)
     # A still command is never stopped: there is nothing to slow.
     person = np.array([[*tool, *tool, 0.0]])
-    rest = monitor.verdicts(q[None], np.zeros((1, 6)), person, [1.6], [1])
-    assert rest.scale[0] == 1.0 and not rest.stop[0]
+    rest = _one(monitor, q, np.zeros(6), person, [1.6])
+    assert rest.scale[0, 0] == 1.0 and not rest.stop[0, 0]
 
 
 def test_verdicts_of_a_batch_are_each_commands_own(
     world: Workspace, model: geometry.ArmModel
 ) -> None:
-    monitor = _monitor(model, 0.1)
+    models = [model, arm_model(world.sim, world.cell.robots["robot_2"])]
+    monitor = geometry.SeparationMonitor(models, 0.3, 0.1, 0.05, 0.0, 0.01)
+    assert len(monitor) == 2
     rng = np.random.default_rng(2)
     arm = world.cell.robots["robot_1"]
-    q = rng.uniform(arm.lower, arm.upper, (4, 6))
-    qdot = rng.uniform(-2, 2, (4, 6))
+    # 4 commands of 2 arms: 8, enough for rayon's threads.
+    q = rng.uniform(arm.lower, arm.upper, (4, 2, 6))
+    qdot = rng.uniform(-2, 2, (4, 2, 6))
     people = rng.uniform([-1.5, -1.5, 0, -1.5, -1.5, 0, 0], [1.5, 1.5, 2, 1.5, 1.5, 2, 0.2], (7, 7))
     counts = np.array([3, 0, 2, 2])
     batch = monitor.verdicts(q, qdot, people, np.full(7, 1.6), counts)
     starts = np.concatenate([[0], np.cumsum(counts)])
     for i in range(4):
         rows = people[starts[i] : starts[i + 1]]
-        speeds = np.full(len(rows), 1.6)
-        one = monitor.verdicts(q[i : i + 1], qdot[i : i + 1], rows, speeds, [len(rows)])
-        for got, want in zip(batch, one, strict=True):
-            assert got[i] == want[0]
-    assert batch.scale[1] == 1.0 and batch.separation[1] == np.inf
+        for a in range(2):
+            alone = geometry.SeparationMonitor([models[a]], 0.3, 0.1, 0.05, 0.0, 0.01)
+            one = _one(alone, q[i, a], qdot[i, a], rows, [1.6] * len(rows))
+            for got, want in zip(batch, one, strict=True):
+                assert got[i, a] == want[0, 0]
+    assert (batch.scale[1] == 1.0).all() and (batch.separation[1] == np.inf).all()
+    assert batch.stop.any() and (batch.scale < 1).any(), "nothing to compare"
 
 
 def test_bad_input_is_named(model: geometry.ArmModel) -> None:
     monitor = _monitor(model)
-    q, v = np.zeros((1, 6)), np.zeros((1, 6))
+    q, v = np.zeros((1, 1, 6)), np.zeros((1, 1, 6))
     person = np.zeros((1, 7))
     with pytest.raises(ValueError, match="reaction_time"):
-        geometry.SeparationMonitor(model, 0.0, 0.1, 0.05)
+        geometry.SeparationMonitor([model], 0.0, 0.1, 0.05)
     with pytest.raises(ValueError, match="intrusion"):
-        geometry.SeparationMonitor(model, 0.3, 0.1, -0.05)
-    with pytest.raises(ValueError, match=r"q .*\(N, 6\)"):
-        monitor.verdicts(np.zeros((1, 5)), v, person, [1.0], [1])
+        geometry.SeparationMonitor([model], 0.3, 0.1, -0.05)
+    with pytest.raises(ValueError, match="at least one arm"):
+        geometry.SeparationMonitor([], 0.3, 0.1, 0.05)
+    with pytest.raises(ValueError, match=r"arms\[0\]"):
+        geometry.SeparationMonitor([model._replace(parents=np.zeros(2, np.int64))], 0.3, 0.1, 0.05)
+    with pytest.raises(ValueError, match=r"arm must lie in \[0, 1\)"):
+        monitor.capsules(1, np.zeros(6))
+    with pytest.raises(ValueError, match=r"q .*\(N, 1, 6\)"):
+        monitor.verdicts(np.zeros((1, 1, 5)), v, person, [1.0], [1])
     with pytest.raises(ValueError, match="qdot"):
-        monitor.verdicts(q, np.full((1, 6), np.nan), person, [1.0], [1])
+        monitor.verdicts(q, np.full((1, 1, 6), np.nan), person, [1.0], [1])
     with pytest.raises(ValueError, match="people"):
         monitor.verdicts(q, v, np.zeros((1, 6)), [1.0], [1])
     with pytest.raises(ValueError, match="speeds"):
@@ -199,7 +221,7 @@ def test_unseen_points_grow_with_their_age_and_are_forgotten(model: geometry.Arm
     shield.points(0, 1.2, a)
     shield.reset(0)
     assert len(shield.points(0, 1.5, np.zeros((0, 3)))[0]) == 0
-    assert Shield(SsmConfig(), [model], 0.3, "physics", camera=False).monitors[0].dof == 6
+    assert Shield(SsmConfig(), [model], 0.3, "physics", camera=False).monitor.dof == 6
     assert STOPPING_TIME["kinematic"] == 0.0
 
 

@@ -1,8 +1,10 @@
 """The env suite: env steps per second of mldenv's envs in both modes and of panda-gym's
 ``PandaReachJoints-v3``, with simulated seconds per wall second and the share of a step in
 PyBullet's stepping; then N copies of the kinematic env batched in one vector env against
-N separate ones; then the cost of a reset in each scenario against the default one. Each
-table's contenders run in alternating blocks in the same process."""
+N separate ones; then the cost of a reset in each scenario against the default one; then
+the speed and separation monitor's cost, the kinematic env with and without it in the
+scenario that keeps it busiest (``in_the_way``). Each table's contenders run in
+alternating blocks in the same process."""
 
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ ENV_ID = "mldenv/SharedWorkspace-v0"
 def run_env(steps: int, copies: int = 8) -> str:
     """The two tables of the module docstring, ``steps`` env steps per contender (the
     batched table: ``steps`` steps of each of the ``copies`` copies)."""
-    return _single(steps) + "\n\n" + _batched(steps, copies) + "\n\n" + _resets(steps // 4)
+    tables = [_single(steps), _batched(steps, copies), _resets(steps // 4), _shield(steps)]
+    return "\n\n".join(tables)
 
 
 def _single(steps: int) -> str:
@@ -110,6 +113,44 @@ def _batched(steps: int, copies: int) -> str:
     ]
     for key, r in runners.items():
         lines.append(f"| {names[key]} | {r.rate:.0f} | {r.rate / separate:.2f}x |")
+    return "\n".join(lines)
+
+
+def _shield(steps: int) -> str:
+    """Env steps per second of the kinematic env (one arm, and both arms in the parallel
+    env) with and without ``shield="ssm"``, a person in the way."""
+    import gymnasium as gym
+
+    from mldenv.envs.parallel import parallel_env
+
+    envs: dict[str, Any] = {}
+    runners: dict[str, EnvRunner] = {}
+    try:
+        for shield in (None, "ssm"):
+            key = f"{ENV_ID} kinematic" + (", ssm" if shield else "")
+            envs[key] = gym.make(ENV_ID, dynamics="kinematic", scenario="in_the_way", shield=shield)
+            runners[key] = EnvRunner(envs[key], None)
+            key = "mldenv.parallel_env kinematic (both arms)" + (", ssm" if shield else "")
+            envs[key] = parallel_env(dynamics="kinematic", scenario="in_the_way", shield=shield)
+            runners[key] = EnvRunner(envs[key], None, parallel=True)
+        _race(runners, steps)
+    finally:
+        for env in envs.values():
+            env.close()
+    lines = [
+        "| env (in_the_way) | steps/s | us per step | monitor's share of the step |",
+        "|---|---:|---:|---:|",
+    ]
+    # Inserted unshielded first: (one arm, both arms, one arm shielded, both shielded).
+    names = list(runners)
+    for i in (0, 1):
+        plain, shielded = runners[names[i]], runners[names[i + 2]]
+        extra = 1 / shielded.rate - 1 / plain.rate
+        lines.append(f"| {names[i]} | {plain.rate:.0f} | {1e6 / plain.rate:.0f} | - |")
+        lines.append(
+            f"| {names[i + 2]} | {shielded.rate:.0f} | {1e6 / shielded.rate:.0f} | "
+            f"{extra * plain.rate:+.1%} |"
+        )
     return "\n".join(lines)
 
 

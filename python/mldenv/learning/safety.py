@@ -258,9 +258,7 @@ def seeds_table(output: Path, runs: list[Path], scenario_runs: dict[str, Any]) -
         pooled[name].update(baselines[name])
         for agent in AGENTS:
             cells = [_spread([ev.metrics[agent]["success_rate"] for ev in seeds], "{:.0%}")]
-            cells += [
-                _spread([ev.metrics[agent].get(k) for ev in seeds], f) for _, k, f in COLUMNS
-            ]
+            cells += [_spread([ev.metrics[agent].get(k) for ev in seeds], f) for _, k, f in COLUMNS]
             lines.append(f"| {name} | learned | {agent} | " + " | ".join(cells) + " |")
         for controller, ev in baselines[name].items():
             for agent in AGENTS:

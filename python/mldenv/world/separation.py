@@ -44,6 +44,9 @@ FloatArray = npt.NDArray[np.float64]
 
 #: The shields an environment can run: none, or speed and separation monitoring.
 SHIELDS = (None, "ssm")
+#: BODY's capsule ends as homogeneous columns, (4, 2C): one matrix product places a body.
+_ENDS = np.vstack([np.hstack([CAPSULES[:, :3], CAPSULES[:, 3:6]]).reshape(-1, 3).T, np.ones(12)])
+_RADII = CAPSULES[:, 6]
 #: ISO 13855's approach speed of a walking person's body, m/s.
 ISO_13855_SPEED = 1.6
 #: T_s per dynamics, seconds. Physics: measured, the simulated UR10 braking from full
@@ -133,17 +136,14 @@ class Shield:
         uncertainty = config.person_uncertainty
         if uncertainty is None:
             uncertainty = 0.03 if camera else 0.0
-        self.monitors = [
-            geometry.SeparationMonitor(
-                arm,
-                period if config.reaction_time is None else config.reaction_time,
-                stopping,
-                config.intrusion,
-                uncertainty,
-                config.robot_uncertainty,
-            )
-            for arm in arms
-        ]
+        self.monitor = geometry.SeparationMonitor(
+            arms,
+            period if config.reaction_time is None else config.reaction_time,
+            stopping,
+            config.intrusion,
+            uncertainty,
+            config.robot_uncertainty,
+        )
         n = (cells, len(arms))
         #: (cells, 2) the last verdicts: scale, protective stop, a moving command slowed.
         self.scale = np.ones(n)
@@ -162,7 +162,7 @@ class Shield:
         if arms is None:
             self._seen[cell] = []
             self._last_poses[cell] = None
-            arms = range(len(self.monitors))
+            arms = range(len(self.monitor))
         for a in arms:
             self.scale[cell, a] = 1.0
             self.stop[cell, a] = self.intervened[cell, a] = False
@@ -177,12 +177,12 @@ class Shield:
             self._last_poses[cell] = None
             return np.zeros((0, 7)), np.zeros(0)
         frames = np.asarray(poses, dtype=np.float64)
-        rot, pos = frames[:, None, :3, :3], frames[:, None, :3, 3]
-        a = (rot @ CAPSULES[None, :, :3, None])[..., 0] + pos
-        b = (rot @ CAPSULES[None, :, 3:6, None])[..., 0] + pos
-        r = np.broadcast_to(CAPSULES[None, :, 6:], (len(frames), n, 1))
-        rows = np.concatenate([a, b, r], axis=2).reshape(-1, 7)
-        speed = np.full(len(frames), cfg.person_speed)
+        p = len(frames)
+        rows = np.empty((p, n, 7))
+        # (P, 3, 2C) -> (P, C, 6): each capsule's two ends placed, side by side.
+        rows[:, :, :6] = (frames[:, :3] @ _ENDS).transpose(0, 2, 1).reshape(p, n, 6)
+        rows[:, :, 6] = _RADII
+        speed = np.full(p, cfg.person_speed)
         last = self._last_poses[cell]
         if cfg.measured_speed and last is not None and len(last):
             # Each person is the one of the last frame nearest to where they stand now.
@@ -190,7 +190,7 @@ class Shield:
             moved = np.linalg.norm(now[:, None] - before[None], axis=2).min(axis=1)
             speed = moved / self.period + cfg.speed_margin
         self._last_poses[cell] = frames
-        return rows, np.repeat(speed, n)
+        return rows.reshape(-1, 7), np.repeat(speed, n)
 
     def points(self, cell: int, t: float, points: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(M, 7) person elements and (M,) speeds from the camera's human ``points``
@@ -210,21 +210,26 @@ class Shield:
         people: Sequence[tuple[FloatArray, FloatArray]],
         cells: Sequence[int],
     ) -> FloatArray:
-        """The commands ``qdot`` (C, 2, D) at angles ``q`` (C, 2, D) of ``cells`` scaled
+        """The commands ``qdot`` (C, A, D) at angles ``q`` (C, A, D) of ``cells`` scaled
         by the monitor, with ``people[i]`` the elements and speeds about cell
         ``cells[i]``; the verdicts are kept."""
-        out = np.array(qdot, dtype=np.float64)
-        rows = np.concatenate([p[0] for p in people]) if people else np.zeros((0, 7))
-        speeds = np.concatenate([p[1] for p in people]) if people else np.zeros(0)
+        if len(people) == 1:
+            rows, speeds = people[0]
+        else:
+            rows = np.concatenate([p[0] for p in people])
+            speeds = np.concatenate([p[1] for p in people])
         counts = np.array([len(p[0]) for p in people], dtype=np.int64)
-        idx = np.asarray(cells, dtype=np.int64)
+        v = self.monitor.verdicts(q, qdot, rows, speeds, counts)
         # A command that moves no point faster than REST_SPEED is no motion to slow.
-        moving = np.abs(out).sum(axis=2) * REACH > REST_SPEED
-        for a, monitor in enumerate(self.monitors):
-            v = monitor.verdicts(q[:, a], out[:, a], rows, speeds, counts)
-            out[:, a] *= v.scale[:, None]
-            self.scale[idx, a] = v.scale
-            self.stop[idx, a] = moving[:, a] & v.stop
-            self.intervened[idx, a] = moving[:, a] & (v.scale < 1.0)
-            self.separation[idx, a] = v.separation
+        moving = np.abs(qdot).sum(axis=2) > REST_SPEED / REACH
+        stop, intervened = moving & v.stop, moving & (v.scale < 1.0)
+        if len(cells) == len(self.scale):
+            # Every cell (the batch's step): the verdicts are the new record.
+            self.scale, self.stop, self.intervened = v.scale, stop, intervened
+            self.separation = v.separation
+        else:
+            for i, c in enumerate(cells):
+                self.scale[c], self.stop[c] = v.scale[i], stop[i]
+                self.intervened[c], self.separation[c] = intervened[i], v.separation[i]
+        out: FloatArray = qdot * v.scale[:, :, None]
         return out

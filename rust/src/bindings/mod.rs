@@ -105,6 +105,11 @@ fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<FloatArray<
 }
 
 fn int_array(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<i64>, Vec<usize>)> {
+    // The common case, an int64 ndarray, skips `numpy.asarray` and `astype`.
+    if let Ok(a) = obj.cast::<PyArrayDyn<i64>>() {
+        let a = a.readonly();
+        return Ok((a.as_array().iter().copied().collect(), a.shape().to_vec()));
+    }
     let arr = as_ndarray(obj, name)?;
     let dt = arr.dtype();
     if !matches!(dt.kind() as char, 'i' | 'u') {

@@ -1,42 +1,59 @@
-//! The speed and separation monitor's binding: one arm's model, checked once; verdicts
-//! for N commands at a time (the cells of a batch), on rayon's threads with the GIL
-//! released.
+//! The speed and separation monitor's binding: the arms' models, checked once; verdicts
+//! for N commands of every arm at a time (the cells of a batch), on rayon's threads with
+//! the GIL released.
 
 use super::kinematic::arm_arg;
 use super::{check_shape, floats_shaped, int_array, to_numpy, value_error};
 use crate::ssm::{Element, Monitor, Params};
-use numpy::{PyArray1, PyArray2};
+use numpy::PyArray2;
 use pyo3::prelude::*;
 use rayon::prelude::*;
 
-/// Scales, stops, separations and protective distances, one each per command.
+/// Scales, stops, separations and protective distances, (N, A) each.
 type Verdicts<'py> = (
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<bool>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
 );
 
-/// An arm's speed and separation monitor (see `ssm.rs`).
+/// Below this many commands the verdicts run on the calling thread: rayon's hand-off
+/// costs more than a few verdicts.
+const PARALLEL_FROM: usize = 8;
+
+/// The speed and separation monitors of A arms (see `ssm.rs`).
 #[pyclass(module = "mldenv._core", frozen)]
 pub(super) struct SeparationMonitor {
-    monitor: Monitor,
+    monitors: Vec<Monitor>,
+}
+
+impl SeparationMonitor {
+    fn arm(&self, arm: i64) -> PyResult<&Monitor> {
+        usize::try_from(arm)
+            .ok()
+            .and_then(|a| self.monitors.get(a))
+            .ok_or_else(|| {
+                value_error(format!(
+                    "arm must lie in [0, {}), got {arm}",
+                    self.monitors.len()
+                ))
+            })
+    }
 }
 
 #[pymethods]
 impl SeparationMonitor {
     #[new]
-    #[pyo3(signature = (arm, reaction_time, stopping_time, intrusion, person_uncertainty, robot_uncertainty))]
+    #[pyo3(signature = (arms, reaction_time, stopping_time, intrusion, person_uncertainty, robot_uncertainty))]
     fn new(
         py: Python<'_>,
-        arm: &Bound<'_, PyAny>,
+        arms: &Bound<'_, PyAny>,
         reaction_time: f64,
         stopping_time: f64,
         intrusion: f64,
         person_uncertainty: f64,
         robot_uncertainty: f64,
     ) -> PyResult<Self> {
-        let arm = arm_arg(py, "arm", arm)?;
         let params = Params::new(
             reaction_time,
             stopping_time,
@@ -44,25 +61,47 @@ impl SeparationMonitor {
             person_uncertainty,
             robot_uncertainty,
         )?;
-        Ok(Self {
-            monitor: Monitor::new(arm, params),
-        })
+        let mut monitors = Vec::new();
+        for (a, arm) in arms
+            .try_iter()
+            .map_err(|_| value_error("arms must be a sequence of arms"))?
+            .enumerate()
+        {
+            monitors.push(Monitor::new(
+                arm_arg(py, &format!("arms[{a}]"), &arm?)?,
+                params,
+            ));
+        }
+        let Some(first) = monitors.first() else {
+            return Err(value_error("arms must hold at least one arm"));
+        };
+        if monitors.iter().any(|m| m.dof() != first.dof()) {
+            return Err(value_error("arms must have as many joint angles each"));
+        }
+        Ok(Self { monitors })
     }
 
     #[getter]
     fn dof(&self) -> usize {
-        self.monitor.dof()
+        self.monitors[0].dof()
     }
 
-    /// (P, 7) each solid's holding capsule at joint angles `q`: `[a, b, radius]`.
+    fn __len__(&self) -> usize {
+        self.monitors.len()
+    }
+
+    /// (P, 7) each solid's holding capsule of arm `arm` at joint angles `q`:
+    /// `[a, b, radius]`.
     fn capsules<'py>(
         &self,
         py: Python<'py>,
+        arm: i64,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let d = self.monitor.dof();
+        let monitor = self.arm(arm)?;
+        let d = monitor.dof();
         let q = floats_shaped(q, "q", &[Some(d)], &["D"])?;
-        let caps = self.monitor.capsules(q.values())?;
+        let caps = monitor.capsules(q.values())?;
         let n = caps.len();
         let data = caps
             .iter()
@@ -71,9 +110,9 @@ impl SeparationMonitor {
         to_numpy(py, (n, 7), data)
     }
 
-    /// Verdicts on N commands: joint angles `q` and velocities `qdot` (N, D), and the
-    /// people about each, `counts[i]` consecutive rows of `people` (M, 7) and `speeds`
-    /// (M,) for command `i`.
+    /// Verdicts on N commands of each arm: joint angles `q` and velocities `qdot`
+    /// (N, A, D), and the people about command `i`, `counts[i]` consecutive rows of
+    /// `people` (M, 7) and `speeds` (M,).
     fn verdicts<'py>(
         &self,
         py: Python<'py>,
@@ -83,10 +122,15 @@ impl SeparationMonitor {
         speeds: &Bound<'py, PyAny>,
         counts: &Bound<'py, PyAny>,
     ) -> PyResult<Verdicts<'py>> {
-        let d = self.monitor.dof();
-        let q = floats_shaped(q, "q", &[None, Some(d)], &["N", "D"])?;
+        let (arms, d) = (self.monitors.len(), self.dof());
+        let q = floats_shaped(q, "q", &[None, Some(arms), Some(d)], &["N", "A", "D"])?;
         let n = q.shape[0];
-        let qdot = floats_shaped(qdot, "qdot", &[Some(n), Some(d)], &["N", "D"])?;
+        let qdot = floats_shaped(
+            qdot,
+            "qdot",
+            &[Some(n), Some(arms), Some(d)],
+            &["N", "A", "D"],
+        )?;
         let people = floats_shaped(people, "people", &[None, Some(7)], &["M", "7"])?;
         let m = people.shape[0];
         let speeds = floats_shaped(speeds, "speeds", &[Some(m)], &["M"])?;
@@ -103,24 +147,38 @@ impl SeparationMonitor {
         for &c in &counts {
             starts.push(starts[starts.len() - 1] + c as usize);
         }
-        let (qv, vv, monitor) = (q.values(), qdot.values(), &self.monitor);
-        let verdicts = py.detach(|| {
-            (0..n)
-                .into_par_iter()
-                .map(|i| {
-                    monitor.verdict(
-                        &qv[i * d..(i + 1) * d],
-                        &vv[i * d..(i + 1) * d],
-                        &elements[starts[i]..starts[i + 1]],
-                    )
-                })
-                .collect::<crate::Result<Vec<_>>>()
-        })?;
+        let (qv, vv, monitors) = (q.values(), qdot.values(), &self.monitors);
+        let one = |k: usize| {
+            let (i, a) = (k / arms, k % arms);
+            monitors[a].verdict(
+                &qv[k * d..(k + 1) * d],
+                &vv[k * d..(k + 1) * d],
+                &elements[starts[i]..starts[i + 1]],
+            )
+        };
+        let verdicts = if n * arms < PARALLEL_FROM {
+            (0..n * arms).map(one).collect::<crate::Result<Vec<_>>>()?
+        } else {
+            py.detach(|| {
+                (0..n * arms)
+                    .into_par_iter()
+                    .map(one)
+                    .collect::<crate::Result<Vec<_>>>()
+            })?
+        };
         Ok((
-            to_numpy(py, n, verdicts.iter().map(|v| v.scale).collect())?,
-            to_numpy(py, n, verdicts.iter().map(|v| v.stop).collect())?,
-            to_numpy(py, n, verdicts.iter().map(|v| v.separation).collect())?,
-            to_numpy(py, n, verdicts.iter().map(|v| v.protective).collect())?,
+            to_numpy(py, (n, arms), verdicts.iter().map(|v| v.scale).collect())?,
+            to_numpy(py, (n, arms), verdicts.iter().map(|v| v.stop).collect())?,
+            to_numpy(
+                py,
+                (n, arms),
+                verdicts.iter().map(|v| v.separation).collect(),
+            )?,
+            to_numpy(
+                py,
+                (n, arms),
+                verdicts.iter().map(|v| v.protective).collect(),
+            )?,
         ))
     }
 }
