@@ -256,3 +256,21 @@ def test_boxes_and_robots_are_where_the_cell_puts_them(world: Workspace) -> None
     robot = cloud.points[cloud.labels == ROBOT]
     bases = np.array([r.base_position for r in world.cell.robots.values()])
     assert np.linalg.norm(robot[:, None, :2] - bases[None, :, :2], axis=2).min(axis=1).max() < 1.5
+
+
+@pytest.mark.parametrize("backend", ["rust", "pybullet"])
+def test_sees_what_the_frame_showed_and_nothing_behind_it(world: Workspace, backend: str) -> None:
+    s = sensor(world, backend=backend)
+    assert not s.sees(np.zeros((1, 3))).any(), "no frame yet"
+    cloud = s.capture()
+    # Every point of the cloud is a place the frame saw; so is the air in front of it.
+    assert s.sees(cloud.points).all()
+    up = np.array([0.0, 0.0, 1.0])
+    lifted = cloud.points[::50] + 0.2 * up
+    assert s.sees(lifted).mean() > 0.95
+    # Under the table top, behind the person's head, outside the view: not seen.
+    top = cloud.points[(cloud.labels == TABLE) & (cloud.points[:, 2] > 0.7)][::20]
+    assert not s.sees(top - 0.2 * up).any()
+    head = cloud.points[(cloud.labels == HUMAN) & (cloud.points[:, 2] > 1.55)]
+    assert len(head) and not s.sees(head - 0.3 * up).any()
+    assert not s.sees([[5.0, 5.0, 1.0], [-0.2, -0.6, 4.5]]).any()

@@ -221,6 +221,11 @@ def test_unseen_points_grow_with_their_age_and_are_forgotten(model: geometry.Arm
     shield.points(0, 1.2, a)
     shield.reset(0)
     assert len(shield.points(0, 1.5, np.zeros((0, 3)))[0]) == 0
+    # Seen again, a remembered place is dropped: the frame shows what is there now.
+    shield.reset(0)
+    shield.points(0, 0.0, np.array([[1.0, 0.0, 1.0], [2.0, 0.0, 1.0]]))
+    rows, _ = shield.points(0, 0.3, np.zeros((0, 3)), lambda p: p[:, 0] < 1.5)
+    np.testing.assert_allclose(rows, [[2, 0, 1, 2, 0, 1, 1.6 * 0.3]])
     assert Shield(SsmConfig(), [model], 0.3, "physics", camera=False).monitor.dof == 6
     assert STOPPING_TIME["kinematic"] == 0.0
 

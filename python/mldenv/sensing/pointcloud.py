@@ -192,6 +192,9 @@ class PointCloudSensor:
         self.config = config or CloudConfig()
         self.rng = np.random.default_rng(seed)
         self._far = camera.config.far * (1.0 - 1e-5)
+        #: (H, W) the depth of the last frame made into a cloud, as the sensor returned it
+        #: (inf: no return); None before the first.
+        self.last_depth: FloatArray | None = None
 
     def seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
@@ -231,8 +234,9 @@ class PointCloudSensor:
         # Pixels at the far plane saw nothing; the mask is not consulted, as a real sensor
         # has none. The camera's pixel offset is read per frame: it may change between
         # captures.
+        self.last_depth = self._noisy(d) if self.config.noise.active else d
         pix, cam, world = geometry.deproject(
-            self._noisy(d) if self.config.noise.active else d,
+            self.last_depth,
             cfg.intrinsics,
             self.camera.camera_to_world,
             self._far,
@@ -246,3 +250,27 @@ class PointCloudSensor:
             pix, cam, world = pix[idx], cam[idx], world[idx]
         labels = self.classes(s.reshape(-1)[pix])
         return PointCloud(world, cam, labels, pix.astype(np.int64))
+
+    def sees(self, points: npt.ArrayLike, tolerance: float = 0.05) -> npt.NDArray[np.bool_]:
+        """(N,) whether the last frame saw each of the (N, 3) world ``points``' places:
+        the point is in view and its pixel returned a depth no nearer than the point's
+        own less ``tolerance`` metres (its place was seen, or seen through). False for a
+        point behind something (occluded), out of view, or whose pixel returned nothing."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if self.last_depth is None:
+            return np.zeros(len(p), dtype=bool)
+        cfg = self.camera.config
+        to_cam = np.linalg.inv(self.camera.camera_to_world)
+        cam = p @ to_cam[:3, :3].T + to_cam[:3, 3]
+        z = cam[:, 2]
+        fx, fy, cx, cy = cfg.intrinsics
+        ox, oy = self.camera.pixel_offset
+        with np.errstate(divide="ignore", invalid="ignore"):
+            col = np.floor(fx * cam[:, 0] / z + cx - ox + 0.5)
+            row = np.floor(fy * cam[:, 1] / z + cy - oy + 0.5)
+        inside = (z > cfg.near) & (col >= 0) & (col < cfg.width) & (row >= 0) & (row < cfg.height)
+        out = np.zeros(len(p), dtype=bool)
+        r, c = row[inside].astype(np.int64), col[inside].astype(np.int64)
+        seen = self.last_depth[r, c]
+        out[inside] = (seen < self._far) & (seen >= z[inside] - tolerance)
+        return out

@@ -13,11 +13,15 @@ What the people are to the monitor is what the obstacle source gives:
 
 - ``privileged``: each person's body capsules, exactly;
 - ``camera_labels`` and ``pointnet``: the human points the camera saw this frame, and the
-  human points of earlier frames up to :attr:`SsmConfig.memory` seconds old, each grown
-  into a ball of radius ``v_h`` times its age: a person the camera no longer sees
-  (walked out of view, or hidden under an arm) is still where they could have got to
-  since. Older frames are forgotten; a person hidden for longer than the memory is not
-  guarded (documented in docs/safety.md, with what the memory costs).
+  human points of earlier frames whose places the camera does not see now (behind an
+  arm, out of view, no return: :meth:`~mldenv.sensing.pointcloud.PointCloudSensor.sees`),
+  up to :attr:`SsmConfig.memory` seconds old, each grown into a ball of radius ``v_h``
+  times its age: a person hidden under an arm is still where they could have got to
+  since. A remembered point whose place is seen again is dropped (the frame shows what is
+  there now); one hidden for longer than the memory is forgotten, so an arm that hides
+  a person's last seen place from the camera waits at most that long. What this does not
+  guard: a body part that moves from a place seen again into a hidden one between two
+  frames (docs/safety.md measures what the memory costs).
 
 The person's approach speed ``v_h`` is ISO 13855's 1.6 m/s by default; with
 ``measured_speed`` (privileged source only: it knows who is who) each person's speed is
@@ -28,7 +32,7 @@ the first time gets the 1.6 m/s bound.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,8 +82,9 @@ class SsmConfig:
     sources (their depth noise and quantisation)."""
     robot_uncertainty: float = 0.01
     """Z_r, metres."""
-    memory: float = 1.0
-    """How long the camera sources keep an unseen person's last points, seconds."""
+    memory: float = 2.0
+    """How long the camera sources keep a person's last points while their places stay
+    hidden, seconds (an arm over them waits at most this long)."""
 
     def __post_init__(self) -> None:
         for name in ("person_speed", "speed_margin", "intrusion", "robot_uncertainty", "memory"):
@@ -192,11 +197,26 @@ class Shield:
         self._last_poses[cell] = frames
         return rows.reshape(-1, 7), np.repeat(speed, n)
 
-    def points(self, cell: int, t: float, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def points(
+        self,
+        cell: int,
+        t: float,
+        points: FloatArray,
+        sees: Callable[[FloatArray], npt.NDArray[np.bool_]] | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
         """(M, 7) person elements and (M,) speeds from the camera's human ``points``
-        (N, 3) seen at world time ``t``, with the remembered ones grown by their age."""
+        (N, 3) seen at world time ``t``, with the remembered ones grown by their age;
+        ``sees``: whether the frame saw each of (K, 3) places (None: nothing is seen
+        again, every remembered point is kept until the memory forgets it)."""
         v = self.config.person_speed
-        seen = [(s, p) for s, p in self._seen[cell] if t - s <= self.config.memory + 1e-9]
+        seen = []
+        for s, p in self._seen[cell]:
+            if t - s > self.config.memory + 1e-9:
+                continue
+            if sees is not None and len(p):
+                p = p[~sees(p)]
+            if len(p):
+                seen.append((s, p))
         seen.append((t, np.asarray(points, dtype=np.float64).reshape(-1, 3)))
         self._seen[cell] = seen
         rows = [np.column_stack([p, p, np.full(len(p), v * (t - s))]) for s, p in seen]

@@ -380,7 +380,8 @@ class Workspace:
         for c in cells:
             if self.shield.camera:
                 points, _ = self.person_cloud(c)
-                people.append(self.shield.points(c, self._t[c], points))
+                sees = self.sensor.sees if self.sensor is not None else None
+                people.append(self.shield.points(c, self._t[c], points, sees))
             else:
                 people.append(self.shield.bodies(c, self.dynamics.people_poses(c)))
         return self.shield.apply(q, qdot, people, cells)
