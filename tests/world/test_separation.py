@@ -244,3 +244,29 @@ def test_a_measured_standing_person_lets_the_arm_closer(world: Workspace) -> Non
         s.apply(q, qdot, [s.bodies(0, [pose])], [0])
     # The same standing person: 1.6 m/s assumed against 0 + the 0.3 m/s margin measured.
     assert measured.scale[0, 0] > iso.scale[0, 0]
+
+
+def test_the_physics_arm_stops_within_the_stopping_time() -> None:
+    """T_s of the physics mode is what the simulated UR10 does: from full speed on every
+    joint, commanded to rest, it is still within STOPPING_TIME["physics"]."""
+    w = Workspace(WorkspaceConfig(dynamics="physics", human=False))
+    rng = np.random.default_rng(0)
+    c, dt = w.sim.client, 1.0 / w.config.physics_hz
+    slowest = 0.0
+    try:
+        for trial in range(8):
+            w.reset(rng)
+            arm = w.cell.robots[AGENTS[trial % 2]]
+            arm.command_velocities(rng.choice([-1.0, 1.0], 6) * arm.max_velocity)
+            for _ in range(24):
+                c.stepSimulation()
+            assert np.abs(arm.joint_velocities()).max() > 1.0, "not at speed"
+            arm.command_velocities(np.zeros(6))
+            steps = 0
+            while np.abs(arm.joint_velocities()).max() >= 1e-3 and steps < 240:
+                c.stepSimulation()
+                steps += 1
+            slowest = max(slowest, steps * dt)
+    finally:
+        w.close()
+    assert 0.0 < slowest <= STOPPING_TIME["physics"]
