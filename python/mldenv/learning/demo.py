@@ -41,6 +41,7 @@ LEGEND = (
     "circles: 0.40 m safety spheres (red: a person's body inside)\n"
     "dots: the obstacle points each arm perceives (yellow robot_1, cyan robot_2)"
 )
+SHIELD_LEGEND = "\ntags: the speed and separation monitor slowed (SLOW) or stopped (STOP) the arm"
 #: The shield's marks: a slowed command, a protective stop.
 SLOW, STOP = (235, 140, 0), (220, 0, 0)
 #: Closer than the env's view: the arms, the boxes and the people by them fill the frame.
@@ -123,6 +124,9 @@ class _Painter:
         # Reads PyBullet's bodies as they stand: the true gaps of what is drawn, also in
         # the frames posed by hand.
         self.posed = PhysicsDynamics(w.sim, w.cell, w.people, 1)
+        from PIL import ImageFont
+
+        self.font = ImageFont.load_default(size=max(12, height // 30))
 
     def between(
         self, q0: dict[str, FloatArray], t0: float, smooth: int, seen: dict[str, FloatArray]
@@ -186,11 +190,17 @@ class _Painter:
                 text, colour = mark
                 u, v = self._pixel(centres[3])
                 if u is not None and v is not None:
-                    draw.text((u + 10, v - 18), text, fill=colour)
+                    # A filled tag beside the tool: readable over the arm and the floor.
+                    box = draw.textbbox((u + 12, v - 22), text, font=self.font)
+                    draw.rectangle((box[0] - 3, box[1] - 2, box[2] + 3, box[3] + 2), fill=colour)
+                    draw.text((u + 12, v - 22), text, fill=(255, 255, 255), font=self.font)
                 line += f"  ssm {text}"
             lines.append(line)
         draw.multiline_text((8, 6), "\n".join(lines), fill=(0, 0, 0))
-        draw.multiline_text((8, self.height - 44), LEGEND, fill=(60, 60, 60))
+        legend = LEGEND + (SHIELD_LEGEND if w.shield is not None else "")
+        draw.multiline_text(
+            (8, self.height - 16 - 14 * legend.count("\n")), legend, fill=(60, 60, 60)
+        )
         return img
 
     def _verdict(self, agent: str) -> tuple[str, tuple[int, int, int]] | None:
