@@ -136,7 +136,6 @@ class Shield:
             )
         self.config = config
         self.period = period
-        self.camera = camera
         stopping = STOPPING_TIME[dynamics] if config.stopping_time is None else config.stopping_time
         uncertainty = config.person_uncertainty
         if uncertainty is None:
@@ -172,6 +171,15 @@ class Shield:
             self.scale[cell, a] = 1.0
             self.stop[cell, a] = self.intervened[cell, a] = False
             self.separation[cell, a] = np.inf
+
+    def verdict(self, cell: int, arm: int) -> tuple[float, bool, bool]:
+        """The last verdict on ``arm`` of ``cell``: scale, protective stop, a moving
+        command slowed."""
+        return (
+            float(self.scale[cell, arm]),
+            bool(self.stop[cell, arm]),
+            bool(self.intervened[cell, arm]),
+        )
 
     def bodies(self, cell: int, poses: Sequence[FloatArray]) -> tuple[FloatArray, FloatArray]:
         """(M, 7) person elements and (M,) speeds of the people at body frames ``poses``

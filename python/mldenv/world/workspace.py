@@ -154,14 +154,9 @@ class Workspace:
         #: Speed and separation monitoring of both arms' commands (``shield="ssm"``).
         self.shield: Shield | None = None
         if config.shield == "ssm":
-            self.shield = Shield(
-                config.ssm,
-                [arm_model(self.sim, robots[a]) for a in AGENTS],
-                config.control_period,
-                config.dynamics,
-                camera=self.sensor is not None,
-                cells=cells,
-            )
+            arms = [arm_model(self.sim, robots[a]) for a in AGENTS]
+            period, camera = config.control_period, self.sensor is not None
+            self.shield = Shield(config.ssm, arms, period, config.dynamics, camera, cells)
         self.observation_space = observation_space(config, self.cell.robots["robot_1"])
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
 
@@ -378,10 +373,9 @@ class Workspace:
         q = np.array([[self.joint_positions(a, c) for a in AGENTS] for c in cells])
         people = []
         for c in cells:
-            if self.shield.camera:
-                points, _ = self.person_cloud(c)
-                sees = self.sensor.sees if self.sensor is not None else None
-                people.append(self.shield.points(c, self._t[c], points, sees))
+            if self.sensor is not None:
+                seen = self.person_cloud(c)[0]
+                people.append(self.shield.points(c, self._t[c], seen, self.sensor.sees))
             else:
                 people.append(self.shield.bodies(c, self.dynamics.people_poses(c)))
         return self.shield.apply(q, qdot, people, cells)
@@ -459,11 +453,8 @@ class Workspace:
         )
         contacts = collisions or dict(NO_CONTACTS)
         truth = self.truth(agent, cell, contacts["arm_person"] > 0)
-        verdict = (1.0, False, False)
-        if self.shield is not None:
-            a, s = AGENTS.index(agent), self.shield
-            verdict = (float(s.scale[cell, a]), bool(s.stop[cell, a]), bool(s.intervened[cell, a]))
-        return ArmState(feats, joints, contacts, truth, verdict)
+        shield = self.shield.verdict(cell, AGENTS.index(agent)) if self.shield else None
+        return ArmState(feats, joints, contacts, truth, shield or ArmState.shield)
 
     def observation(self, agent: str, s: ArmState, cell: int = 0) -> Obs:
         """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""
