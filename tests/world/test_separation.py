@@ -184,7 +184,8 @@ def _moving_contacts(controller: str, episodes: int, **world: object) -> tuple[i
                     slowed += info["shield_intervened"]
                     success += terms[a]
                     assert 0.0 <= info["shield_scale"] <= 1.0
-                    assert not info["shield_stop"] or info["shield_scale"] == 0.0
+                    # The period's mean scale over its checks; a stop at any of them.
+                    assert not info["shield_stop"] or info["shield_scale"] < 1.0
     finally:
         env.close()
     return moving, slowed, success
@@ -240,8 +241,8 @@ def test_a_measured_standing_person_lets_the_arm_closer(world: Workspace) -> Non
     q = np.array([[world.joint_positions(a) for a in AGENTS]])
     qdot = np.full((1, 2, 6), 0.5)
     for s in (iso, measured):
-        s.bodies(0, [pose])  # the frame before: the person stood here already
-        s.apply(q, qdot, [s.bodies(0, [pose])], [0])
+        s.bodies(0, [pose], 0.0)  # the frame before: the person stood here already
+        s.apply(q, qdot, [s.bodies(0, [pose], 0.3)], [0])
     # The same standing person: 1.6 m/s assumed against 0 + the 0.3 m/s margin measured.
     assert measured.scale[0, 0] > iso.scale[0, 0]
 

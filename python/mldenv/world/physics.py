@@ -8,7 +8,7 @@ bodies' state lives in PyBullet, so reading it is reading PyBullet.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -72,10 +72,14 @@ class PhysicsDynamics:
         walks: Sequence[Walk],
         starts: Sequence[float],
         t: float,
+        regulate: Callable[[float], dict[str, FloatArray]] | None = None,
+        every: int = 0,
     ) -> tuple[dict[str, dict[str, int]], float]:
         """Holds the velocities for one control period from world time ``t``, moving the
         people every physics step; returns per arm the contact points with penetration, by
-        kind, and the world time after the period."""
+        kind, and the world time after the period. ``regulate``: every ``every`` physics
+        steps into the period, the velocities to hold from then on (a shield's check at
+        that world time)."""
         c = self.sim.client
         dt = 1.0 / self.sim.physics_hz
         collisions = {a: dict(NO_CONTACTS) for a in AGENTS}
@@ -84,9 +88,12 @@ class PhysicsDynamics:
             self.cell.robots[agent].command_velocities(qdot)
         contacts = c.getContactPoints
         arms, kinds = self._arms, self._kinds
-        for _ in range(self.substeps):
+        for k in range(self.substeps):
             for person, walk, start in zip(self.people, walks, starts, strict=False):
                 person.follow(walk, t - start)
+            if regulate is not None and k and k % every == 0:
+                for agent, qdot in regulate(t).items():
+                    self.cell.robots[agent].command_velocities(qdot)
             self.sim.step()
             t += dt
             # One query for every contact of the step; only points in contact count, as

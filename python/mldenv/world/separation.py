@@ -7,7 +7,9 @@ that keeps every person beyond the protective separation distance
 ``S_p = v_h (T_r + T_s) + S_r + S_s + C + Z_d + Z_r``, scales the command by it, and
 records the verdict: ``info["shield_scale"]``, ``info["shield_stop"]`` (a protective
 stop: no scale keeps the distance, the arm is held), ``info["shield_intervened"]`` (a
-moving command was slowed or stopped).
+moving command was slowed or stopped). The physics mode checks again every 50 ms of the
+period (:data:`CHECKS`; ``T_r`` is the time between checks), re-scaling the held command:
+its ``shield_scale`` is the mean over the period's checks, ``shield_stop`` a stop at any.
 
 What the people are to the monitor is what the obstacle source gives:
 
@@ -53,6 +55,10 @@ _ENDS = np.vstack([np.hstack([CAPSULES[:, :3], CAPSULES[:, 3:6]]).reshape(-1, 3)
 _RADII = CAPSULES[:, 6]
 #: ISO 13855's approach speed of a walking person's body, m/s.
 ISO_13855_SPEED = 1.6
+#: Checks per control period by dynamics: the physics mode re-checks the held command
+#: every 50 ms (12 of its 72 steps), as a safety controller runs faster than the policy;
+#: the kinematic mode steps a whole period in one Rust call and checks once.
+CHECKS = {"physics": 6, "kinematic": 1}
 #: T_s per dynamics, seconds. Physics: measured, the simulated UR10 braking from full
 #: speed on every joint to under 1e-3 rad/s took at most 92 ms over 8 random poses
 #: (docs/safety.md gives the script); a real UR10's stop data (its manual's stopping time
@@ -71,8 +77,12 @@ class SsmConfig:
     """Take each person's speed from the last two frames (privileged source only)."""
     speed_margin: float = 0.3
     """Added to a measured speed, m/s: what a person may gain within a period."""
+    checks: int | None = None
+    """Checks per control period (the command is re-scaled at each); None:
+    :data:`CHECKS` of the dynamics. The kinematic mode takes 1 only."""
     reaction_time: float | None = None
-    """T_r, seconds; None: the control period (a command holds that long)."""
+    """T_r, seconds; None: the time between two checks (a scaled command holds that
+    long)."""
     stopping_time: float | None = None
     """T_s, seconds; None: :data:`STOPPING_TIME` of the dynamics."""
     intrusion: float = 0.05
@@ -99,6 +109,8 @@ class SsmConfig:
                 raise ValueError(f"ssm.{name} must be None or a finite number >= 0, got {value!r}")
         if self.reaction_time == 0:
             raise ValueError("ssm.reaction_time must be > 0 (a command holds for some time)")
+        if self.checks is not None and not (isinstance(self.checks, int) and self.checks >= 1):
+            raise ValueError(f"ssm.checks must be None or an int >= 1, got {self.checks!r}")
 
 
 def check_shield(shield: str | None) -> None:
@@ -134,6 +146,14 @@ class Shield:
                 "ssm.measured_speed needs the privileged source: the camera sources do not "
                 "know who is who between frames (use the 1.6 m/s bound)"
             )
+        checks = CHECKS[dynamics] if config.checks is None else config.checks
+        if checks > 1 and dynamics != "physics":
+            raise ValueError(
+                f"ssm.checks must be 1 with dynamics={dynamics!r}: the kinematic mode steps a "
+                f"control period in one call"
+            )
+        #: Checks per control period.
+        self.checks = checks
         self.config = config
         self.period = period
         stopping = STOPPING_TIME[dynamics] if config.stopping_time is None else config.stopping_time
@@ -142,7 +162,7 @@ class Shield:
             uncertainty = 0.03 if camera else 0.0
         self.monitor = geometry.SeparationMonitor(
             arms,
-            period if config.reaction_time is None else config.reaction_time,
+            period / checks if config.reaction_time is None else config.reaction_time,
             stopping,
             config.intrusion,
             uncertainty,
@@ -156,16 +176,19 @@ class Shield:
         #: (cells, 2) the smallest gap the monitor saw to a person, metres.
         self.separation = np.full(n, np.inf)
         # Per cell: the camera's earlier human points and when they were seen; the
-        # people's last body frames (measured speeds).
+        # people's last body frames and when (measured speeds); the elements of the last
+        # frame and its time (a later check in the period ages them).
         self._seen: list[list[tuple[float, FloatArray]]] = [[] for _ in range(cells)]
-        self._last_poses: list[FloatArray | None] = [None] * cells
+        self._last_poses: list[tuple[float, FloatArray] | None] = [None] * cells
+        self._frame: list[tuple[float, FloatArray, FloatArray] | None] = [None] * cells
+        self._checked = np.zeros(cells, dtype=np.int64)
 
     def reset(self, cell: int, arms: Sequence[int] | None = None) -> None:
         """Clears the verdicts of ``arms`` of ``cell``; with ``arms`` None (a new episode
         of the cell) both, and forgets what the cell's earlier frames showed."""
         if arms is None:
             self._seen[cell] = []
-            self._last_poses[cell] = None
+            self._last_poses[cell] = self._frame[cell] = None
             arms = range(len(self.monitor))
         for a in arms:
             self.scale[cell, a] = 1.0
@@ -181,9 +204,11 @@ class Shield:
             bool(self.intervened[cell, arm]),
         )
 
-    def bodies(self, cell: int, poses: Sequence[FloatArray]) -> tuple[FloatArray, FloatArray]:
+    def bodies(
+        self, cell: int, poses: Sequence[FloatArray], t: float = 0.0
+    ) -> tuple[FloatArray, FloatArray]:
         """(M, 7) person elements and (M,) speeds of the people at body frames ``poses``
-        (the privileged source): each body's capsules."""
+        at world time ``t`` (the privileged source): each body's capsules."""
         cfg = self.config
         n = len(CAPSULES)
         if not poses:
@@ -197,12 +222,12 @@ class Shield:
         rows[:, :, 6] = _RADII
         speed = np.full(p, cfg.person_speed)
         last = self._last_poses[cell]
-        if cfg.measured_speed and last is not None and len(last):
+        if cfg.measured_speed and last is not None and len(last[1]) and t > last[0]:
             # Each person is the one of the last frame nearest to where they stand now.
-            now, before = frames[:, :3, 3], last[:, :3, 3]
+            now, before = frames[:, :3, 3], last[1][:, :3, 3]
             moved = np.linalg.norm(now[:, None] - before[None], axis=2).min(axis=1)
-            speed = moved / self.period + cfg.speed_margin
-        self._last_poses[cell] = frames
+            speed = moved / (t - last[0]) + cfg.speed_margin
+        self._last_poses[cell] = (t, frames)
         return rows.reshape(-1, 7), np.repeat(speed, n)
 
     def points(
@@ -229,7 +254,20 @@ class Shield:
         self._seen[cell] = seen
         rows = [np.column_stack([p, p, np.full(len(p), v * (t - s))]) for s, p in seen]
         out = np.concatenate(rows) if rows else np.zeros((0, 7))
-        return out, np.full(len(out), v)
+        speeds = np.full(len(out), v)
+        self._frame[cell] = (t, out, speeds)
+        return out, speeds
+
+    def aged(self, cell: int, t: float) -> tuple[FloatArray, FloatArray]:
+        """The elements of ``cell``'s last camera frame at world time ``t`` later in the
+        period: each grown by ``v_h`` times the time since."""
+        frame = self._frame[cell]
+        if frame is None:
+            return np.zeros((0, 7)), np.zeros(0)
+        seen, rows, speeds = frame
+        grown = rows.copy()
+        grown[:, 6] += self.config.person_speed * (t - seen)
+        return grown, speeds
 
     def apply(
         self,
@@ -237,10 +275,12 @@ class Shield:
         qdot: FloatArray,
         people: Sequence[tuple[FloatArray, FloatArray]],
         cells: Sequence[int],
+        again: bool = False,
     ) -> FloatArray:
         """The commands ``qdot`` (C, A, D) at angles ``q`` (C, A, D) of ``cells`` scaled
         by the monitor, with ``people[i]`` the elements and speeds about cell
-        ``cells[i]``; the verdicts are kept."""
+        ``cells[i]``; the verdicts are kept: ``again``, a later check in the same period,
+        adds to the period's (the mean scale, any stop, any slowing, the least gap)."""
         if len(people) == 1:
             rows, speeds = people[0]
         else:
@@ -251,13 +291,23 @@ class Shield:
         # A command that moves no point faster than REST_SPEED is no motion to slow.
         moving = np.abs(qdot).sum(axis=2) > REST_SPEED / REACH
         stop, intervened = moving & v.stop, moving & (v.scale < 1.0)
-        if len(cells) == len(self.scale):
+        if again:
+            for i, c in enumerate(cells):
+                n = self._checked[c]
+                self.scale[c] = (self.scale[c] * n + v.scale[i]) / (n + 1)
+                self.stop[c] |= stop[i]
+                self.intervened[c] |= intervened[i]
+                self.separation[c] = np.minimum(self.separation[c], v.separation[i])
+                self._checked[c] = n + 1
+        elif len(cells) == len(self.scale):
             # Every cell (the batch's step): the verdicts are the new record.
             self.scale, self.stop, self.intervened = v.scale, stop, intervened
             self.separation = v.separation
+            self._checked[:] = 1
         else:
             for i, c in enumerate(cells):
                 self.scale[c], self.stop[c] = v.scale[i], stop[i]
                 self.intervened[c], self.separation[c] = intervened[i], v.separation[i]
+                self._checked[c] = 1
         out: FloatArray = qdot * v.scale[:, :, None]
         return out

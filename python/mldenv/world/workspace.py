@@ -7,6 +7,11 @@ their walks, the physics and its contacts) and what each arm perceives of it aft
 its :attr:`~Workspace.task` (:mod:`~mldenv.world.task`), so the one-arm Gymnasium env,
 the two-arm PettingZoo env and the trainer's lock-step world are thin shells around the
 same world.
+
+Why this module is long: it is that one world, with each part a few lines over the same
+per-cell records (walks, clocks, clouds, the last link frames): the episodes, the step in
+either dynamics with the shield's checks, the truth and each arm's state; split apart,
+they would hand those records back and forth.
 """
 
 from __future__ import annotations
@@ -332,13 +337,25 @@ class Workspace:
         if self._passes[0] is not None:
             self._drive_mate(both, 0)
             qdots = dict(zip(AGENTS, both, strict=True))
+        asked = both
         if self.shield is not None:
             both = self._shielded(both[None], [0])[0]
             qdots = {a: both[i] for i, a in enumerate(AGENTS) if a in qdots}
         self.driven[0] = driven(both)
-        collisions, self._t[0] = self.dynamics.advance(
-            qdots, self._walks[0], self._starts[0], self._t[0]
-        )
+        walks, starts = self._walks[0], self._starts[0]
+        if isinstance(self.dynamics, PhysicsDynamics) and self.shield and self.shield.checks > 1:
+            names = list(qdots)
+
+            def regulate(t: float) -> dict[str, FloatArray]:
+                again = self._shielded(asked[None], [0], t)[0]
+                return {a: again[AGENTS.index(a)] for a in names}
+
+            every = self.config.substeps // self.shield.checks
+            collisions, self._t[0] = self.dynamics.advance(
+                qdots, walks, starts, self._t[0], regulate, every
+            )
+        else:
+            collisions, self._t[0] = self.dynamics.advance(qdots, walks, starts, self._t[0])
         self._clouds[0] = None
         if self.gui:
             # The kinematic mode moves PyBullet's bodies only when read: the GUI reads
@@ -367,18 +384,24 @@ class Workspace:
             self.dynamics.sync()
         return contacts
 
-    def _shielded(self, qdot: FloatArray, cells: Sequence[int]) -> FloatArray:
-        """The commands (C, 2, 6) of ``cells`` as the shield lets them through."""
+    def _shielded(
+        self, qdot: FloatArray, cells: Sequence[int], t: float | None = None
+    ) -> FloatArray:
+        """The commands (C, 2, 6) of ``cells`` as the shield lets them through at the
+        period's start, or (``t``) at a later check in it."""
         assert self.shield is not None
         q = np.array([[self.joint_positions(a, c) for a in AGENTS] for c in cells])
         people = []
         for c in cells:
-            if self.sensor is not None:
+            now = self._t[c] if t is None else t
+            if self.sensor is None:
+                people.append(self.shield.bodies(c, self.dynamics.people_poses(c), now))
+            elif t is None:
                 seen = self.person_cloud(c)[0]
-                people.append(self.shield.points(c, self._t[c], seen, self.sensor.sees))
+                people.append(self.shield.points(c, now, seen, self.sensor.sees))
             else:
-                people.append(self.shield.bodies(c, self.dynamics.people_poses(c)))
-        return self.shield.apply(q, qdot, people, cells)
+                people.append(self.shield.aged(c, now))
+        return self.shield.apply(q, qdot, people, cells, again=t is not None)
 
     @property
     def frames_before(self) -> FloatArray | None:
