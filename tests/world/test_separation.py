@@ -162,6 +162,10 @@ def test_bad_input_is_named(model: geometry.ArmModel) -> None:
         SsmConfig(person_speed=-1.0)
     with pytest.raises(ValueError, match=r"ssm\.reaction_time"):
         SsmConfig(reaction_time=0.0)
+    with pytest.raises(ValueError, match=r"ssm\.checks"):
+        SsmConfig(checks=0)
+    with pytest.raises(ValueError, match=r"ssm\.checks must be 1 with dynamics='kinematic'"):
+        Workspace(WorkspaceConfig(dynamics="kinematic", shield="ssm", ssm=SsmConfig(checks=2)))
     with pytest.raises(ValueError, match="measured_speed"):
         WorkspaceConfig(
             shield="ssm", ssm=SsmConfig(measured_speed=True), obstacle_source="pointnet"
@@ -193,7 +197,12 @@ def _moving_contacts(controller: str, episodes: int, **world: object) -> tuple[i
 
 @pytest.mark.parametrize(
     ("controller", "dynamics", "episodes"),
-    [("random", "kinematic", 12), ("scripted", "kinematic", 12), ("random", "physics", 3)],
+    [
+        ("random", "kinematic", 12),
+        ("scripted", "kinematic", 12),
+        ("random", "physics", 3),
+        ("scripted", "physics", 4),
+    ],
 )
 def test_no_controller_touches_a_person_while_it_moves(
     controller: str, dynamics: str, episodes: int
@@ -271,3 +280,31 @@ def test_the_physics_arm_stops_within_the_stopping_time() -> None:
     finally:
         w.close()
     assert 0.0 < slowest <= STOPPING_TIME["physics"]
+
+
+def test_a_person_walking_into_an_arm_the_shield_stopped_is_a_resting_contact() -> None:
+    """The physics shield stops an arm mid-period; a person who then walks into it (and
+    pushes it) touches an arm at rest: the contact is classed by the command in force at
+    the contact, not by the period's first one."""
+    from mldenv.learning.config import TRAINING_JOINT_LIMITS
+
+    env = SharedWorkspaceParallelEnv(
+        dynamics="physics",
+        scenario="in_the_way",
+        shield="ssm",
+        action_scale=0.5,
+        joint_limits=TRAINING_JOINT_LIMITS,
+    )
+    moving = resting = 0
+    try:
+        for seed in range(10088, 10096):
+            obs, _ = env.reset(seed=seed)
+            control = {a: fixed_controller("scripted", env.world, seed) for a in AGENTS}
+            while env.agents:
+                obs, _, _, _, infos = env.step({a: control[a](a, obs[a]) for a in env.agents})
+                for info in infos.values():
+                    moving += info["person_contacts_moving"]
+                    resting += info["person_contacts_resting"] * info["shield_stop"]
+    finally:
+        env.close()
+    assert moving == 0 and resting > 0

@@ -16,6 +16,7 @@ import numpy.typing as npt
 from mldenv.sim.cell import AGENTS, Cell
 from mldenv.sim.people import Person, Walk
 from mldenv.sim.simulation import Simulation
+from mldenv.world.truth import driven
 
 __all__ = ["NO_CONTACTS", "PhysicsDynamics"]
 
@@ -53,6 +54,10 @@ class PhysicsDynamics:
             }
             for agent in AGENTS
         }
+        #: Per arm, after a regulated :meth:`advance`: whether its command in force was
+        #: one to move at some step with a person contact (a check may stop it mid-period,
+        #: and a person walking into it after is a contact with an arm at rest).
+        self.driven_at_contact: dict[str, bool] = {}
 
     def arms_reset(self, cell: int = 0, agents: Sequence[str] = AGENTS) -> None:
         """The arms were put at new poses in PyBullet: its state is the state."""
@@ -88,12 +93,15 @@ class PhysicsDynamics:
             self.cell.robots[agent].command_velocities(qdot)
         contacts = c.getContactPoints
         arms, kinds = self._arms, self._kinds
+        moving = {a: bool(driven(q)) for a, q in qdots.items()}
+        self.driven_at_contact = dict.fromkeys(AGENTS, False)
         for k in range(self.substeps):
             for person, walk, start in zip(self.people, walks, starts, strict=False):
                 person.follow(walk, t - start)
             if regulate is not None and k and k % every == 0:
                 for agent, qdot in regulate(t).items():
                     self.cell.robots[agent].command_velocities(qdot)
+                    moving[agent] = bool(driven(qdot))
             self.sim.step()
             t += dt
             # One query for every contact of the step; only points in contact count, as
@@ -106,6 +114,8 @@ class PhysicsDynamics:
                     key = kinds[owner].get(other) if owner is not None else None
                     if owner is not None and key is not None:
                         collisions[owner][key] += 1
+                        if key == "arm_person" and moving.get(owner, False):
+                            self.driven_at_contact[owner] = True
         # The action is held for the period, then zeroed, as in the original.
         for arm in self.cell.robots.values():
             arm.command_velocities(np.zeros(6))

@@ -42,7 +42,7 @@ import numpy.typing as npt
 
 from mldenv import geometry
 from mldenv.sim.people import CAPSULES
-from mldenv.world.truth import REACH, REST_SPEED
+from mldenv.world.truth import driven
 
 __all__ = ["ISO_13855_SPEED", "SHIELDS", "STOPPING_TIME", "Shield", "SsmConfig"]
 
@@ -289,7 +289,7 @@ class Shield:
         counts = np.array([len(p[0]) for p in people], dtype=np.int64)
         v = self.monitor.verdicts(q, qdot, rows, speeds, counts)
         # A command that moves no point faster than REST_SPEED is no motion to slow.
-        moving = np.abs(qdot).sum(axis=2) > REST_SPEED / REACH
+        moving = driven(qdot)
         stop, intervened = moving & v.stop, moving & (v.scale < 1.0)
         if again:
             for i, c in enumerate(cells):

@@ -130,8 +130,9 @@ class Workspace:
         self._distance_links = list(self.cell.robots[AGENTS[0]].distance_links)
         # Per cell: the passing mate's drive this episode (``mate_passing``), if any.
         self._passes: list[MatePass | None] = [None] * cells
-        #: (cells, 2) whether each arm was commanded to move in the last step
-        #: (:func:`~mldenv.world.truth.driven`): a person contact with an arm commanded
+        #: (cells, 2) whether each arm was commanded to move in the last step (at its
+        #: person contacts, where the physics shield's checks changed the command within
+        #: it) (:func:`~mldenv.world.truth.driven`): a person contact with an arm commanded
         #: still (pushed, in the physics mode, or held by its protective stop) is the
         #: person walking into a stopped arm.
         self.driven = np.zeros((cells, len(AGENTS)), dtype=bool)
@@ -354,6 +355,9 @@ class Workspace:
             collisions, self._t[0] = self.dynamics.advance(
                 qdots, walks, starts, self._t[0], regulate, every
             )
+            for a, agent in enumerate(AGENTS):
+                if collisions[agent]["arm_person"]:
+                    self.driven[0, a] = self.dynamics.driven_at_contact[agent]
         else:
             collisions, self._t[0] = self.dynamics.advance(qdots, walks, starts, self._t[0])
         self._clouds[0] = None
