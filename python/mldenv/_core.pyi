@@ -96,6 +96,7 @@ class SeparationMonitor:
         people: npt.ArrayLike,
         speeds: npt.ArrayLike,
         counts: npt.ArrayLike,
+        current: npt.ArrayLike | None = None,
     ) -> tuple[_F, npt.NDArray[np.bool_], _F, _F]: ...
 
 @final

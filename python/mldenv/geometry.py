@@ -558,6 +558,7 @@ class SeparationMonitor:
         people: ArrayLike,
         speeds: ArrayLike,
         counts: ArrayLike,
+        current: ArrayLike | None = None,
     ) -> Verdicts:
         """Verdicts on N commands of every arm at once (on rayon's threads, the GIL
         released, from 8 commands on).
@@ -569,8 +570,10 @@ class SeparationMonitor:
             speeds: (M,) how fast each element may approach, m/s.
             counts: (N,) how many consecutive rows of ``people`` are about command ``i``
                 (of every arm).
+            current: (N, A, D) the arms' joint velocities now, rad/s (None: at rest): a
+                motion still being braked adds its travel over ``stopping_time``.
         """
-        return Verdicts(*self._monitor.verdicts(q, qdot, people, speeds, counts))
+        return Verdicts(*self._monitor.verdicts(q, qdot, people, speeds, counts, current))
 
 
 def render_depth(

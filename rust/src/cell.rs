@@ -201,12 +201,19 @@ impl Arm {
     /// axes before them: the `b` of [`Arm::rates`] (pose-free, so worked out once a
     /// period).
     pub(crate) fn drift(&self, qdot: &[f64]) -> Vec<f64> {
+        self.cross_drift(qdot, qdot)
+    }
+
+    /// Per solid, the sum over joints `i` of `|u_i|` times how fast the joints after `i`,
+    /// at velocities `w`, change the solid's reach from axis `i`: [`Arm::drift`] of two
+    /// motions at once, `drift(u + w) <= drift(u) + cross(u, w) + cross(w, u) + drift(w)`.
+    pub(crate) fn cross_drift(&self, u: &[f64], w: &[f64]) -> Vec<f64> {
         (0..self.parts.len())
             .map(|p| {
-                qdot.iter()
+                u.iter()
                     .enumerate()
                     .map(|(i, v)| {
-                        let after: f64 = qdot
+                        let after: f64 = w
                             .iter()
                             .enumerate()
                             .filter(|&(k, _)| self.after[i][k])

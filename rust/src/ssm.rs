@@ -27,10 +27,17 @@
 //! For every solid the command moves and every element of a person (a capsule; a point
 //! is one of radius 0, each with its own speed) at gap `d`, the scale must keep
 //! `d >= v_h (T_r + T_s) + D(s) + C + Z_d + Z_r`: the largest `s` in [0, 1] that does is
-//! the positive root of a quadratic. When even `s = 0` fails (a person already inside the
-//! protective distance of a solid the command would move) the verdict is a protective
-//! stop. Solids the command does not move (the base; every solid when `qdot` is zero)
-//! bound nothing: a person may walk up to an arm at rest, and the arm stays at rest.
+//! the positive root of a quadratic. An arm still moving when the command comes (joint
+//! velocities `current`, the physics' motors shedding an earlier command's speed) may
+//! carry on, braking linearly, for up to `T_s` on top of the new command: each solid's
+//! `a_c T_s / 2 + b_c T_s^2 / 6` at those velocities is added to the fixed part of `S_p`,
+//! and the two motions' cross terms of the reach growth
+//! (`cross(current, qdot) T_s^2 / 6 + cross(qdot, current) M`, see
+//! `Arm::cross_drift` in `cell.rs`) to its slope in `s`. When even `s = 0` fails (a
+//! person already inside the protective distance of a solid the command would move) the
+//! verdict is a protective stop. Solids the command does not move (the base; every solid
+//! when `qdot` is zero) bound nothing: a person may walk up to an arm at rest, and the
+//! arm stays at rest.
 
 use crate::cell::Arm;
 use crate::collide::{point_segment_sq, segment_segment_sq};
@@ -211,9 +218,9 @@ impl Monitor {
         self.arm.chain.dof()
     }
 
-    fn check_joints(&self, q: &[f64], qdot: &[f64]) -> Result<()> {
+    fn check_joints(&self, args: &[(&'static str, &[f64])]) -> Result<()> {
         let d = self.dof();
-        for (arg, v) in [("q", q), ("qdot", qdot)] {
+        for &(arg, v) in args {
             if v.len() != d {
                 return Err(GeometryError::shape(arg, format!("({d},)"), &[v.len()]));
             }
@@ -225,7 +232,7 @@ impl Monitor {
     /// Each solid's holding capsule in the world at joint angles `q`: segment ends and
     /// radius.
     pub fn capsules(&self, q: &[f64]) -> Result<Vec<Capsule>> {
-        self.check_joints(q, &vec![0.0; self.dof()])?;
+        self.check_joints(&[("q", q)])?;
         Ok(self.world_capsules(&self.frames(q)))
     }
 
@@ -278,13 +285,40 @@ impl Monitor {
     }
 
     /// The verdict on commanding joint velocities `qdot` at joint angles `q` with the
-    /// people's `elements` about (see the module docstring).
-    pub fn verdict(&self, q: &[f64], qdot: &[f64], elements: &[Element]) -> Result<Verdict> {
-        self.check_joints(q, qdot)?;
+    /// people's `elements` about, the arm moving at joint velocities `current` now (see
+    /// the module docstring).
+    pub fn verdict(
+        &self,
+        q: &[f64],
+        qdot: &[f64],
+        current: &[f64],
+        elements: &[Element],
+    ) -> Result<Verdict> {
+        self.check_joints(&[("q", q), ("qdot", qdot), ("current", current)])?;
         let frames = self.frames(q);
         let caps = self.world_capsules(&frames);
         let rates = self.rates(&frames, &caps, qdot);
         let (k, m) = self.params.profile();
+        let ts = self.params.stopping_time;
+        // Per solid: what the braking of the current motion adds to S_p, and to its slope.
+        let mut carry = vec![(0.0, 0.0); caps.len()];
+        if ts > 0.0 && current.iter().any(|&v| v != 0.0) {
+            let (to, from) = (
+                self.arm.cross_drift(current, qdot),
+                self.arm.cross_drift(qdot, current),
+            );
+            for (p, (&(a, b), c)) in self
+                .rates(&frames, &caps, current)
+                .iter()
+                .zip(&mut carry)
+                .enumerate()
+            {
+                *c = (
+                    a * ts / 2.0 + b * ts * ts / 6.0,
+                    to[p] * ts * ts / 6.0 + from[p] * m,
+                );
+            }
+        }
         let horizon = self.params.horizon();
         let margin = self.params.margin();
         // The pair that sets the verdict: the deepest inside its protective distance if
@@ -294,11 +328,13 @@ impl Monitor {
         type Least = (f64, (f64, f64, f64), (usize, usize));
         let mut least: Option<Least> = None;
         let mut separation = f64::INFINITY;
-        for (p, (&(ca, cb, r), &(a, b))) in caps.iter().zip(&rates).enumerate() {
+        for (p, ((&(ca, cb, r), &(a, b)), &(carried, cross))) in
+            caps.iter().zip(&rates).zip(&carry).enumerate()
+        {
             if a == 0.0 && b == 0.0 {
                 continue;
             }
-            let (lin, quad) = (a * k, b * m);
+            let (lin, quad) = (a * k + cross, b * m);
             for (e, el) in elements.iter().enumerate() {
                 let core = if el.a == el.b {
                     point_segment_sq(&el.a, &ca, &cb)
@@ -307,7 +343,7 @@ impl Monitor {
                 };
                 let gap = core.sqrt() - r - el.radius;
                 separation = separation.min(gap);
-                let fixed = el.speed * horizon + margin;
+                let fixed = el.speed * horizon + margin + carried;
                 let room = gap - fixed;
                 if room < 0.0 {
                     if deepest.is_none_or(|(d, _, _)| room < d) {
@@ -317,7 +353,11 @@ impl Monitor {
                 }
                 // The largest s with quad s^2 + lin s <= room, in the form that loses
                 // nothing when quad is small.
-                let s = 2.0 * room / (lin + (lin * lin + 4.0 * quad * room).sqrt());
+                let s = if room > 0.0 {
+                    2.0 * room / (lin + (lin * lin + 4.0 * quad * room).sqrt())
+                } else {
+                    0.0
+                };
                 if least.is_none_or(|(best, _, _)| s < best) {
                     least = Some((s, (fixed, lin, quad), (p, e)));
                 }
@@ -425,7 +465,9 @@ mod tests {
         // 0.6 + 0.05 m/s. A point 0.95 m to the side of the tip is 0.9 m from the capsule.
         let m = Monitor::new(arm(1), params(0.3, 0.1, 0.1));
         let person = [point(0.95, 0.0, 1.6, 1.6)];
-        let v = m.verdict(&[0.0, 0.0], &[0.0, 1.0], &person).unwrap();
+        let v = m
+            .verdict(&[0.0, 0.0], &[0.0, 1.0], &[0.0; 2], &person)
+            .unwrap();
         // S_h = 1.6 x 0.4, room = 1.15 - 0.64 - 0.1, K = 0.35; no joint after the pitch.
         let room: f64 = 0.9 - 0.64 - 0.1;
         let want = room / (0.65 * 0.35);
@@ -439,7 +481,9 @@ mod tests {
         assert_eq!(v.pair, Some((0, 0)));
         // The yaw joint alone: the capsule turns in place, so the same person leaves the
         // full speed.
-        let v = m.verdict(&[0.0, 0.0], &[1.0, 0.0], &person).unwrap();
+        let v = m
+            .verdict(&[0.0, 0.0], &[1.0, 0.0], &[0.0; 2], &person)
+            .unwrap();
         assert_eq!(v.scale, 1.0);
         assert!((v.protective - (0.74 + 0.05 * 0.35)).abs() < 1e-9);
     }
@@ -450,22 +494,32 @@ mod tests {
         // 0.3 m from the second link, well within 1.6 x 0.3 + 0.05.
         let person = [point(0.35, 0.0, 1.9, 1.6)];
         let v = m
-            .verdict(&[0.0, 0.0, 0.0], &[0.0, 0.5, 0.0], &person)
+            .verdict(&[0.0, 0.0, 0.0], &[0.0, 0.5, 0.0], &[0.0; 3], &person)
             .unwrap();
         assert!(v.stop && v.scale == 0.0);
         assert!((v.protective - 0.53).abs() < 1e-12);
         // Nothing commanded: nothing to stop (the arm is already at rest).
-        let v = m.verdict(&[0.0; 3], &[0.0; 3], &person).unwrap();
+        let v = m.verdict(&[0.0; 3], &[0.0; 3], &[0.0; 3], &person).unwrap();
         assert!(!v.stop && v.scale == 1.0 && v.pair.is_none());
         // A person beside the pedestal, which no joint moves, with the links out of reach.
         let v = m
-            .verdict(&[0.0; 3], &[1.0, 1.0, 1.0], &[point(0.3, 0.0, 0.3, 1.6)])
+            .verdict(
+                &[0.0; 3],
+                &[1.0, 1.0, 1.0],
+                &[0.0; 3],
+                &[point(0.3, 0.0, 0.3, 1.6)],
+            )
             .unwrap();
         assert!(!v.stop && v.scale > 0.0);
         // A person who stands still (speed 0): room for a slowed motion (0.25 m over
         // 2 rad/s x 1.25 m x 0.3 s).
         let v = m
-            .verdict(&[0.0; 3], &[0.0, 2.0, 0.0], &[point(0.35, 0.0, 1.9, 0.0)])
+            .verdict(
+                &[0.0; 3],
+                &[0.0, 2.0, 0.0],
+                &[0.0; 3],
+                &[point(0.35, 0.0, 1.9, 0.0)],
+            )
             .unwrap();
         assert!(!v.stop && (v.scale - 0.25 / 0.75).abs() < 1e-9);
     }
@@ -483,9 +537,10 @@ mod tests {
     #[test]
     fn no_scaled_command_lets_a_person_closer_than_the_margins() {
         // The property ISO/TS 15066 asks of S_p: run the scaled command for T_r, brake
-        // linearly to rest over T_s, and let every person element walk at its speed
-        // straight at the nearest point of each moving solid all the while; no moving
-        // solid ever comes closer to it than C + Z_d + Z_r.
+        // linearly to rest over T_s, with the arm's current motion braking linearly over
+        // T_s on top, and let every person element walk at its speed straight at the
+        // nearest point of each moving solid all the while; no moving solid ever comes
+        // closer to it than C + Z_d + Z_r.
         let mut rng = Lcg(7);
         let m0 = Monitor::new(arm(3), params(0.3, 0.1, 0.1));
         let mut checked = 0;
@@ -501,6 +556,15 @@ mod tests {
             let m = Monitor::new(m0.arm.clone(), p);
             let q: Vec<f64> = (0..4).map(|_| rng.range(-2.0, 2.0)).collect();
             let qdot: Vec<f64> = (0..4).map(|_| rng.range(-3.0, 3.0)).collect();
+            let current: Vec<f64> = (0..4)
+                .map(|_| {
+                    if case % 2 == 0 {
+                        0.0
+                    } else {
+                        rng.range(-3.0, 3.0)
+                    }
+                })
+                .collect();
             let n = 1 + case % 4;
             let elements: Vec<Element> = (0..n)
                 .map(|_| {
@@ -527,7 +591,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let v = m.verdict(&q, &qdot, &elements).unwrap();
+            let v = m.verdict(&q, &qdot, &current, &elements).unwrap();
             if v.stop {
                 assert_eq!(v.scale, 0.0);
                 continue;
@@ -539,16 +603,24 @@ mod tests {
             let dt = h / steps as f64;
             let mut shifts = vec![Vector3::zeros(); n];
             let moved = |q: &[f64], t: f64| -> Vec<f64> {
-                // The angle travelled by t under the profile g.
+                // The angle travelled by t under the command's profile g, and under the
+                // current motion's brake.
                 let g = if t <= tr {
                     t
                 } else {
                     let u = t - tr;
                     tr + u - u * u / (2.0 * ts)
                 };
+                let braked = if ts == 0.0 {
+                    0.0
+                } else {
+                    let u = t.min(ts);
+                    u - u * u / (2.0 * ts)
+                };
                 q.iter()
                     .zip(&qdot)
-                    .map(|(a, w)| a + v.scale * w * g)
+                    .zip(&current)
+                    .map(|((a, w), c)| a + v.scale * w * g + c * braked)
                     .collect()
             };
             for step in 0..=steps {
@@ -673,10 +745,13 @@ mod tests {
     #[test]
     fn bad_arguments_are_named() {
         let m = Monitor::new(arm(1), params(0.3, 0.1, 0.1));
-        let err = m.verdict(&[0.0], &[0.0, 0.0], &[]).unwrap_err().to_string();
+        let err = m
+            .verdict(&[0.0], &[0.0, 0.0], &[0.0; 2], &[])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("q") && err.contains("(2,)"), "{err}");
         let err = m
-            .verdict(&[0.0, 0.0], &[0.0, f64::NAN], &[])
+            .verdict(&[0.0, 0.0], &[0.0, f64::NAN], &[0.0; 2], &[])
             .unwrap_err()
             .to_string();
         assert!(err.contains("qdot"), "{err}");

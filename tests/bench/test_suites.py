@@ -73,8 +73,11 @@ def test_env_suite_alternates_and_counts_physics(monkeypatch: pytest.MonkeyPatch
     assert [r[0].strip() for r in rows] == list(SCENARIOS)
     assert rows[0][2].strip() == "1.00x" and all(float(r[1]) > 0 for r in rows)
     rows = [r.split("|")[1:-1] for r in shield.splitlines()[2:]]
-    assert [r[0].strip().endswith(", ssm") for r in rows] == [False, True, False, True]
-    assert [r[3].strip() == "-" for r in rows] == [True, False, True, False]
+    assert [r[0].strip().endswith(", ssm") for r in rows] == [False, False, True, True]
+    assert [r[3].strip() == "-" for r in rows] == [True, True, False, False]
+    for r in rows[2:]:
+        # Time in the monitor: some, and less than the whole step.
+        assert float(r[3]) > 0 and 0 < float(r[4].strip().rstrip("%")) < 100
     assert all(float(r[1]) > 0 for r in rows)
 
 

@@ -102,6 +102,20 @@ def test_scale_follows_the_protective_distance(world: Workspace, model: geometry
     assert rest.scale[0, 0] == 1.0 and not rest.stop[0, 0]
 
 
+def test_a_motion_still_braking_takes_room(world: Workspace, model: geometry.ArmModel) -> None:
+    monitor = _monitor(model, stopping=0.15)
+    q = world.joint_positions("robot_1")
+    tool = world.distance_frames("robot_1")[3] + np.array([1.6, 0.0, 0.0])
+    person = np.array([[*tool, *tool, 0.0]])
+    qdot = np.full((1, 1, 6), 0.5)
+    at_rest = monitor.verdicts(q[None, None], qdot, person, [1.6], [1])
+    braking = monitor.verdicts(q[None, None], qdot, person, [1.6], [1], current=2 * qdot)
+    assert 0 < braking.scale[0, 0] < at_rest.scale[0, 0]
+    # Zero current is rest.
+    same = monitor.verdicts(q[None, None], qdot, person, [1.6], [1], current=0 * qdot)
+    assert same.scale[0, 0] == at_rest.scale[0, 0]
+
+
 def test_verdicts_of_a_batch_are_each_commands_own(
     world: Workspace, model: geometry.ArmModel
 ) -> None:
@@ -156,6 +170,18 @@ def test_bad_input_is_named(model: geometry.ArmModel) -> None:
         monitor.verdicts(q, v, person, [1.0], [2])
     with pytest.raises(ValueError, match="radii"):
         monitor.verdicts(q, v, np.array([[0, 0, 0, 0, 0, 0, -1.0]]), [1.0], [1])
+    with pytest.raises(ValueError, match="current"):
+        monitor.verdicts(q, v, person, [1.0], [1], current=np.zeros((1, 1, 5)))
+    # Counts that would wrap around i64 to the right sum: named, no panic.
+    big = np.array([2**63 - 1, 2**63 - 1, 2], dtype=np.int64)
+    with pytest.raises(ValueError, match="counts"):
+        monitor.verdicts(np.zeros((3, 1, 6)), np.zeros((3, 1, 6)), np.zeros((0, 7)), [], big)
+    with pytest.raises(ValueError, match=r"ssm\.checks must be at most the 3 physics steps"):
+        Workspace(WorkspaceConfig(shield="ssm", ssm=SsmConfig(checks=4), physics_hz=10.0))
+    with pytest.raises(ValueError, match=r"ssm\.reaction_time must be at least"):
+        Workspace(WorkspaceConfig(shield="ssm", ssm=SsmConfig(reaction_time=0.01)))
+    with pytest.raises(ValueError, match=r"speed_range goes up to 2\.0"):
+        WorkspaceConfig(shield="ssm", speed_range=(0.3, 2.0))
     with pytest.raises(ValueError, match="shield"):
         WorkspaceConfig(shield="iso")
     with pytest.raises(ValueError, match=r"ssm\.person_speed"):
@@ -258,11 +284,13 @@ def test_a_measured_standing_person_lets_the_arm_closer(world: Workspace) -> Non
 
 def test_the_physics_arm_stops_within_the_stopping_time() -> None:
     """T_s of the physics mode is what the simulated UR10 does: from full speed on every
-    joint, commanded to rest, it is still within STOPPING_TIME["physics"]."""
+    joint, commanded to rest, it is still within STOPPING_TIME["physics"], and no joint
+    travels farther than the linear brake the monitor assumes (v0 T_s / 2)."""
     w = Workspace(WorkspaceConfig(dynamics="physics", human=False))
     rng = np.random.default_rng(0)
     c, dt = w.sim.client, 1.0 / w.config.physics_hz
-    slowest = 0.0
+    slowest, longest = 0.0, 0.0
+    ts = STOPPING_TIME["physics"]
     try:
         for trial in range(8):
             w.reset(rng)
@@ -270,16 +298,21 @@ def test_the_physics_arm_stops_within_the_stopping_time() -> None:
             arm.command_velocities(rng.choice([-1.0, 1.0], 6) * arm.max_velocity)
             for _ in range(24):
                 c.stepSimulation()
-            assert np.abs(arm.joint_velocities()).max() > 1.0, "not at speed"
+            v0 = arm.joint_velocities()
+            assert np.abs(v0).max() > 1.0, "not at speed"
+            q0 = arm.joint_positions()
             arm.command_velocities(np.zeros(6))
-            steps = 0
+            steps, travel = 0, np.zeros(6)
             while np.abs(arm.joint_velocities()).max() >= 1e-3 and steps < 240:
                 c.stepSimulation()
                 steps += 1
+                travel = np.maximum(travel, np.abs(arm.joint_positions() - q0))
             slowest = max(slowest, steps * dt)
+            longest = max(longest, float((travel / (np.abs(v0) * ts / 2)).max()))
     finally:
         w.close()
-    assert 0.0 < slowest <= STOPPING_TIME["physics"]
+    assert 0.0 < slowest <= ts
+    assert 0.5 < longest <= 1.0, longest
 
 
 def test_a_person_walking_into_an_arm_the_shield_stopped_is_a_resting_contact() -> None:

@@ -2,16 +2,18 @@
 ``PandaReachJoints-v3``, with simulated seconds per wall second and the share of a step in
 PyBullet's stepping; then N copies of the kinematic env batched in one vector env against
 N separate ones; then the cost of a reset in each scenario against the default one; then
-the speed and separation monitor's cost, the kinematic env with and without it in the
-scenario that keeps it busiest (``in_the_way``). Each table's contenders run in
-alternating blocks in the same process."""
+the speed and separation monitor's cost: the kinematic env with and without it in the
+scenario that keeps it busiest (``in_the_way``), and the time spent in the monitor (its
+people, its Rust verdicts, the scaling) as a share of the shielded step (the two runs'
+steps differ: the shield changes where the arms go, and with it the cell's own work).
+Each table's contenders run in alternating blocks in the same process."""
 
 from __future__ import annotations
 
 import time
 from typing import Any
 
-from mldenv.bench.timing import ENV_ROUNDS, EnvRunner, alternate, optional
+from mldenv.bench.timing import ENV_ROUNDS, EnvRunner, alternate, optional, timed
 from mldenv.sim.simulation import quiet_native_output
 
 __all__ = ["run_env"]
@@ -125,6 +127,7 @@ def _shield(steps: int) -> str:
 
     envs: dict[str, Any] = {}
     runners: dict[str, EnvRunner] = {}
+    spent: dict[str, list[float]] = {}
     try:
         for shield in (None, "ssm"):
             key = f"{ENV_ID} kinematic" + (", ssm" if shield else "")
@@ -133,24 +136,27 @@ def _shield(steps: int) -> str:
             key = "mldenv.parallel_env kinematic (both arms)" + (", ssm" if shield else "")
             envs[key] = parallel_env(dynamics="kinematic", scenario="in_the_way", shield=shield)
             runners[key] = EnvRunner(envs[key], None, parallel=True)
-        _race(runners, steps)
+        for key, runner in runners.items():
+            runner.warm_up()
+            if key.endswith(", ssm"):
+                world = getattr(envs[key], "world", None) or envs[key].unwrapped.world
+                spent[key] = timed(world, "_shielded")
+        alternate(runners, steps, ENV_ROUNDS)
     finally:
         for env in envs.values():
             env.close()
     lines = [
-        "| env (in_the_way) | steps/s | us per step | monitor's share of the step |",
-        "|---|---:|---:|---:|",
+        "| env (in_the_way) | steps/s | us per step | in the monitor, us per step "
+        "| monitor's share of the step |",
+        "|---|---:|---:|---:|---:|",
     ]
-    # Inserted unshielded first: (one arm, both arms, one arm shielded, both shielded).
-    names = list(runners)
-    for i in (0, 1):
-        plain, shielded = runners[names[i]], runners[names[i + 2]]
-        extra = 1 / shielded.rate - 1 / plain.rate
-        lines.append(f"| {names[i]} | {plain.rate:.0f} | {1e6 / plain.rate:.0f} | - |")
-        lines.append(
-            f"| {names[i + 2]} | {shielded.rate:.0f} | {1e6 / shielded.rate:.0f} | "
-            f"{extra * plain.rate:+.1%} |"
-        )
+    for key, r in runners.items():
+        if key in spent:
+            inside = spent[key][0] / r.steps
+            cells = f"{inside * 1e6:.0f} | {inside * r.rate:.1%}"
+        else:
+            cells = "- | -"
+        lines.append(f"| {key} | {r.rate:.0f} | {1e6 / r.rate:.0f} | {cells} |")
     return "\n".join(lines)
 
 

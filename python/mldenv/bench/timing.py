@@ -89,15 +89,21 @@ def time_calls(obj: Any, name: str, spent: list[float]) -> None:
 
 def timed_physics(sim: Any) -> list[float]:
     """Wraps ``sim.step`` so the seconds spent in PyBullet's stepping add up in the list."""
+    return timed(sim, "step")
+
+
+def timed(obj: Any, name: str) -> list[float]:
+    """Wraps the method ``name`` of ``obj`` so the seconds spent in it add up in the list."""
     spent = [0.0]
-    inner = sim.step
+    inner = getattr(obj, name)
 
-    def step() -> None:
+    def call(*args: Any, **kwargs: Any) -> Any:
         t0 = time.perf_counter()
-        inner()
+        out = inner(*args, **kwargs)
         spent[0] += time.perf_counter() - t0
+        return out
 
-    sim.step = step
+    setattr(obj, name, call)
     return spent
 
 

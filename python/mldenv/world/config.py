@@ -116,6 +116,15 @@ class WorkspaceConfig:
         check_shield(self.shield)
         if not isinstance(self.ssm, SsmConfig):
             raise ValueError(f"ssm must be an SsmConfig, got {type(self.ssm).__name__}")
+        if (
+            self.shield
+            and not self.ssm.measured_speed
+            and self.speed_range[1] > self.ssm.person_speed
+        ):
+            raise ValueError(
+                f"speed_range goes up to {self.speed_range[1]} m/s, faster than the shield's "
+                f"ssm.person_speed {self.ssm.person_speed} m/s: raise it (or measure speeds)"
+            )
         if self.shield and self.ssm.measured_speed and self.obstacle_source != "privileged":
             raise ValueError(
                 "ssm.measured_speed needs obstacle_source='privileged': the camera sources "

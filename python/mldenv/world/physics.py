@@ -54,9 +54,10 @@ class PhysicsDynamics:
             }
             for agent in AGENTS
         }
-        #: Per arm, after a regulated :meth:`advance`: whether its command in force was
-        #: one to move at some step with a person contact (a check may stop it mid-period,
-        #: and a person walking into it after is a contact with an arm at rest).
+        #: Per arm, after a regulated :meth:`advance`: whether it was commanded to move, or
+        #: still moving (braking), when a person contact began (a check may stop it
+        #: mid-period, and a person who walks into it once it is at rest, and pushes it,
+        #: touches an arm at rest).
         self.driven_at_contact: dict[str, bool] = {}
 
     def arms_reset(self, cell: int = 0, agents: Sequence[str] = AGENTS) -> None:
@@ -93,15 +94,23 @@ class PhysicsDynamics:
             self.cell.robots[agent].command_velocities(qdot)
         contacts = c.getContactPoints
         arms, kinds = self._arms, self._kinds
-        moving = {a: bool(driven(q)) for a, q in qdots.items()}
+        commanded = {a: bool(driven(q)) for a, q in qdots.items()}
         self.driven_at_contact = dict.fromkeys(AGENTS, False)
+        touching = dict.fromkeys(AGENTS, False)
         for k in range(self.substeps):
             for person, walk, start in zip(self.people, walks, starts, strict=False):
                 person.follow(walk, t - start)
             if regulate is not None and k and k % every == 0:
                 for agent, qdot in regulate(t).items():
                     self.cell.robots[agent].command_velocities(qdot)
-                    moving[agent] = bool(driven(qdot))
+                    commanded[agent] = bool(driven(qdot))
+            moving = dict(commanded)
+            if regulate is not None:
+                for agent in AGENTS:
+                    moving[agent] = moving.get(agent, False) or bool(
+                        driven(self.cell.robots[agent].joint_velocities())
+                    )
+            began = dict.fromkeys(AGENTS, False)
             self.sim.step()
             t += dt
             # One query for every contact of the step; only points in contact count, as
@@ -114,8 +123,12 @@ class PhysicsDynamics:
                     key = kinds[owner].get(other) if owner is not None else None
                     if owner is not None and key is not None:
                         collisions[owner][key] += 1
-                        if key == "arm_person" and moving.get(owner, False):
-                            self.driven_at_contact[owner] = True
+                        if key == "arm_person":
+                            began[owner] = True
+            for agent in AGENTS:
+                if began[agent] and not touching[agent] and moving.get(agent, False):
+                    self.driven_at_contact[agent] = True
+                touching[agent] = began[agent]
         # The action is held for the period, then zeroed, as in the original.
         for arm in self.cell.robots.values():
             arm.command_velocities(np.zeros(6))

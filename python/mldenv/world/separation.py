@@ -59,12 +59,14 @@ ISO_13855_SPEED = 1.6
 #: every 50 ms (12 of its 72 steps), as a safety controller runs faster than the policy;
 #: the kinematic mode steps a whole period in one Rust call and checks once.
 CHECKS = {"physics": 6, "kinematic": 1}
-#: T_s per dynamics, seconds. Physics: measured, the simulated UR10 braking from full
-#: speed on every joint to under 1e-3 rad/s took at most 92 ms over 8 random poses
-#: (docs/safety.md gives the script); a real UR10's stop data (its manual's stopping time
-#: charts) belong here for a real cell. Kinematic: the commanded velocity takes effect
-#: within the control period's first tick.
-STOPPING_TIME = {"physics": 0.1, "kinematic": 0.0}
+#: T_s per dynamics, seconds. Physics: measured (``tests/world/test_separation.py``): the
+#: simulated UR10 commanded to rest from full speed on every joint is under 1e-3 rad/s
+#: within 92 ms over 8 random poses, but gravity first speeds a joint up (the elbow from
+#: 3.15 to 3.44 rad/s), so it travels up to 0.19 rad, 1.2 times the v0 T_s / 2 of a
+#: linear brake over 0.1 s; 0.15 s holds both. A real UR10's stop data (its manual's
+#: stopping time charts) belong here for a real cell. Kinematic: the commanded velocity
+#: takes effect within the control period's first tick.
+STOPPING_TIME = {"physics": 0.15, "kinematic": 0.0}
 
 
 @dataclass(frozen=True)
@@ -126,10 +128,12 @@ class Shield:
         config: the terms.
         arms: both arms' models, in :data:`~mldenv.sim.cell.AGENTS` order.
         period: the control period, seconds.
-        dynamics: ``"physics"`` or ``"kinematic"`` (the default stopping time).
+        dynamics: ``"physics"`` or ``"kinematic"`` (the default stopping time and checks).
         camera: whether the people come from a camera (points, remembered when unseen)
             rather than from the bodies (capsules).
         cells: independent cells.
+        substeps: physics steps (or kinematic ticks) per period: checks fall on them, and
+            in the physics mode the people a check sees were placed one step before.
     """
 
     def __init__(
@@ -140,20 +144,33 @@ class Shield:
         dynamics: str,
         camera: bool,
         cells: int = 1,
+        substeps: int = 1,
     ) -> None:
         if config.measured_speed and camera:
             raise ValueError(
                 "ssm.measured_speed needs the privileged source: the camera sources do not "
                 "know who is who between frames (use the 1.6 m/s bound)"
             )
-        checks = CHECKS[dynamics] if config.checks is None else config.checks
+        checks = min(CHECKS[dynamics], substeps) if config.checks is None else config.checks
         if checks > 1 and dynamics != "physics":
             raise ValueError(
                 f"ssm.checks must be 1 with dynamics={dynamics!r}: the kinematic mode steps a "
                 f"control period in one call"
             )
-        #: Checks per control period.
-        self.checks = checks
+        if checks > substeps:
+            raise ValueError(
+                f"ssm.checks must be at most the {substeps} physics steps of a period, got {checks}"
+            )
+        #: Checks per control period, and physics steps between two of them.
+        self.checks, self.every = checks, substeps // checks
+        interval = period * self.every / substeps
+        if config.reaction_time is not None and config.reaction_time < interval - 1e-12:
+            raise ValueError(
+                f"ssm.reaction_time must be at least the {interval:.3f} s between two checks "
+                f"(a scaled command holds that long), got {config.reaction_time}"
+            )
+        # A check of the physics mode sees the people where the last physics step put them.
+        self.lag = period / substeps if dynamics == "physics" else 0.0
         self.config = config
         self.period = period
         stopping = STOPPING_TIME[dynamics] if config.stopping_time is None else config.stopping_time
@@ -162,7 +179,7 @@ class Shield:
             uncertainty = 0.03 if camera else 0.0
         self.monitor = geometry.SeparationMonitor(
             arms,
-            period / checks if config.reaction_time is None else config.reaction_time,
+            interval if config.reaction_time is None else config.reaction_time,
             stopping,
             config.intrusion,
             uncertainty,
@@ -219,7 +236,6 @@ class Shield:
         rows = np.empty((p, n, 7))
         # (P, 3, 2C) -> (P, C, 6): each capsule's two ends placed, side by side.
         rows[:, :, :6] = (frames[:, :3] @ _ENDS).transpose(0, 2, 1).reshape(p, n, 6)
-        rows[:, :, 6] = _RADII
         speed = np.full(p, cfg.person_speed)
         last = self._last_poses[cell]
         if cfg.measured_speed and last is not None and len(last[1]) and t > last[0]:
@@ -228,6 +244,7 @@ class Shield:
             moved = np.linalg.norm(now[:, None] - before[None], axis=2).min(axis=1)
             speed = moved / (t - last[0]) + cfg.speed_margin
         self._last_poses[cell] = (t, frames)
+        rows[:, :, 6] = _RADII + (speed * self.lag)[:, None]
         return rows.reshape(-1, 7), np.repeat(speed, n)
 
     def points(
@@ -276,18 +293,20 @@ class Shield:
         people: Sequence[tuple[FloatArray, FloatArray]],
         cells: Sequence[int],
         again: bool = False,
+        current: FloatArray | None = None,
     ) -> FloatArray:
         """The commands ``qdot`` (C, A, D) at angles ``q`` (C, A, D) of ``cells`` scaled
         by the monitor, with ``people[i]`` the elements and speeds about cell
         ``cells[i]``; the verdicts are kept: ``again``, a later check in the same period,
-        adds to the period's (the mean scale, any stop, any slowing, the least gap)."""
+        adds to the period's (the mean scale, any stop, any slowing, the least gap);
+        ``current``: the arms' joint velocities now (C, A, D) (None: at rest)."""
         if len(people) == 1:
             rows, speeds = people[0]
         else:
             rows = np.concatenate([p[0] for p in people])
             speeds = np.concatenate([p[1] for p in people])
         counts = np.array([len(p[0]) for p in people], dtype=np.int64)
-        v = self.monitor.verdicts(q, qdot, rows, speeds, counts)
+        v = self.monitor.verdicts(q, qdot, rows, speeds, counts, current)
         # A command that moves no point faster than REST_SPEED is no motion to slow.
         moving = driven(qdot)
         stop, intervened = moving & v.stop, moving & (v.scale < 1.0)

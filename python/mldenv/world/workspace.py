@@ -162,7 +162,9 @@ class Workspace:
         if config.shield == "ssm":
             arms = [arm_model(self.sim, robots[a]) for a in AGENTS]
             period, camera = config.control_period, self.sensor is not None
-            self.shield = Shield(config.ssm, arms, period, config.dynamics, camera, cells)
+            self.shield = Shield(
+                config.ssm, arms, period, config.dynamics, camera, cells, config.substeps
+            )
         self.observation_space = observation_space(config, self.cell.robots["robot_1"])
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
 
@@ -351,9 +353,8 @@ class Workspace:
                 again = self._shielded(asked[None], [0], t)[0]
                 return {a: again[AGENTS.index(a)] for a in names}
 
-            every = self.config.substeps // self.shield.checks
             collisions, self._t[0] = self.dynamics.advance(
-                qdots, walks, starts, self._t[0], regulate, every
+                qdots, walks, starts, self._t[0], regulate, self.shield.every
             )
             for a, agent in enumerate(AGENTS):
                 if collisions[agent]["arm_person"]:
@@ -405,7 +406,10 @@ class Workspace:
                 people.append(self.shield.points(c, now, seen, self.sensor.sees))
             else:
                 people.append(self.shield.aged(c, now))
-        return self.shield.apply(q, qdot, people, cells, again=t is not None)
+        current = None
+        if isinstance(self.dynamics, PhysicsDynamics):
+            current = np.array([[self.cell.robots[a].joint_velocities() for a in AGENTS]])
+        return self.shield.apply(q, qdot, people, cells, t is not None, current)
 
     @property
     def frames_before(self) -> FloatArray | None:

@@ -111,8 +111,11 @@ impl SeparationMonitor {
     }
 
     /// Verdicts on N commands of each arm: joint angles `q` and velocities `qdot`
-    /// (N, A, D), and the people about command `i`, `counts[i]` consecutive rows of
-    /// `people` (M, 7) and `speeds` (M,).
+    /// (N, A, D), the arms' velocities now `current` (N, A, D; None: at rest), and the
+    /// people about command `i`, `counts[i]` consecutive rows of `people` (M, 7) and
+    /// `speeds` (M,).
+    #[pyo3(signature = (q, qdot, people, speeds, counts, current=None))]
+    #[allow(clippy::too_many_arguments)]
     fn verdicts<'py>(
         &self,
         py: Python<'py>,
@@ -121,6 +124,7 @@ impl SeparationMonitor {
         people: &Bound<'py, PyAny>,
         speeds: &Bound<'py, PyAny>,
         counts: &Bound<'py, PyAny>,
+        current: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Verdicts<'py>> {
         let (arms, d) = (self.monitors.len(), self.dof());
         let q = floats_shaped(q, "q", &[None, Some(arms), Some(d)], &["N", "A", "D"])?;
@@ -131,12 +135,28 @@ impl SeparationMonitor {
             &[Some(n), Some(arms), Some(d)],
             &["N", "A", "D"],
         )?;
+        let current = current
+            .map(|c| {
+                floats_shaped(
+                    c,
+                    "current",
+                    &[Some(n), Some(arms), Some(d)],
+                    &["N", "A", "D"],
+                )
+            })
+            .transpose()?;
+        let rest = vec![0.0; n * arms * d];
+        let cv = current.as_ref().map_or(&rest[..], |c| c.values());
         let people = floats_shaped(people, "people", &[None, Some(7)], &["M", "7"])?;
         let m = people.shape[0];
         let speeds = floats_shaped(speeds, "speeds", &[Some(m)], &["M"])?;
         let (counts, shape) = int_array(counts, "counts")?;
         check_shape("counts", &shape, &[Some(n)], &["N"])?;
-        if counts.iter().any(|&c| c < 0) || counts.iter().sum::<i64>() != m as i64 {
+        // Checked: counts near i64's limits must not wrap around to a plausible sum.
+        let total = counts.iter().try_fold(0usize, |acc, &c| {
+            usize::try_from(c).ok().and_then(|c| acc.checked_add(c))
+        });
+        if total != Some(m) {
             return Err(value_error(format!(
                 "counts must be >= 0 and sum to the {m} rows of people, got {counts:?}"
             )));
@@ -153,6 +173,7 @@ impl SeparationMonitor {
             monitors[a].verdict(
                 &qv[k * d..(k + 1) * d],
                 &vv[k * d..(k + 1) * d],
+                &cv[k * d..(k + 1) * d],
                 &elements[starts[i]..starts[i + 1]],
             )
         };
