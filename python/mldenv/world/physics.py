@@ -59,9 +59,16 @@ class PhysicsDynamics:
         #: mid-period, and a person who walks into it once it is at rest, and pushes it,
         #: touches an arm at rest).
         self.driven_at_contact: dict[str, bool] = {}
+        # Per arm, across periods: whether a person touches it, and whether its motion
+        # is a push's (set by a contact, cleared when it is at rest untouched).
+        self._touching = dict.fromkeys(AGENTS, False)
+        self._pushed = dict.fromkeys(AGENTS, False)
 
     def arms_reset(self, cell: int = 0, agents: Sequence[str] = AGENTS) -> None:
-        """The arms were put at new poses in PyBullet: its state is the state."""
+        """The arms were put at new poses in PyBullet: its state is the state (and no one
+        touches or pushes them)."""
+        for agent in agents:
+            self._touching[agent] = self._pushed[agent] = False
 
     def walks_changed(self, walks: Sequence[Walk], starts: Sequence[float], cell: int = 0) -> None:
         """The people follow their walks step by step in :meth:`advance`."""
@@ -96,7 +103,7 @@ class PhysicsDynamics:
         arms, kinds = self._arms, self._kinds
         commanded = {a: bool(driven(q)) for a, q in qdots.items()}
         self.driven_at_contact = dict.fromkeys(AGENTS, False)
-        touching = dict.fromkeys(AGENTS, False)
+        touching, pushed = self._touching, self._pushed
         for k in range(self.substeps):
             for person, walk, start in zip(self.people, walks, starts, strict=False):
                 person.follow(walk, t - start)
@@ -107,9 +114,10 @@ class PhysicsDynamics:
             moving = dict(commanded)
             if regulate is not None:
                 for agent in AGENTS:
-                    moving[agent] = moving.get(agent, False) or bool(
-                        driven(self.cell.robots[agent].joint_velocities())
-                    )
+                    # Still moving (braking) by itself, not from a person's push.
+                    going = bool(driven(self.cell.robots[agent].joint_velocities()))
+                    pushed[agent] = pushed[agent] and (going or touching[agent])
+                    moving[agent] = moving.get(agent, False) or (going and not pushed[agent])
             began = dict.fromkeys(AGENTS, False)
             self.sim.step()
             t += dt
@@ -129,6 +137,7 @@ class PhysicsDynamics:
                 if began[agent] and not touching[agent] and moving.get(agent, False):
                     self.driven_at_contact[agent] = True
                 touching[agent] = began[agent]
+                pushed[agent] = pushed[agent] or began[agent]
         # The action is held for the period, then zeroed, as in the original.
         for arm in self.cell.robots.values():
             arm.command_velocities(np.zeros(6))
