@@ -330,7 +330,8 @@ def test_a_person_walking_into_an_arm_the_shield_stopped_is_a_resting_contact() 
     )
     moving = resting = 0
     try:
-        for seed in range(10088, 10096):
+        # 10044-10046: the person's push outlasts the period it began in.
+        for seed in [10044, 10045, 10046, *range(10088, 10096)]:
             obs, _ = env.reset(seed=seed)
             control = {a: fixed_controller("scripted", env.world, seed) for a in AGENTS}
             while env.agents:
