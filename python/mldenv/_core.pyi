@@ -97,7 +97,8 @@ class SeparationMonitor:
         speeds: npt.ArrayLike,
         counts: npt.ArrayLike,
         current: npt.ArrayLike | None = None,
-    ) -> tuple[_F, npt.NDArray[np.bool_], _F, _F]: ...
+        still: float = 0.0,
+    ) -> tuple[_F, npt.NDArray[np.bool_], npt.NDArray[np.bool_], _F, _F]: ...
 
 @final
 class PinholeCamera:

@@ -484,7 +484,10 @@ class Verdicts(NamedTuple):
     """(N, A) the largest scale in [0, 1] of each command that keeps every person element
     beyond the protective separation distance."""
     stop: npt.NDArray[np.bool_]
-    """(N, A) a protective stop: no scale does (``scale`` is 0)."""
+    """(N, A) a protective stop of a moving command: no scale keeps the distance
+    (``scale`` is 0)."""
+    intervened: npt.NDArray[np.bool_]
+    """(N, A) a moving command slowed or stopped (``scale`` under 1)."""
     separation: FloatArray
     """(N, A) the smallest gap from a solid the command moves to a person element, metres
     (infinite when none)."""
@@ -559,6 +562,7 @@ class SeparationMonitor:
         speeds: ArrayLike,
         counts: ArrayLike,
         current: ArrayLike | None = None,
+        still: float = 0.0,
     ) -> Verdicts:
         """Verdicts on N commands of every arm at once (on rayon's threads, the GIL
         released, from 8 commands on).
@@ -572,8 +576,10 @@ class SeparationMonitor:
                 (of every arm).
             current: (N, A, D) the arms' joint velocities now, rad/s (None: at rest): a
                 motion still being braked adds its travel over ``stopping_time``.
+            still: a command with no joint faster than this (rad/s) is at rest: never
+                stopped or slowed (its scale is reported all the same).
         """
-        return Verdicts(*self._monitor.verdicts(q, qdot, people, speeds, counts, current))
+        return Verdicts(*self._monitor.verdicts(q, qdot, people, speeds, counts, current, still))
 
 
 def render_depth(

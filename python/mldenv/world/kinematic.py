@@ -258,8 +258,18 @@ class KinematicDynamics:
 
     def people_poses(self, cell: int = 0) -> list[FloatArray]:
         """(4, 4) body frames of the people present in ``cell``."""
+        return list(self.people_frames(cell))
+
+    def all_angles(self, cells: Sequence[int]) -> FloatArray:
+        """(C, 2, 6) both arms' joint angles in ``cells``."""
+        out: FloatArray = self._angles[list(cells)]
+        return out
+
+    def people_frames(self, cell: int = 0) -> FloatArray:
+        """(P, 4, 4) the same as one array."""
         poses, present = self.kernel.people_poses()
-        return [p for p, here in zip(poses[cell], present[cell], strict=True) if here]
+        out: FloatArray = poses[cell][present[cell]]
+        return out
 
     def person_gaps(self, agent: str, cell: int = 0) -> FloatArray:
         """(P,) the true gap from ``agent``'s solids to each person's body, metres (infinite

@@ -157,6 +157,14 @@ class PhysicsDynamics:
         """(4, 4) body frames of the people present."""
         return [p.pose_matrix() for p in self.people if p.present]
 
+    def all_angles(self, cells: Sequence[int]) -> FloatArray:
+        """(1, 2, 6) both arms' joint angles (one cell)."""
+        return np.array([[self.cell.robots[a].joint_positions() for a in AGENTS]])
+
+    def people_frames(self, cell: int = 0) -> FloatArray:
+        """(P, 4, 4) the same as one array."""
+        return np.array(self.people_poses(cell), dtype=np.float64).reshape(-1, 4, 4)
+
     def person_gaps(self, agent: str, cell: int = 0) -> FloatArray:
         """(P,) the true gap from ``agent``'s links (its held item too) to each person's
         body, metres (infinite for a person not in the scene): PyBullet's closest points

@@ -42,7 +42,7 @@ import numpy.typing as npt
 
 from mldenv import geometry
 from mldenv.sim.people import CAPSULES
-from mldenv.world.truth import driven
+from mldenv.world.truth import REACH, REST_SPEED
 
 __all__ = ["ISO_13855_SPEED", "SHIELDS", "STOPPING_TIME", "Shield", "SsmConfig"]
 
@@ -53,6 +53,8 @@ SHIELDS = (None, "ssm")
 #: BODY's capsule ends as homogeneous columns, (4, 2C): one matrix product places a body.
 _ENDS = np.vstack([np.hstack([CAPSULES[:, :3], CAPSULES[:, 3:6]]).reshape(-1, 3).T, np.ones(12)])
 _RADII = CAPSULES[:, 6]
+#: Joint speeds at or under this move no point of an arm at REST_SPEED.
+_STILL = REST_SPEED / REACH
 #: ISO 13855's approach speed of a walking person's body, m/s.
 ISO_13855_SPEED = 1.6
 #: Checks per control period by dynamics: the physics mode re-checks the held command
@@ -171,6 +173,8 @@ class Shield:
             )
         # A check of the physics mode sees the people where the last physics step put them.
         self.lag = period / substeps if dynamics == "physics" else 0.0
+        self._grown = _RADII + config.person_speed * self.lag
+        self._speeds = np.full(len(CAPSULES) * 8, config.person_speed)
         self.config = config
         self.period = period
         stopping = STOPPING_TIME[dynamics] if config.stopping_time is None else config.stopping_time
@@ -222,13 +226,13 @@ class Shield:
         )
 
     def bodies(
-        self, cell: int, poses: Sequence[FloatArray], t: float = 0.0
+        self, cell: int, poses: Sequence[FloatArray] | FloatArray, t: float = 0.0
     ) -> tuple[FloatArray, FloatArray]:
         """(M, 7) person elements and (M,) speeds of the people at body frames ``poses``
-        at world time ``t`` (the privileged source): each body's capsules."""
+        (P, 4, 4) at world time ``t`` (the privileged source): each body's capsules."""
         cfg = self.config
         n = len(CAPSULES)
-        if not poses:
+        if len(poses) == 0:
             self._last_poses[cell] = None
             return np.zeros((0, 7)), np.zeros(0)
         frames = np.asarray(poses, dtype=np.float64)
@@ -236,9 +240,15 @@ class Shield:
         rows = np.empty((p, n, 7))
         # (P, 3, 2C) -> (P, C, 6): each capsule's two ends placed, side by side.
         rows[:, :, :6] = (frames[:, :3] @ _ENDS).transpose(0, 2, 1).reshape(p, n, 6)
+        if not cfg.measured_speed:
+            # Every person at the bound: the radii and speeds are the same every step.
+            rows[:, :, 6] = self._grown
+            if p * n > len(self._speeds):
+                self._speeds = np.full(p * n, cfg.person_speed)
+            return rows.reshape(-1, 7), self._speeds[: p * n]
         speed = np.full(p, cfg.person_speed)
         last = self._last_poses[cell]
-        if cfg.measured_speed and last is not None and len(last[1]) and t > last[0]:
+        if last is not None and len(last[1]) and t > last[0]:
             # Each person is the one of the last frame nearest to where they stand now.
             now, before = frames[:, :3, 3], last[1][:, :3, 3]
             moved = np.linalg.norm(now[:, None] - before[None], axis=2).min(axis=1)
@@ -306,10 +316,10 @@ class Shield:
             rows = np.concatenate([p[0] for p in people])
             speeds = np.concatenate([p[1] for p in people])
         counts = np.array([len(p[0]) for p in people], dtype=np.int64)
-        v = self.monitor.verdicts(q, qdot, rows, speeds, counts, current)
-        # A command that moves no point faster than REST_SPEED is no motion to slow.
-        moving = driven(qdot)
-        stop, intervened = moving & v.stop, moving & (v.scale < 1.0)
+        # A command that moves no point faster than REST_SPEED is no motion to slow
+        # (truth.driven's threshold).
+        v = self.monitor.verdicts(q, qdot, rows, speeds, counts, current, _STILL)
+        stop, intervened = v.stop, v.intervened
         if again:
             for i, c in enumerate(cells):
                 n = self._checked[c]

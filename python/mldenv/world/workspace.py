@@ -395,12 +395,12 @@ class Workspace:
         """The commands (C, 2, 6) of ``cells`` as the shield lets them through at the
         period's start, or (``t``) at a later check in it."""
         assert self.shield is not None
-        q = np.array([[self.joint_positions(a, c) for a in AGENTS] for c in cells])
+        q = self.dynamics.all_angles(cells)
         people = []
         for c in cells:
             now = self._t[c] if t is None else t
             if self.sensor is None:
-                people.append(self.shield.bodies(c, self.dynamics.people_poses(c), now))
+                people.append(self.shield.bodies(c, self.dynamics.people_frames(c), now))
             elif t is None:
                 seen = self.person_cloud(c)[0]
                 people.append(self.shield.points(c, now, seen, self.sensor.sees))

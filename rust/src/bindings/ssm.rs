@@ -9,9 +9,10 @@ use numpy::PyArray2;
 use pyo3::prelude::*;
 use rayon::prelude::*;
 
-/// Scales, stops, separations and protective distances, (N, A) each.
+/// Scales, stops, slowings, separations and protective distances, (N, A) each.
 type Verdicts<'py> = (
     Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<bool>>,
     Bound<'py, PyArray2<bool>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
@@ -113,8 +114,9 @@ impl SeparationMonitor {
     /// Verdicts on N commands of each arm: joint angles `q` and velocities `qdot`
     /// (N, A, D), the arms' velocities now `current` (N, A, D; None: at rest), and the
     /// people about command `i`, `counts[i]` consecutive rows of `people` (M, 7) and
-    /// `speeds` (M,).
-    #[pyo3(signature = (q, qdot, people, speeds, counts, current=None))]
+    /// `speeds` (M,). A command with no joint faster than `still` is at rest: never
+    /// stopped or slowed.
+    #[pyo3(signature = (q, qdot, people, speeds, counts, current=None, still=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn verdicts<'py>(
         &self,
@@ -125,7 +127,13 @@ impl SeparationMonitor {
         speeds: &Bound<'py, PyAny>,
         counts: &Bound<'py, PyAny>,
         current: Option<&Bound<'py, PyAny>>,
+        still: f64,
     ) -> PyResult<Verdicts<'py>> {
+        if !(still.is_finite() && still >= 0.0) {
+            return Err(value_error(format!(
+                "still must be finite and >= 0, got {still}"
+            )));
+        }
         let (arms, d) = (self.monitors.len(), self.dof());
         let q = floats_shaped(q, "q", &[None, Some(arms), Some(d)], &["N", "A", "D"])?;
         let n = q.shape[0];
@@ -187,9 +195,29 @@ impl SeparationMonitor {
                     .collect::<crate::Result<Vec<_>>>()
             })?
         };
+        let moving: Vec<bool> = (0..n * arms)
+            .map(|k| vv[k * d..(k + 1) * d].iter().any(|v| v.abs() > still))
+            .collect();
         Ok((
             to_numpy(py, (n, arms), verdicts.iter().map(|v| v.scale).collect())?,
-            to_numpy(py, (n, arms), verdicts.iter().map(|v| v.stop).collect())?,
+            to_numpy(
+                py,
+                (n, arms),
+                verdicts
+                    .iter()
+                    .zip(&moving)
+                    .map(|(v, &m)| m && v.stop)
+                    .collect(),
+            )?,
+            to_numpy(
+                py,
+                (n, arms),
+                verdicts
+                    .iter()
+                    .zip(&moving)
+                    .map(|(v, &m)| m && v.scale < 1.0)
+                    .collect(),
+            )?,
             to_numpy(
                 py,
                 (n, arms),
