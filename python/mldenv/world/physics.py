@@ -63,12 +63,15 @@ class PhysicsDynamics:
         # is a push's (set by a contact, cleared when it is at rest untouched).
         self._touching = dict.fromkeys(AGENTS, False)
         self._pushed = dict.fromkeys(AGENTS, False)
+        # Per arm: physics steps left in which it may still be braking.
+        self._window = dict.fromkeys(AGENTS, 0)
 
     def arms_reset(self, cell: int = 0, agents: Sequence[str] = AGENTS) -> None:
         """The arms were put at new poses in PyBullet: its state is the state (and no one
         touches or pushes them)."""
         for agent in agents:
             self._touching[agent] = self._pushed[agent] = False
+            self._window[agent] = 0
 
     def walks_changed(self, walks: Sequence[Walk], starts: Sequence[float], cell: int = 0) -> None:
         """The people follow their walks step by step in :meth:`advance`."""
@@ -87,12 +90,14 @@ class PhysicsDynamics:
         t: float,
         regulate: Callable[[float], dict[str, FloatArray]] | None = None,
         every: int = 0,
+        braking: int = 0,
     ) -> tuple[dict[str, dict[str, int]], float]:
         """Holds the velocities for one control period from world time ``t``, moving the
         people every physics step; returns per arm the contact points with penetration, by
         kind, and the world time after the period. ``regulate``: every ``every`` physics
         steps into the period, the velocities to hold from then on (a shield's check at
-        that world time)."""
+        that world time); ``braking``: physics steps an arm may still move after its
+        command stops it (its joint speeds are read only then, or after a push)."""
         c = self.sim.client
         dt = 1.0 / self.sim.physics_hz
         collisions = {a: dict(NO_CONTACTS) for a in AGENTS}
@@ -103,7 +108,7 @@ class PhysicsDynamics:
         arms, kinds = self._arms, self._kinds
         commanded = {a: bool(driven(q)) for a, q in qdots.items()}
         self.driven_at_contact = dict.fromkeys(AGENTS, False)
-        touching, pushed = self._touching, self._pushed
+        touching, pushed, window = self._touching, self._pushed, self._window
         for k in range(self.substeps):
             for person, walk, start in zip(self.people, walks, starts, strict=False):
                 person.follow(walk, t - start)
@@ -114,10 +119,13 @@ class PhysicsDynamics:
             moving = dict(commanded)
             if regulate is not None:
                 for agent in AGENTS:
+                    window[agent] = braking if moving.get(agent) else max(window[agent] - 1, 0)
+                    if moving.get(agent) or not (window[agent] or pushed[agent]):
+                        continue
                     # Still moving (braking) by itself, not from a person's push.
                     going = bool(driven(self.cell.robots[agent].joint_velocities()))
                     pushed[agent] = pushed[agent] and (going or touching[agent])
-                    moving[agent] = moving.get(agent, False) or (going and not pushed[agent])
+                    moving[agent] = going and not pushed[agent]
             began = dict.fromkeys(AGENTS, False)
             self.sim.step()
             t += dt

@@ -178,6 +178,8 @@ class Shield:
         self.config = config
         self.period = period
         stopping = STOPPING_TIME[dynamics] if config.stopping_time is None else config.stopping_time
+        #: T_s, seconds.
+        self.stopping_time = stopping
         uncertainty = config.person_uncertainty
         if uncertainty is None:
             uncertainty = 0.03 if camera else 0.0

@@ -353,8 +353,9 @@ class Workspace:
                 again = self._shielded(asked[None], [0], t)[0]
                 return {a: again[AGENTS.index(a)] for a in names}
 
+            braking = round(self.shield.stopping_time * self.config.physics_hz) + 1
             collisions, self._t[0] = self.dynamics.advance(
-                qdots, walks, starts, self._t[0], regulate, self.shield.every
+                qdots, walks, starts, self._t[0], regulate, self.shield.every, braking
             )
             for a, agent in enumerate(AGENTS):
                 if collisions[agent]["arm_person"]:
