@@ -4,7 +4,7 @@
 
 use super::kinematic::arm_arg;
 use super::{check_shape, floats_shaped, int_array, to_numpy, value_error};
-use crate::ssm::{Element, Monitor, Params};
+use crate::ssm::{Element, Monitor, Params, Verdict};
 use numpy::PyArray2;
 use pyo3::prelude::*;
 use rayon::prelude::*;
@@ -198,36 +198,21 @@ impl SeparationMonitor {
         let moving: Vec<bool> = (0..n * arms)
             .map(|k| vv[k * d..(k + 1) * d].iter().any(|v| v.abs() > still))
             .collect();
+        let shape = (n, arms);
+        // A flag of the verdicts, said only of commands that move.
+        let flagged = |f: fn(&Verdict) -> bool| {
+            verdicts
+                .iter()
+                .zip(&moving)
+                .map(move |(v, &m)| m && f(v))
+                .collect()
+        };
         Ok((
-            to_numpy(py, (n, arms), verdicts.iter().map(|v| v.scale).collect())?,
-            to_numpy(
-                py,
-                (n, arms),
-                verdicts
-                    .iter()
-                    .zip(&moving)
-                    .map(|(v, &m)| m && v.stop)
-                    .collect(),
-            )?,
-            to_numpy(
-                py,
-                (n, arms),
-                verdicts
-                    .iter()
-                    .zip(&moving)
-                    .map(|(v, &m)| m && v.scale < 1.0)
-                    .collect(),
-            )?,
-            to_numpy(
-                py,
-                (n, arms),
-                verdicts.iter().map(|v| v.separation).collect(),
-            )?,
-            to_numpy(
-                py,
-                (n, arms),
-                verdicts.iter().map(|v| v.protective).collect(),
-            )?,
+            to_numpy(py, shape, verdicts.iter().map(|v| v.scale).collect())?,
+            to_numpy(py, shape, flagged(|v| v.stop))?,
+            to_numpy(py, shape, flagged(|v| v.scale < 1.0))?,
+            to_numpy(py, shape, verdicts.iter().map(|v| v.separation).collect())?,
+            to_numpy(py, shape, verdicts.iter().map(|v| v.protective).collect())?,
         ))
     }
 }
