@@ -211,6 +211,7 @@ def test_resume_cuts_the_log_back_to_the_checkpoint(tmp_path: Path) -> None:
         ({"ent_coef": -0.01}, r"ent_coef must be a finite number in \[0.0, inf\), got -0.01"),
         ({"scenario": "stampede"}, "scenario must be among"),
         ({"scenario": ("default", "mate_passing")}, "robot_2 cannot learn"),
+        ({"shield": "iso"}, "shield must be None or 'ssm'"),
     ],
 )
 def test_bad_config(options: dict[str, Any], match: str) -> None:
@@ -289,3 +290,11 @@ def test_camera_source_trains_and_is_remembered_for_evaluation(tmp_path: Path) -
     finally:
         t.close()
     assert trained_world(str(out / "robot_1"))["obstacle_source"] == "camera_labels"
+
+
+def test_the_experiment_refuses_an_unknown_shield() -> None:
+    from mldenv.learning.experiment import ExperimentConfig
+
+    with pytest.raises(ValueError, match="shield must be None or 'ssm'"):
+        ExperimentConfig(shield="iso")
+    assert ExperimentConfig(shield="ssm").scenario_runs["shield"] == "ssm"

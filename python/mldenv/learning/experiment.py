@@ -52,6 +52,7 @@ from mldenv.learning.safety import scenario_baselines, scenario_tag, seeds_table
 from mldenv.records import json_ready
 from mldenv.sim.cell import AGENTS
 from mldenv.world.scenarios import SCENARIOS
+from mldenv.world.separation import check_shield
 
 __all__ = ["ExperimentConfig", "evaluation_table", "reproduce"]
 
@@ -108,6 +109,7 @@ class ExperimentConfig:
             )
         if self.scenario_episodes < 1:
             raise ValueError(f"scenario_episodes must be >= 1, got {self.scenario_episodes}")
+        check_shield(self.shield)
 
     @property
     def scenario_runs(self) -> dict[str, Any]:
