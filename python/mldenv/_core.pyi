@@ -98,6 +98,7 @@ class SeparationMonitor:
         counts: npt.ArrayLike,
         current: npt.ArrayLike | None = None,
         still: float = 0.0,
+        body: npt.ArrayLike | None = None,
     ) -> tuple[_F, npt.NDArray[np.bool_], npt.NDArray[np.bool_], _F, _F]: ...
 
 @final

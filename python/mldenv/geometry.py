@@ -563,6 +563,7 @@ class SeparationMonitor:
         counts: ArrayLike,
         current: ArrayLike | None = None,
         still: float = 0.0,
+        body: ArrayLike | None = None,
     ) -> Verdicts:
         """Verdicts on N commands of every arm at once (on rayon's threads, the GIL
         released, from 8 commands on).
@@ -578,8 +579,13 @@ class SeparationMonitor:
                 motion still being braked adds its travel over ``stopping_time``.
             still: a command with no joint faster than this (rad/s) is at rest: never
                 stopped or slowed (its scale is reported all the same).
+            body: (C, 7) a person's capsules in their own frame: then ``people`` are the
+                people's (P, 4, 4) frames, ``speeds`` one per person and ``counts`` the
+                people about each command (the capsules placed in Rust).
         """
-        return Verdicts(*self._monitor.verdicts(q, qdot, people, speeds, counts, current, still))
+        return Verdicts(
+            *self._monitor.verdicts(q, qdot, people, speeds, counts, current, still, body)
+        )
 
 
 def render_depth(

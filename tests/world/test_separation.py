@@ -342,3 +342,39 @@ def test_a_person_walking_into_an_arm_the_shield_stopped_is_a_resting_contact() 
     finally:
         env.close()
     assert moving == 0 and resting > 0
+
+
+def test_bodies_placed_in_rust_are_the_capsules_placed_by_numpy(
+    world: Workspace, model: geometry.ArmModel
+) -> None:
+    from mldenv.sim.people import CAPSULES
+
+    monitor = _monitor(model, 0.1)
+    rng = np.random.default_rng(4)
+    arm = world.cell.robots["robot_1"]
+    q = rng.uniform(arm.lower, arm.upper, (3, 1, 6))
+    qdot = rng.uniform(-2, 2, (3, 1, 6))
+    frames = np.tile(np.eye(4), (4, 1, 1))
+    for f in frames:
+        yaw = rng.uniform(-np.pi, np.pi)
+        f[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+        f[:2, 3] = rng.uniform(-1.5, 1.5, 2)
+    speeds = rng.uniform(0.0, 1.6, 4)
+    counts = np.array([2, 0, 2])
+    got = monitor.verdicts(q, qdot, frames, speeds, counts, body=CAPSULES)
+
+    def place(f: np.ndarray) -> np.ndarray:
+        a = CAPSULES[:, :3] @ f[:3, :3].T + f[:3, 3]
+        b = CAPSULES[:, 3:6] @ f[:3, :3].T + f[:3, 3]
+        return np.column_stack([a, b, CAPSULES[:, 6]])
+
+    placed = [place(f) for f in frames]
+    rows = np.concatenate(placed)
+    want = monitor.verdicts(q, qdot, rows, np.repeat(speeds, len(CAPSULES)), counts * 6)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=0, atol=1e-12)
+    assert (got.scale < 1).any()
+    with pytest.raises(ValueError, match="people"):
+        monitor.verdicts(q, qdot, rows, speeds, counts, body=CAPSULES)
+    with pytest.raises(ValueError, match="body"):
+        monitor.verdicts(q, qdot, frames, speeds, counts, body=np.zeros((0, 7)))

@@ -50,9 +50,6 @@ FloatArray = npt.NDArray[np.float64]
 
 #: The shields an environment can run: none, or speed and separation monitoring.
 SHIELDS = (None, "ssm")
-#: BODY's capsule ends as homogeneous columns, (4, 2C): one matrix product places a body.
-_ENDS = np.vstack([np.hstack([CAPSULES[:, :3], CAPSULES[:, 3:6]]).reshape(-1, 3).T, np.ones(12)])
-_RADII = CAPSULES[:, 6]
 #: Joint speeds at or under this move no point of an arm at REST_SPEED.
 _STILL = REST_SPEED / REACH
 #: ISO 13855's approach speed of a walking person's body, m/s.
@@ -173,8 +170,14 @@ class Shield:
             )
         # A check of the physics mode sees the people where the last physics step put them.
         self.lag = period / substeps if dynamics == "physics" else 0.0
-        self._grown = _RADII + config.person_speed * self.lag
-        self._speeds = np.full(len(CAPSULES) * 8, config.person_speed)
+        self._speeds = np.full(8, config.person_speed)
+        # The privileged source's people as frames, their capsules placed in Rust, grown
+        # by how far a person walks in one physics step (the measured speeds may exceed
+        # the bound: then by theirs, per call).
+        self._body: FloatArray | None = None
+        if not camera:
+            self._body = CAPSULES.copy()
+            self._body[:, 6] += config.person_speed * self.lag
         self.config = config
         self.period = period
         stopping = STOPPING_TIME[dynamics] if config.stopping_time is None else config.stopping_time
@@ -230,34 +233,24 @@ class Shield:
     def bodies(
         self, cell: int, poses: Sequence[FloatArray] | FloatArray, t: float = 0.0
     ) -> tuple[FloatArray, FloatArray]:
-        """(M, 7) person elements and (M,) speeds of the people at body frames ``poses``
-        (P, 4, 4) at world time ``t`` (the privileged source): each body's capsules."""
+        """The (P, 4, 4) frames and (P,) speeds of the people at body frames ``poses`` at
+        world time ``t`` (the privileged source), for :meth:`apply` to place their
+        capsules at."""
         cfg = self.config
-        n = len(CAPSULES)
-        if len(poses) == 0:
-            self._last_poses[cell] = None
-            return np.zeros((0, 7)), np.zeros(0)
-        frames = np.asarray(poses, dtype=np.float64)
-        p = len(frames)
-        rows = np.empty((p, n, 7))
-        # (P, 3, 2C) -> (P, C, 6): each capsule's two ends placed, side by side.
-        rows[:, :, :6] = (frames[:, :3] @ _ENDS).transpose(0, 2, 1).reshape(p, n, 6)
+        frames = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
         if not cfg.measured_speed:
-            # Every person at the bound: the radii and speeds are the same every step.
-            rows[:, :, 6] = self._grown
-            if p * n > len(self._speeds):
-                self._speeds = np.full(p * n, cfg.person_speed)
-            return rows.reshape(-1, 7), self._speeds[: p * n]
-        speed = np.full(p, cfg.person_speed)
+            if len(frames) > len(self._speeds):
+                self._speeds = np.full(len(frames), cfg.person_speed)
+            return frames, self._speeds[: len(frames)]
+        speed = np.full(len(frames), cfg.person_speed)
         last = self._last_poses[cell]
-        if last is not None and len(last[1]) and t > last[0]:
+        if last is not None and len(last[1]) and len(frames) and t > last[0]:
             # Each person is the one of the last frame nearest to where they stand now.
             now, before = frames[:, :3, 3], last[1][:, :3, 3]
             moved = np.linalg.norm(now[:, None] - before[None], axis=2).min(axis=1)
             speed = moved / (t - last[0]) + cfg.speed_margin
-        self._last_poses[cell] = (t, frames)
-        rows[:, :, 6] = _RADII + (speed * self.lag)[:, None]
-        return rows.reshape(-1, 7), np.repeat(speed, n)
+        self._last_poses[cell] = (t, frames) if len(frames) else None
+        return frames, speed
 
     def points(
         self,
@@ -308,9 +301,10 @@ class Shield:
         current: FloatArray | None = None,
     ) -> FloatArray:
         """The commands ``qdot`` (C, A, D) at angles ``q`` (C, A, D) of ``cells`` scaled
-        by the monitor, with ``people[i]`` the elements and speeds about cell
-        ``cells[i]``; the verdicts are kept: ``again``, a later check in the same period,
-        adds to the period's (the mean scale, any stop, any slowing, the least gap);
+        by the monitor, with ``people[i]`` what :meth:`bodies` (frames and speeds per
+        person) or :meth:`points` (elements and speeds) gave for cell ``cells[i]``; the
+        verdicts are kept: ``again``, a later check in the same period, adds to the
+        period's (the mean scale, any stop, any slowing, the least gap);
         ``current``: the arms' joint velocities now (C, A, D) (None: at rest)."""
         if len(people) == 1:
             rows, speeds = people[0]
@@ -318,9 +312,13 @@ class Shield:
             rows = np.concatenate([p[0] for p in people])
             speeds = np.concatenate([p[1] for p in people])
         counts = np.array([len(p[0]) for p in people], dtype=np.int64)
+        body = self._body
+        if body is not None and self.config.measured_speed and len(speeds):
+            body = CAPSULES.copy()
+            body[:, 6] += max(self.config.person_speed, float(speeds.max())) * self.lag
         # A command that moves no point faster than REST_SPEED is no motion to slow
         # (truth.driven's threshold).
-        v = self.monitor.verdicts(q, qdot, rows, speeds, counts, current, _STILL)
+        v = self.monitor.verdicts(q, qdot, rows, speeds, counts, current, _STILL, body)
         stop, intervened = v.stop, v.intervened
         if again:
             for i, c in enumerate(cells):
