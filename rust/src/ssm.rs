@@ -41,7 +41,7 @@
 
 use crate::cell::Arm;
 use crate::collide::{point_segment_sq, segment_segment_sq};
-use crate::error::{check_finite, GeometryError, Result};
+use crate::error::{check_finite, check_rows, GeometryError, Result};
 use nalgebra::{Isometry3, Point3};
 
 /// The timing and margins of the protective separation distance.
@@ -161,6 +161,51 @@ impl Element {
                 })
             })
             .collect()
+    }
+
+    /// The capsules of a body, rows of `[ax, ay, az, bx, by, bz, radius]` in its own
+    /// frame, placed at each of `poses`, each pose's capsules with its `speeds` entry;
+    /// errors name `body` and `speeds`.
+    pub fn placed(body: &[f64], poses: &[Isometry3<f64>], speeds: &[f64]) -> Result<Vec<Element>> {
+        if check_rows("body", body, 7)? == 0 {
+            return Err(GeometryError::range(
+                "body",
+                "must hold at least one capsule",
+            ));
+        }
+        check_finite("body", body)?;
+        if let Some(i) = body.chunks_exact(7).position(|r| r[6] < 0.0) {
+            return Err(GeometryError::range(
+                "body",
+                format!("radii must be >= 0, got {} in row {i}", body[7 * i + 6]),
+            ));
+        }
+        if speeds.len() != poses.len() {
+            return Err(GeometryError::shape(
+                "speeds",
+                format!("({},)", poses.len()),
+                &[speeds.len()],
+            ));
+        }
+        check_finite("speeds", speeds)?;
+        if let Some(i) = speeds.iter().position(|&v| v < 0.0) {
+            return Err(GeometryError::range(
+                "speeds",
+                format!("must be >= 0, got {} at {i}", speeds[i]),
+            ));
+        }
+        Ok(poses
+            .iter()
+            .zip(speeds)
+            .flat_map(|(pose, &speed)| {
+                body.chunks_exact(7).map(move |r| Element {
+                    a: pose * Point3::new(r[0], r[1], r[2]),
+                    b: pose * Point3::new(r[3], r[4], r[5]),
+                    radius: r[6],
+                    speed,
+                })
+            })
+            .collect())
     }
 }
 
@@ -740,6 +785,36 @@ mod tests {
             Solid::Convex { hull, margin, .. } => hull.support(d).coords + d * *margin,
             _ => unreachable!(),
         }
+    }
+
+    #[test]
+    fn a_body_is_placed_capsule_by_capsule_at_each_pose() {
+        let body = [
+            0.0, 0.0, 0.1, 0.0, 0.0, 0.9, 0.2, 0.1, 0.0, 1.0, 0.1, 0.0, 1.0, 0.05,
+        ];
+        let turn = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5);
+        let poses = [
+            Isometry3::translation(1.0, 2.0, 0.0),
+            Isometry3::from_parts(nalgebra::Translation3::new(-1.0, 0.0, 0.0), turn),
+        ];
+        let placed = Element::placed(&body, &poses, &[0.5, 1.6]).unwrap();
+        assert_eq!(placed.len(), 4);
+        for (k, e) in placed.iter().enumerate() {
+            let (pose, r) = (&poses[k / 2], &body[7 * (k % 2)..7 * (k % 2) + 7]);
+            assert!((e.a - pose * Point3::new(r[0], r[1], r[2])).norm() < 1e-15);
+            assert!((e.b - pose * Point3::new(r[3], r[4], r[5])).norm() < 1e-15);
+            assert_eq!((e.radius, e.speed), (r[6], [0.5, 1.6][k / 2]));
+        }
+        let err = |body: &[f64], speeds: &[f64]| {
+            Element::placed(body, &poses, speeds)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err(&[], &[0.0, 0.0]).contains("body"));
+        assert!(err(&body[..6], &[0.0, 0.0]).contains("body"));
+        assert!(err(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.1], &[0.0, 0.0]).contains("radii"));
+        assert!(err(&body, &[0.0]).contains("speeds"));
+        assert!(err(&body, &[0.0, -1.0]).contains("speeds"));
     }
 
     #[test]

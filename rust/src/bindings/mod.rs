@@ -315,6 +315,14 @@ fn shape_of(kind: i64, p: &[f64], i: usize) -> PyResult<Shape> {
     })
 }
 
+/// The rigid transforms of argument `name`, a (P, 4, 4) array.
+fn rigid_matrices(obj: &Bound<'_, PyAny>, name: &'static str) -> PyResult<Vec<Isometry3<f64>>> {
+    let m = floats_shaped(obj, name, &[None, Some(4), Some(4)], &["P", "4", "4"])?;
+    (0..m.shape[0])
+        .map(|i| rigid_matrix(m.values(), name, i))
+        .collect()
+}
+
 /// The rigid transform of matrix `i` of the flat (P, 4, 4) `values` of argument `name`,
 /// an error naming it (`name[i]`) where it is not one.
 fn rigid_matrix(values: &[f64], name: &str, i: usize) -> PyResult<Isometry3<f64>> {
@@ -764,10 +772,7 @@ fn body_distances<'py>(
     points: &Bound<'py, PyAny>,
     capsules: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let m = floats_shaped(poses, "poses", &[None, Some(4), Some(4)], &["P", "4", "4"])?;
-    let isos = (0..m.shape[0])
-        .map(|i| rigid_matrix(m.values(), "poses", i))
-        .collect::<PyResult<Vec<_>>>()?;
+    let isos = rigid_matrices(poses, "poses")?;
     let pts = float_array(points, "points")?;
     let per_pose = pts.shape.len() == 3;
     if per_pose {

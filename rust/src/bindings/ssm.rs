@@ -3,7 +3,7 @@
 //! the GIL released.
 
 use super::kinematic::arm_arg;
-use super::{check_shape, floats_shaped, int_array, rigid_matrix, to_numpy, value_error};
+use super::{check_shape, floats_shaped, int_array, rigid_matrices, to_numpy, value_error};
 use crate::ssm::{Element, Monitor, Params, Verdict};
 use numpy::PyArray2;
 use pyo3::prelude::*;
@@ -21,36 +21,6 @@ type Verdicts<'py> = (
 /// Below this many commands the verdicts run on the calling thread: rayon's hand-off
 /// costs more than a few verdicts.
 const PARALLEL_FROM: usize = 8;
-
-/// The rows `[a, b, radius]` of every capsule of `body` (C, 7) placed at each of the rigid
-/// frames `people` (P, 4, 4), person after person, and C.
-fn bodies_placed(
-    people: &Bound<'_, PyAny>,
-    body: &Bound<'_, PyAny>,
-) -> PyResult<(Vec<f64>, usize)> {
-    let body = floats_shaped(body, "body", &[None, Some(7)], &["C", "7"])?;
-    let c = body.shape[0];
-    if c == 0 {
-        return Err(value_error("body must hold at least one capsule"));
-    }
-    crate::error::check_finite("body", body.values())?;
-    let frames = floats_shaped(
-        people,
-        "people",
-        &[None, Some(4), Some(4)],
-        &["P", "4", "4"],
-    )?;
-    let mut rows = Vec::with_capacity(frames.shape[0] * c * 7);
-    for i in 0..frames.shape[0] {
-        let iso = rigid_matrix(frames.values(), "people", i)?;
-        for r in body.values().chunks_exact(7) {
-            let a = iso * nalgebra::Point3::new(r[0], r[1], r[2]);
-            let b = iso * nalgebra::Point3::new(r[3], r[4], r[5]);
-            rows.extend([a.x, a.y, a.z, b.x, b.y, b.z, r[6]]);
-        }
-    }
-    Ok((rows, c))
-}
 
 /// The speed and separation monitors of A arms (see `ssm.rs`).
 #[pyclass(module = "mldenv._core", frozen)]
@@ -188,20 +158,24 @@ impl SeparationMonitor {
             .transpose()?;
         let rest = vec![0.0; n * arms * d];
         let cv = current.as_ref().map_or(&rest[..], |c| c.values());
-        let (rows, per_person) = match body {
-            Some(body) => bodies_placed(people, body)?,
+        // The people's elements, and how many each of the `counts` is (a body's capsules).
+        let (elements, per_person) = match body {
+            Some(body) => {
+                let poses = rigid_matrices(people, "people")?;
+                let body = floats_shaped(body, "body", &[None, Some(7)], &["C", "7"])?;
+                let p = poses.len();
+                let speeds = floats_shaped(speeds, "speeds", &[Some(p)], &["P"])?;
+                let placed = Element::placed(body.values(), &poses, speeds.values())?;
+                (placed, body.shape[0])
+            }
             None => {
                 let people = floats_shaped(people, "people", &[None, Some(7)], &["M", "7"])?;
-                (people.values().to_vec(), 1)
+                let m = people.shape[0];
+                let speeds = floats_shaped(speeds, "speeds", &[Some(m)], &["M"])?;
+                (Element::rows(people.values(), speeds.values())?, 1)
             }
         };
-        let m = rows.len() / 7 / per_person;
-        let speeds = floats_shaped(speeds, "speeds", &[Some(m)], &["M"])?;
-        let speeds: Vec<f64> = speeds
-            .values()
-            .iter()
-            .flat_map(|&v| std::iter::repeat_n(v, per_person))
-            .collect();
+        let m = elements.len() / per_person;
         let (counts, shape) = int_array(counts, "counts")?;
         check_shape("counts", &shape, &[Some(n)], &["N"])?;
         // Checked: counts near i64's limits must not wrap around to a plausible sum.
@@ -213,7 +187,6 @@ impl SeparationMonitor {
                 "counts must be >= 0 and sum to the {m} rows of people, got {counts:?}"
             )));
         }
-        let elements = Element::rows(&rows, &speeds)?;
         let mut starts = Vec::with_capacity(n + 1);
         starts.push(0usize);
         for &c in &counts {
