@@ -98,20 +98,25 @@ class SsmConfig:
     hidden, seconds (an arm over them waits at most this long)."""
 
     def __post_init__(self) -> None:
+        optional = ("reaction_time", "stopping_time", "person_uncertainty")
         for name in ("person_speed", "speed_margin", "intrusion", "robot_uncertainty", "memory"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"ssm.{name} must be a finite number >= 0, got {value!r}")
-        for name in ("reaction_time", "stopping_time", "person_uncertainty"):
-            value = getattr(self, name)
-            if value is not None and not (
-                isinstance(value, int | float) and math.isfinite(value) and value >= 0
-            ):
-                raise ValueError(f"ssm.{name} must be None or a finite number >= 0, got {value!r}")
+            _check_non_negative(name, getattr(self, name), optional=False)
+        for name in optional:
+            _check_non_negative(name, getattr(self, name), optional=True)
         if self.reaction_time == 0:
             raise ValueError("ssm.reaction_time must be > 0 (a command holds for some time)")
         if self.checks is not None and not (isinstance(self.checks, int) and self.checks >= 1):
             raise ValueError(f"ssm.checks must be None or an int >= 1, got {self.checks!r}")
+
+
+def _check_non_negative(name: str, value: object, optional: bool) -> None:
+    """Raises ``ValueError`` naming ``ssm.<name>`` unless ``value`` is a finite number
+    >= 0 (or, ``optional``, None)."""
+    if optional and value is None:
+        return
+    if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+        what = "None or a finite number >= 0" if optional else "a finite number >= 0"
+        raise ValueError(f"ssm.{name} must be {what}, got {value!r}")
 
 
 def check_shield(shield: str | None) -> None:
@@ -171,15 +176,9 @@ class Shield:
         # A check of the physics mode sees the people where the last physics step put them.
         self.lag = period / substeps if dynamics == "physics" else 0.0
         self._speeds = np.full(8, config.person_speed)
-        # The privileged source's people as frames, their capsules placed in Rust, grown
-        # by how far a person walks in one physics step (the measured speeds may exceed
-        # the bound: then by theirs, per call).
-        self._body: FloatArray | None = None
-        if not camera:
-            self._body = CAPSULES.copy()
-            self._body[:, 6] += config.person_speed * self.lag
         self.config = config
-        self.period = period
+        # The privileged source's people as frames, their capsules placed in Rust.
+        self._body = None if camera else self._grown_body(config.person_speed)
         stopping = STOPPING_TIME[dynamics] if config.stopping_time is None else config.stopping_time
         #: T_s, seconds.
         self.stopping_time = stopping
@@ -208,6 +207,13 @@ class Shield:
         self._last_poses: list[tuple[float, FloatArray] | None] = [None] * cells
         self._frame: list[tuple[float, FloatArray, FloatArray] | None] = [None] * cells
         self._checked = np.zeros(cells, dtype=np.int64)
+
+    def _grown_body(self, speed: float) -> FloatArray:
+        """A person's capsules grown by how far ``speed`` carries them in :attr:`lag` (the
+        people a physics check sees were placed one physics step before)."""
+        body = CAPSULES.copy()
+        body[:, 6] += speed * self.lag
+        return body
 
     def reset(self, cell: int, arms: Sequence[int] | None = None) -> None:
         """Clears the verdicts of ``arms`` of ``cell``; with ``arms`` None (a new episode
@@ -314,8 +320,8 @@ class Shield:
         counts = np.array([len(p[0]) for p in people], dtype=np.int64)
         body = self._body
         if body is not None and self.config.measured_speed and len(speeds):
-            body = CAPSULES.copy()
-            body[:, 6] += max(self.config.person_speed, float(speeds.max())) * self.lag
+            # Measured speeds may exceed the bound: the bodies grow by the fastest's.
+            body = self._grown_body(max(self.config.person_speed, float(speeds.max())))
         # A command that moves no point faster than REST_SPEED is no motion to slow
         # (truth.driven's threshold).
         v = self.monitor.verdicts(q, qdot, rows, speeds, counts, current, _STILL, body)
