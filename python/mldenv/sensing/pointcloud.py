@@ -260,8 +260,7 @@ class PointCloudSensor:
         if self.last_depth is None:
             return np.zeros(len(p), dtype=bool)
         cfg = self.camera.config
-        to_cam = np.linalg.inv(self.camera.camera_to_world)
-        cam = p @ to_cam[:3, :3].T + to_cam[:3, 3]
+        cam = geometry.transform_points(geometry.invert_transform(self.camera.camera_to_world), p)
         z = cam[:, 2]
         fx, fy, cx, cy = cfg.intrinsics
         ox, oy = self.camera.pixel_offset
