@@ -28,6 +28,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("mldenv.envs",),
     ("mldenv.perception",),
     ("mldenv.learning",),
+    ("mldenv.cluster",),
     ("mldenv.bench",),
     ("mldenv.cli", "mldenv.__main__", "mldenv"),
 )

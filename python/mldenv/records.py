@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Mapping
 from typing import Any, ClassVar, Self, cast
 
-__all__ = ["Options", "json_ready"]
+__all__ = ["Options", "json_ready", "write_text_atomic"]
 
 
 class Options:
@@ -32,6 +33,16 @@ class Options:
         if unknown:
             raise ValueError(f"unknown {cls.KIND} {unknown}; known: {sorted(names)}")
         return cls(**d)
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
+    """Writes ``text`` to a temporary file renamed into place: whole or not at all, so a
+    run killed while writing leaves no half file that a reader (or a resumed experiment)
+    would take for a finished one."""
+    tmp = os.fspath(path) + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
 
 
 def json_ready(value: Any) -> Any:

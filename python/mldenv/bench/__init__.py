@@ -5,5 +5,5 @@ the synthetic cell clouds). Every suite times its contenders on the same data in
 run and reports ratios; machines here are noisy, so compare ratios, not absolute times,
 and every table comes with the host it ran on.
 
-Layer 7: may import every layer below it.
+Layer 8: may import every layer below it.
 """

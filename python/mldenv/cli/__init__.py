@@ -6,7 +6,7 @@ Every command takes ``--config FILE.toml`` (training options as
 ``[train]``); flags given on the command line win over the file. ``mldenv <command>
 --help`` lists them. Commands import what they run when they run, so ``--help`` is quick.
 
-Layer 8, the top: may import every layer below it.
+Layer 9, the top: may import every layer below it.
 """
 
 from __future__ import annotations

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +64,24 @@ def _add_shield(p: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def _add_ray(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help=f"{what} on Ray: the cluster at ADDRESS (host:port or auto), or without one a "
+        'local Ray the command starts and stops (pip install "mldenv[ray]")',
+    )
+    p.add_argument(
+        "--cpus-per-run",
+        dest="cpus_per_run",
+        type=float,
+        default=1.0,
+        help="CPUs each run reserves on Ray (1: a run trains in one process, torch on one thread)",
+    )
+
+
 def _scenarios(value: str) -> str | tuple[str, ...]:
     """A ``--scenario`` of one name or a comma-separated mix, checked."""
     from mldenv.world.scenarios import scenario_names
@@ -94,44 +114,103 @@ def _resolve_arm(spec: str, agent: str) -> str:
     return spec
 
 
+def _train_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The training options of ``train``'s flags over its ``--config`` file."""
+    d = config_file(args.config)
+    d.update(
+        overrides(
+            args,
+            [
+                "seed",
+                "timesteps",
+                "policy",
+                "human",
+                "action_scale",
+                "physics_hz",
+                "obstacle_source",
+                "n_steps",
+                "checkpoint_every",
+                "dynamics",
+                "cells",
+                "shield",
+            ],
+        )
+    )
+    if args.speed_range:
+        d["speed_range"] = tuple(args.speed_range)
+    if args.scenario:
+        d["scenario"] = _scenarios(args.scenario)
+    for agent in ("robot_1", "robot_2"):
+        spec = getattr(args, agent)
+        if spec is not None:
+            d[agent] = _resolve_arm(spec, agent)
+    return d
+
+
+def _sweep_axis(spec: str) -> tuple[str, list[Any]]:
+    """``NAME=V1,V2,...`` as the option's name and values (each read as a TOML value, a
+    bare word as a string)."""
+    name, sep, values = spec.partition("=")
+    if not sep or not name or not values:
+        raise SystemExit(f"--sweep {spec!r}: expected NAME=VALUE[,VALUE...], e.g. seed=0,1,2")
+    out: list[Any] = []
+    for item in values.split(","):
+        try:
+            out.append(tomllib.loads(f"v = {item}")["v"])
+        except tomllib.TOMLDecodeError:
+            out.append(item)
+    return name.replace("-", "_"), out
+
+
+def _ray_address(flag: str | None) -> str | None:
+    """``--ray``'s cluster address; None (the flag without one): the embedded Ray."""
+    return flag or None
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from mldenv.cluster.sweep import sweep
+
+    if args.resume:
+        raise SystemExit("--sweep resumes by itself: start it again with the same --run-dir")
+    grid: dict[str, list[Any]] = {}
+    for spec in args.sweep:
+        name, values = _sweep_axis(spec)
+        if name in grid:
+            raise SystemExit(f"--sweep names {name!r} twice: give its values once")
+        grid[name] = values
+    summary = sweep(
+        grid,
+        _train_options(args),
+        args.run_dir,
+        address=_ray_address(args.ray),
+        cpus_per_trial=args.cpus_per_run,
+    )
+    for run in summary:
+        report = run["report"]
+        success = ", ".join(
+            f"{k.removeprefix('success_')} {v:.0%}"
+            for k, v in report.items()
+            if k.startswith("success_") and v is not None
+        )
+        print(f"{run['run_dir']}: {report.get('timesteps', 0)} steps; recent success {success}")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from mldenv.learning.config import TrainConfig
     from mldenv.learning.trainer import Trainer
 
+    if args.sweep:
+        return _cmd_sweep(args)
+    if args.ray is not None:
+        raise SystemExit("--ray trains on Ray with --sweep: one run trains here")
     run_dir = Path(args.run_dir)
     if args.resume:
         trainer = Trainer.resume(run_dir, args.timesteps)
     else:
         if (run_dir / "checkpoint").exists():
             raise SystemExit(f"{run_dir} holds a run already: pass --resume or another --run-dir")
-        d = config_file(args.config)
-        d.update(
-            overrides(
-                args,
-                [
-                    "seed",
-                    "timesteps",
-                    "policy",
-                    "human",
-                    "action_scale",
-                    "physics_hz",
-                    "obstacle_source",
-                    "n_steps",
-                    "checkpoint_every",
-                    "dynamics",
-                    "cells",
-                    "shield",
-                ],
-            )
-        )
-        if args.speed_range:
-            d["speed_range"] = tuple(args.speed_range)
-        if args.scenario:
-            d["scenario"] = _scenarios(args.scenario)
-        for agent in ("robot_1", "robot_2"):
-            spec = getattr(args, agent)
-            if spec is not None:
-                d[agent] = _resolve_arm(spec, agent)
+        d = _train_options(args)
         d.setdefault("progress", sys.stderr.isatty())
         trainer = Trainer(TrainConfig.from_dict(d), run_dir)
     try:
@@ -246,7 +325,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         shield=args.shield,
         train=base,
     )
-    report = reproduce(exp, progress=not args.quiet)
+    executor = None
+    if args.ray is not None:
+        from mldenv.cluster.runtime import RayExecutor
+
+        address = _ray_address(args.ray)
+        # The embedded Ray holds as many runs at once as --workers.
+        cpus = None if address else math.ceil(args.workers * args.cpus_per_run)
+        executor = RayExecutor(address, args.cpus_per_run, num_cpus=cpus)
+    report = reproduce(exp, progress=not args.quiet, executor=executor)
     print(report.read_text())
     return 0
 
@@ -301,6 +388,15 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="what the people do while the arms learn: a scenario or a comma-separated mix "
         "(default)",
     )
+    p.add_argument(
+        "--sweep",
+        action="append",
+        metavar="NAME=V1,V2",
+        help="train every combination of these option values (repeatable), each in "
+        "RUN_DIR/NAME=V,... as a Ray Tune trial (on an embedded Ray unless --ray names one); "
+        "started again, finished runs are kept and the others resume",
+    )
+    _add_ray(p, "with --sweep, the runs train")
     _add_world(p, "kinematic")
     p.set_defaults(func=cmd_train)
 
@@ -381,6 +477,7 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="where the obstacle state comes from (pointnet: the paper's full pipeline)",
     )
     _add_shield(p, "in the scenario tables (arms and baselines alike; training unshielded)")
+    _add_ray(p, "each run a Ray task,")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser(

@@ -215,7 +215,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         reward, info = self.world.task.reward_and_info(self.agent, s)
         return self.world.observation(self.agent, s), reward, bool(info["is_success"]), False, info
 
-    def render(self) -> npt.NDArray[np.uint8] | None:
+    # Gymnasium 1.2 (which RLlib pins) types render() with an unbound RenderFrame; 1.4 not.
+    def render(self) -> npt.NDArray[np.uint8] | None:  # type: ignore[override,unused-ignore]
         return self.world.render() if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:

@@ -197,14 +197,20 @@ class SharedWorkspaceVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
             return np.stack([scripted_action(self.world, self.mate_agent, c) for c in range(n)])
         return np.zeros((n, 6))
 
-    def render(self) -> tuple[npt.NDArray[np.uint8], ...] | None:
+    # Gymnasium 1.2 (which RLlib pins) types render() with an unbound RenderFrame; 1.4 not.
+    def render(  # type: ignore[override,unused-ignore]
+        self,
+    ) -> tuple[npt.NDArray[np.uint8], ...] | None:
         """Copy 0's image (``rgb_array``): PyBullet shows one cell's bodies."""
         if self.render_mode != "rgb_array":
             return None
         return (self.world.render(),)
 
     def close_extras(self, **kwargs: Any) -> None:
-        self.batch.close()
+        # Gymnasium 1.2's VectorEnv.__del__ closes an env whose __init__ refused its
+        # arguments before the batch existed.
+        if hasattr(self, "batch"):
+            self.batch.close()
 
 
 def _seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:

@@ -18,7 +18,6 @@ shield's interventions and protective stops per episode and the time they took a
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ import numpy.typing as npt
 from mldenv.envs.parallel import SharedWorkspaceParallelEnv
 from mldenv.learning.arms import ArmPolicy
 from mldenv.learning.episodes import EpisodeStats
-from mldenv.records import json_ready
+from mldenv.records import json_ready, write_text_atomic
 from mldenv.sim.cell import AGENTS
 from mldenv.world.controllers import Controller, fixed_controller
 from mldenv.world.observation import Obs
@@ -55,12 +54,7 @@ class Evaluation:
         data = {"metrics": metrics, "episodes": self.episodes, "period": self.period}
         text = json.dumps(data, indent=2)
         if path is not None:
-            # Whole or not at all: a run killed while writing leaves no half file that a
-            # resumed experiment would take for a finished one.
-            out = Path(path)
-            tmp = out.with_name(out.name + ".tmp")
-            tmp.write_text(text + "\n")
-            os.replace(tmp, out)
+            write_text_atomic(path, text + "\n")
         return text
 
     @classmethod

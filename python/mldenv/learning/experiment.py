@@ -25,6 +25,11 @@ a terminal, a plain line every 30 s when the output goes to a file.
 
 A killed ``reproduce`` started again with the same output goes on: finished runs are kept,
 runs with a checkpoint resume from it.
+
+The runs go to a local process pool by default; :func:`reproduce` takes any
+:class:`concurrent.futures.Executor` instead (:class:`mldenv.cluster.RayExecutor`: each run
+a Ray task). A run reads and writes only its directory under the output, so the output
+must be storage every worker sees.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -40,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from mldenv.learning.config import TrainConfig
 from mldenv.learning.curves import (
     LEARNED,
     learning_curves,
@@ -49,7 +55,7 @@ from mldenv.learning.curves import (
 )
 from mldenv.learning.progress import Monitor, write_progress
 from mldenv.learning.safety import scenario_baselines, scenario_tag, seeds_table
-from mldenv.records import json_ready
+from mldenv.records import json_ready, write_text_atomic
 from mldenv.sim.cell import AGENTS
 from mldenv.world.scenarios import SCENARIOS
 from mldenv.world.separation import check_shield
@@ -201,12 +207,16 @@ def _run(
 
 
 def _save(path: Path, result: dict[str, Any]) -> None:
-    path.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+    write_text_atomic(path, json.dumps(json_ready(result), indent=2) + "\n")
 
 
-def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
+def reproduce(
+    config: ExperimentConfig, progress: bool = True, executor: Executor | None = None
+) -> Path:
     """Runs the experiment (see the module docstring); returns the report's path.
-    ``progress`` shows the progress line on stderr."""
+    ``progress`` shows the progress line on stderr. ``executor`` runs the runs (and the
+    baselines' scenario episodes), and is shut down at the end; its ``str`` says in the
+    report how the runs ran. By default a pool of ``config.workers`` spawned processes."""
     out = config.output
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -223,8 +233,11 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
                 "progress": False,
             }
             jobs[(cond, seed)] = (str(out / "runs" / cond / f"seed{seed}"), options)
-    ctx = get_context("spawn")
-    with ProcessPoolExecutor(config.workers, mp_context=ctx) as pool:
+    runner = str(executor)
+    if executor is None:
+        runner = f"{config.workers} runs at a time in local processes"
+        executor = ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"))
+    with executor as pool:
         tables_job = None
         if config.scenarios and "person" in config.conditions:
             tables_job = pool.submit(
@@ -284,7 +297,7 @@ def reproduce(config: ExperimentConfig, progress: bool = True) -> Path:
         )
         (out / "scenarios.md").write_text(scenario_table + "\n")
     report = out / "report.md"
-    report.write_text(_report(config, curves, results, tables, wall, scenario_table))
+    report.write_text(_report(config, curves, results, tables, wall, runner, scenario_table))
     return report
 
 
@@ -335,14 +348,16 @@ def _report(
     results: dict[tuple[str, int], dict[str, Any]],
     tables: dict[str, str],
     wall: float,
+    runner: str,
     scenario_table: str = "",
 ) -> str:
     lines = [
         "# mldenv reproduce: both arms learning in the shared cell",
         "",
         f"{config.seeds} seeds x {len(config.conditions)} conditions, {config.timesteps:,} "
-        f"steps per arm learned in the {config.dynamics} mode, 40-step episodes, obstacle "
-        f"source `{config.obstacle_source}`, {config.workers} runs at a time; wall time "
+        f"steps per arm learned in the {config.dynamics} mode, "
+        f"{config.train.get('episode_steps', TrainConfig.episode_steps)}-step episodes, obstacle "
+        f"source `{config.obstacle_source}`, {runner}; wall time "
         f"{wall / 60:.1f} min (all invocations).",
         "",
         "![curves](curves.png)",

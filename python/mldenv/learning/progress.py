@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
+from mldenv.records import write_text_atomic
+
 __all__ = ["Monitor", "read_progress", "write_progress"]
 
 FILE = "progress.json"
@@ -26,11 +28,8 @@ def write_progress(
     run_dir: str | Path, steps: int, total: int, success: dict[str, float], phase: str
 ) -> None:
     """Writes ``run_dir``'s progress (atomically: a reader never sees half a file)."""
-    path = Path(run_dir) / FILE
-    tmp = path.with_name(FILE + ".tmp")
     body = {"steps": steps, "total": total, "success": success, "phase": phase}
-    tmp.write_text(json.dumps(body) + "\n")
-    os.replace(tmp, path)
+    write_text_atomic(Path(run_dir) / FILE, json.dumps(body) + "\n")
 
 
 def read_progress(run_dir: str | Path) -> dict[str, Any] | None:

@@ -159,8 +159,10 @@ class Trainer:
             model._last_obs = None
             model._setup_learn(self.config.timesteps, None, reset_num_timesteps=False)
 
-    def train(self) -> None:
-        """Runs until every learner has ``config.timesteps`` steps."""
+    def train(self, on_rollout: Callable[[int, dict[str, float]], None] | None = None) -> None:
+        """Runs until every learner has ``config.timesteps`` steps; after each rollout and
+        update, calls ``on_rollout`` (if given) with the steps so far and each learner's
+        recent training success (as ``progress.json`` has them)."""
         cfg = self.config
         if not self._started:
             self._start()
@@ -183,7 +185,9 @@ class Trainer:
                 csv_file.flush()
                 steps = min(m.num_timesteps for m in self.models.values())
                 bar(steps)
-                self._write_progress(steps)
+                success = self._write_progress(steps)
+                if on_rollout is not None:
+                    on_rollout(steps, success)
                 if cfg.checkpoint_every and (
                     steps // cfg.checkpoint_every > (steps - cfg.n_steps) // cfg.checkpoint_every
                     or steps >= total
@@ -193,9 +197,10 @@ class Trainer:
             csv_file.close()
             bar(None)
 
-    def _write_progress(self, steps: int) -> None:
+    def _write_progress(self, steps: int) -> dict[str, float]:
         success = {a: float(np.mean(r)) for a, r in self._recent.items() if r}
         write_progress(self.run_dir, steps, self.config.timesteps, success, "training")
+        return success
 
     def _rollout(self, writer: csv.DictWriter[str]) -> None:
         """One rollout of ``n_steps`` world steps: every learner's buffer fills. The

@@ -73,7 +73,7 @@ class SB3VecEnv(VecEnv):
         self.venv.close()
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
-        frames = self.venv.render()
+        frames: tuple[Any, ...] | None = self.venv.render()
         return None if frames is None else np.asarray(frames[0])
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:

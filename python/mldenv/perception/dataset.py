@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mldenv.records import write_text_atomic
 from mldenv.sensing.labels import CLASSES, NUM_CLASSES
 
 __all__ = [
@@ -78,9 +79,7 @@ def write_manifest(
     """Writes the manifest (atomically) listing ``shards`` in order, with ``meta``."""
     directory = Path(directory)
     body = {"version": FORMAT_VERSION, "classes": list(CLASSES), **meta, "shards": list(shards)}
-    tmp = directory / (MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(body, indent=1) + "\n")
-    os.replace(tmp, directory / MANIFEST)
+    write_text_atomic(directory / MANIFEST, json.dumps(body, indent=1) + "\n")
 
 
 def read_manifest(directory: str | os.PathLike[str]) -> dict[str, Any]:

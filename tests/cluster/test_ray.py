@@ -1,0 +1,284 @@
+"""Ray: the experiment's runs as Ray tasks (the same results as the local runner, a killed
+driver started again redoes no finished run), a sweep of ``train`` as Tune trials, the
+two-arm env trained by RLlib with 0 and 2 env runners, the embedded Ray on the loopback
+interface only, and bad input named.
+
+Every test starts its own local Ray (in this process, or in the command it runs) and
+stops it; subprocesses are bounded in time and killed with their process group.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ray = pytest.importorskip("ray", reason='the Ray tests need the extra: pip install "mldenv[ray]"')
+
+from mldenv.cli import main  # noqa: E402  (after the skip: these need Ray)
+from mldenv.cluster import RayExecutor, ray_session, sweep  # noqa: E402
+from mldenv.cluster.rllib import ENV_NAME, env_creator, ppo_config  # noqa: E402
+
+TOML = """
+[train]
+cells = 2
+n_steps = 32
+batch_size = 32
+n_epochs = 1
+episode_steps = 10
+tensorboard = false
+"""
+#: A tiny experiment: one condition, the kinematic mode only, one scenario.
+TINY = [
+    "--timesteps", "32", "--eval-episodes", "1", "--eval-dynamics", "kinematic",
+    "--scenarios", "in_the_way", "--scenario-episodes", "1", "--conditions", "person",
+    "--quiet",
+]  # fmt: skip
+#: What differs between two runs of the same seeds: wall times.
+TIMES = {"train_seconds", "seconds", "wall_seconds"}
+
+
+@pytest.fixture
+def tiny(tmp_path: Path) -> Path:
+    (tmp_path / "tiny.toml").write_text(TOML)
+    return tmp_path / "tiny.toml"
+
+
+def untimed(value: object) -> object:
+    """``value`` (parsed JSON) without its wall times."""
+    if isinstance(value, dict):
+        return {k: untimed(v) for k, v in value.items() if k not in TIMES}
+    if isinstance(value, list):
+        return [untimed(v) for v in value]
+    return value
+
+
+def results(out: Path) -> dict[str, object]:
+    """Every result file of an experiment's output, by relative path: JSON without wall
+    times, CSV as text (the plots and the report, which states the runner, left out)."""
+    files: dict[str, object] = {}
+    for path in sorted(out.rglob("*")):
+        rel = str(path.relative_to(out))
+        if path.suffix == ".json" and path.name not in ("timing.json", "progress.json"):
+            files[rel] = untimed(json.loads(path.read_text()))
+        elif path.suffix == ".csv":
+            files[rel] = path.read_text()
+    return files
+
+
+def test_reproduce_on_ray_equals_the_local_runner(tmp_path: Path, tiny: Path) -> None:
+    base = ["reproduce", "--config", str(tiny), "--seeds", "2", "--workers", "2", *TINY]
+    assert main([*base, "--output", str(tmp_path / "local")]) == 0
+    assert main([*base, "--output", str(tmp_path / "ray"), "--ray"]) == 0
+    local, on_ray = results(tmp_path / "local"), results(tmp_path / "ray")
+    assert "runs/person/seed1/evaluation.json" in local
+    assert "baselines" in " ".join(local) and "runs/person/seed0/episodes.csv" in local
+    assert local.keys() == on_ray.keys()
+    for name in local:
+        assert on_ray[name] == local[name], name
+    report = (tmp_path / "ray" / "report.md").read_text()
+    assert "each run a Ray task of 1 CPU on a local Ray of 2 CPUs" in report
+    assert "2 runs at a time in local processes" in (tmp_path / "local" / "report.md").read_text()
+    assert not ray.is_initialized(), "the command stops the Ray it started"
+
+
+def _finished(run: Path) -> bool:
+    progress = run / "progress.json"
+    return progress.is_file() and json.loads(progress.read_text())["phase"] == "done"
+
+
+@pytest.fixture
+def process_group() -> Iterator[list[subprocess.Popen[bytes]]]:
+    """Started processes, each in a group of its own, killed with it at the end."""
+    started: list[subprocess.Popen[bytes]] = []
+    yield started
+    for proc in started:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait(timeout=30)
+
+
+def test_a_killed_driver_started_again_redoes_no_finished_run(
+    tmp_path: Path, tiny: Path, process_group: list[subprocess.Popen[bytes]]
+) -> None:
+    out = tmp_path / "results"
+    # 400 steps (13 rollouts): long enough that the second run is still training when
+    # the first one finishes with one run at a time.
+    args = ["reproduce", "--config", str(tiny), "--seeds", "2", "--workers", "1", *TINY]
+    args[args.index("--timesteps") + 1] = "400"
+    cmd = [sys.executable, "-m", "mldenv", *args, "--output", str(out), "--ray"]
+    driver = subprocess.Popen(
+        cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    process_group.append(driver)
+    runs = [out / "runs" / "person" / f"seed{s}" for s in range(2)]
+    deadline = time.monotonic() + 240
+    while not any(_finished(r) for r in runs):
+        assert driver.poll() is None, "the driver ended before a run finished"
+        assert time.monotonic() < deadline, "no run finished in 240 s"
+        time.sleep(0.2)
+    driver.kill()  # the driver alone, as a crash would; Ray's processes follow it
+    driver.wait(timeout=30)
+    done = next(r for r in runs if _finished(r))
+    # Every file but progress.json, which the runner marks "done" again.
+    kept = {p: p.stat().st_mtime_ns for p in done.rglob("*") if p.is_file()}
+    del kept[done / "progress.json"]
+    result = json.loads((done / "evaluation.json").read_text())
+    assert not (out / "report.md").exists()
+    assert main([*args, "--output", str(out), "--ray"]) == 0
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept, "a finished run was redone"
+    assert json.loads((done / "evaluation.json").read_text()) == result
+    assert all(_finished(r) for r in runs) and (out / "report.md").is_file()
+
+
+def test_sweep_trains_each_point_as_a_tune_trial(tmp_path: Path, tiny: Path) -> None:
+    runs = tmp_path / "sweep"
+    args = ["train", "--config", str(tiny), "--timesteps", "64", "--run-dir", str(runs)]
+    assert main([*args, "--sweep", "seed=0,1", "--ray"]) == 0
+    summary = json.loads((runs / "sweep.json").read_text())
+    assert [Path(r["run_dir"]).name for r in summary] == ["seed=0", "seed=1"]
+    for r in summary:
+        assert r["report"]["done"] and r["report"]["timesteps"] == 64
+        assert set(r["report"]) >= {"success_robot_1", "success_robot_2"}
+        for agent in ("robot_1", "robot_2"):
+            assert (Path(r["run_dir"]) / agent / "model.zip").is_file()
+    # A trial trains as `mldenv train` does: the same episodes, step for step.
+    assert main([*args[:-1], str(tmp_path / "local"), "--seed", "1"]) == 0
+    local = (tmp_path / "local" / "episodes.csv").read_text()
+    assert (runs / "seed=1" / "episodes.csv").read_text() == local
+    assert (runs / "tune").is_dir() and not ray.is_initialized()
+    # Started again: finished runs are kept as they are.
+    models = {p: p.stat().st_mtime_ns for p in runs.glob("seed=*/robot_*/model.zip")}
+    assert main([*args, "--sweep", "seed=0,1", "--ray"]) == 0
+    assert {p: p.stat().st_mtime_ns for p in models} == models
+    assert json.loads((runs / "sweep.json").read_text()) == summary
+
+
+def test_bad_ray_input_is_named(tiny: Path, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="num_cpus is for the embedded Ray"):
+        with ray_session("auto", num_cpus=2):
+            pass
+    with pytest.raises(ValueError, match="num_cpus must be >= 1"):
+        with ray_session(num_cpus=0):
+            pass
+    with pytest.raises(ValueError, match="address must name a Ray cluster"):
+        with ray_session(""):
+            pass
+    with pytest.raises(ValueError, match="grid must name at least one"):
+        sweep({}, {}, tmp_path)
+    with pytest.raises(ValueError, match=r"grid\['seed'\] must be a non-empty list"):
+        sweep({"seed": []}, {}, tmp_path)
+    with pytest.raises(ValueError, match=r"\['seed'\] are both swept and fixed"):
+        sweep({"seed": [0]}, {"seed": 1}, tmp_path)
+    with pytest.raises(ValueError, match="learning_rat"):
+        sweep({"learning_rat": [0.1]}, {}, tmp_path)
+    with pytest.raises(ValueError, match="num_env_runners must be >= 0"):
+        ppo_config(num_env_runners=-1)
+    train = ["train", "--config", str(tiny), "--run-dir", str(tmp_path / "r")]
+    with pytest.raises(SystemExit, match="expected NAME=VALUE"):
+        main([*train, "--sweep", "seed"])
+    with pytest.raises(SystemExit, match="names 'seed' twice"):
+        main([*train, "--sweep", "seed=0", "--sweep", "seed=1"])
+    with pytest.raises(SystemExit, match="--ray trains on Ray with --sweep"):
+        main([*train, "--ray"])
+    assert not ray.is_initialized() and not (tmp_path / "r").exists()
+
+
+@pytest.fixture(scope="module")
+def local_ray() -> Iterator[object]:
+    with ray_session(num_cpus=2) as session:
+        yield session
+    assert not ray.is_initialized()
+
+
+def listening(port: int) -> set[str]:
+    """The local addresses (hex, as /proc/net has them) of the sockets listening on
+    ``port``, IPv4 and IPv6."""
+    out = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            address, _, hex_port = local.partition(":")
+            if state == "0A" and int(hex_port, 16) == port:
+                out.add(address)
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").is_file(), reason="reads Linux's socket tables")
+def test_the_embedded_ray_listens_on_the_loopback_interface_only(local_ray: object) -> None:
+    host, _, port = ray.get_runtime_context().gcs_address.rpartition(":")
+    assert host == "127.0.0.1"
+    addresses = listening(int(port))
+    loopback = {"0100007F", "0000000000000000FFFF00000100007F"}
+    assert addresses and addresses <= loopback, addresses
+    # What a remote machine would reach: the GCS port on this host's other addresses.
+    others = {a for a in socket.gethostbyname_ex(socket.gethostname())[2] if a != "127.0.0.1"}
+    for address in others:
+        with socket.socket() as s:
+            s.settimeout(2)
+            assert s.connect_ex((address, int(port))) != 0, address
+
+
+def test_executor_runs_calls_as_tasks_and_refuses_bad_input(local_ray: object) -> None:
+    def pid() -> int:
+        return os.getpid()
+
+    with RayExecutor() as pool:
+        futures = [pool.submit(pid) for _ in range(3)]
+        pids = [f.result(timeout=60) for f in futures]
+    assert len(set(pids)) == 3, "each run gets a worker process of its own"
+    assert os.getpid() not in pids
+    assert ray.is_initialized(), "a Ray the caller started is left running"
+    with pytest.raises(RuntimeError, match="after shutdown"):
+        pool.submit(pid)
+    with pytest.raises(ValueError, match="cpus_per_run must be > 0"):
+        RayExecutor(cpus_per_run=0)
+
+
+def test_rllib_env_is_the_two_arm_cell() -> None:
+    env = env_creator({"human": False})
+    try:
+        obs, _ = env.reset(seed=3)
+        assert set(obs) == {"robot_1", "robot_2"}
+        assert env.observation_space["robot_1"].contains(obs["robot_1"])
+        actions = {a: env.action_space[a].sample() for a in obs}
+        _, rewards, terminated, truncated, _ = env.step(actions)
+        assert set(rewards) == {"robot_1", "robot_2"} and "__all__" in truncated
+        assert not terminated["__all__"]
+    finally:
+        env.close()
+    with pytest.raises(TypeError, match="dance"):
+        env_creator({"dance": True})
+
+
+@pytest.mark.parametrize("runners", [0, 2])
+def test_rllib_trains_one_policy_per_arm(local_ray: object, runners: int) -> None:
+    config = ppo_config({"human": True}, num_env_runners=runners, seed=0).training(
+        train_batch_size_per_learner=160, minibatch_size=40, num_epochs=1
+    )
+    assert config.env == ENV_NAME
+    algo = config.build_algo()
+    try:
+        before = {a: algo.get_module(a).get_state() for a in ("robot_1", "robot_2")}
+        sampled = 0
+        for _ in range(2):
+            result = algo.train()
+            sampled = result["env_runners"]["num_env_steps_sampled_lifetime"]
+        assert sampled >= 2 * 80, "two iterations, each both arms' 160 steps"
+        assert {"robot_1", "robot_2"} <= set(result["learners"])
+        for agent, state in before.items():
+            after = algo.get_module(agent).get_state()
+            changed = [k for k in state if not (state[k] == after[k]).all()]
+            assert changed, f"{agent}'s module did not learn"
+    finally:
+        algo.stop()
