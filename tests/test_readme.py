@@ -3,6 +3,7 @@ one namespace, as a reader pasting them would run them."""
 
 from __future__ import annotations
 
+import importlib.util
 import re
 from pathlib import Path
 
@@ -25,4 +26,6 @@ def test_the_readme_has_examples() -> None:
 def test_examples_run_as_written(page: Path) -> None:
     namespace: dict[str, object] = {"__name__": "__example__"}
     for i, code in enumerate(blocks(page)):
+        if "mldenv.cluster" in code and importlib.util.find_spec("ray") is None:
+            pytest.skip('the Ray examples need the extra: pip install "mldenv[ray]"')
         exec(compile(code, f"{page.name} block {i + 1}", "exec"), namespace)
