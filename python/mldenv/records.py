@@ -7,9 +7,11 @@ Layer 0: imports nothing of mldenv.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
+import uuid
 from collections.abc import Mapping
 from typing import Any, ClassVar, Self, cast
 
@@ -39,10 +41,18 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
     """Writes ``text`` to a temporary file renamed into place: whole or not at all, so a
     run killed while writing leaves no half file that a reader (or a resumed experiment)
     would take for a finished one."""
-    tmp = os.fspath(path) + ".tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    target = os.fspath(path)
+    # A name of its own: two writers of one file (a run and its restarted twin) never
+    # write into each other's temporary file.
+    tmp = f"{target}.{uuid.uuid4().hex}.tmp"
+    try:
+        with open(tmp, "x") as f:
+            f.write(text)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
 
 
 def json_ready(value: Any) -> Any:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -22,6 +21,8 @@ from pathlib import Path
 import pytest
 
 ray = pytest.importorskip("ray", reason='the Ray tests need the extra: pip install "mldenv[ray]"')
+#: Each test ends by itself or fails here: none waits on Ray for ever.
+pytestmark = pytest.mark.timeout(300)
 
 from mldenv.cli import main  # noqa: E402  (after the skip: these need Ray)
 from mldenv.cluster import RayExecutor, ray_session, sweep  # noqa: E402
@@ -127,8 +128,11 @@ def test_a_killed_driver_started_again_redoes_no_finished_run(
         assert driver.poll() is None, "the driver ended before a run finished"
         assert time.monotonic() < deadline, "no run finished in 240 s"
         time.sleep(0.2)
-    driver.kill()  # the driver alone, as a crash would; Ray's processes follow it
+    driver.kill()  # the driver alone, as a crash would
     driver.wait(timeout=30)
+    # Its workers too before the driver starts again (a cluster ends a dead driver's tasks
+    # in its own time; two runs writing one directory is not what this tests).
+    os.killpg(driver.pid, signal.SIGKILL)
     done = next(r for r in runs if _finished(r))
     # Every file but progress.json, which the runner marks "done" again.
     kept = {p: p.stat().st_mtime_ns for p in done.rglob("*") if p.is_file()}
@@ -148,7 +152,9 @@ def test_sweep_trains_each_point_as_a_tune_trial(tmp_path: Path, tiny: Path) -> 
     summary = json.loads((runs / "sweep.json").read_text())
     assert [Path(r["run_dir"]).name for r in summary] == ["seed=0", "seed=1"]
     for r in summary:
-        assert r["report"]["done"] and r["report"]["timesteps"] == 64
+        assert r["report"]["finished"] and r["report"]["timesteps"] == 64
+        progress = json.loads((Path(r["run_dir"]) / "progress.json").read_text())
+        assert progress["phase"] == "trained"
         assert set(r["report"]) >= {"success_robot_1", "success_robot_2"}
         for agent in ("robot_1", "robot_2"):
             assert (Path(r["run_dir"]) / agent / "model.zip").is_file()
@@ -162,6 +168,10 @@ def test_sweep_trains_each_point_as_a_tune_trial(tmp_path: Path, tiny: Path) -> 
     assert main([*args, "--sweep", "seed=0,1", "--ray"]) == 0
     assert {p: p.stat().st_mtime_ns for p in models} == models
     assert json.loads((runs / "sweep.json").read_text()) == summary
+    # Not with other options: the runs there are not those.
+    other = [*args, "--sweep", "seed=0,1", "--ray", "--n-steps", "16"]
+    with pytest.raises(ValueError, match=r"seed=0 holds a run with other \['n_steps'\]"):
+        main(other)
 
 
 def test_bad_ray_input_is_named(tiny: Path, tmp_path: Path) -> None:
@@ -182,6 +192,14 @@ def test_bad_ray_input_is_named(tiny: Path, tmp_path: Path) -> None:
         sweep({"seed": [0]}, {"seed": 1}, tmp_path)
     with pytest.raises(ValueError, match="learning_rat"):
         sweep({"learning_rat": [0.1]}, {}, tmp_path)
+    with pytest.raises(ValueError, match=r"grid\['seed'\] repeats a value"):
+        sweep({"seed": [0, 0]}, {}, tmp_path)
+    with pytest.raises(ValueError, match=r"grid\['human'\] holds \['false'\]: human takes bool"):
+        sweep({"human": ["false"]}, {}, tmp_path)
+    with pytest.raises(ValueError, match=r"grid\['seed'\] holds \[True\]: seed takes int"):
+        sweep({"seed": [True]}, {}, tmp_path)
+    with pytest.raises(ValueError, match="a value with '/' cannot name a run directory"):
+        sweep({"robot_2": ["scripted", "a/b"]}, {}, tmp_path)
     with pytest.raises(ValueError, match="num_env_runners must be >= 0"):
         ppo_config(num_env_runners=-1)
     train = ["train", "--config", str(tiny), "--run-dir", str(tmp_path / "r")]
@@ -191,6 +209,17 @@ def test_bad_ray_input_is_named(tiny: Path, tmp_path: Path) -> None:
         main([*train, "--sweep", "seed=0", "--sweep", "seed=1"])
     with pytest.raises(SystemExit, match="--ray trains on Ray with --sweep"):
         main([*train, "--ray"])
+    with pytest.raises(SystemExit, match=r"\['True'\] are neither TOML values"):
+        main([*train, "--sweep", "human=True"])
+    with pytest.raises(SystemExit, match="--cpus-per-run is a reservation on Ray"):
+        main([*train, "--cpus-per-run", "2"])
+    reproduce = ["reproduce", "--output", str(tmp_path / "r"), "--cpus-per-run"]
+    with pytest.raises(SystemExit, match="--cpus-per-run is a reservation on Ray"):
+        main([*reproduce, "2"])
+    for bad in ("0", "nan", "inf", "two"):
+        with pytest.raises(SystemExit) as exit_:
+            main([*reproduce, bad, "--ray"])
+        assert exit_.value.code == 2, "argparse's usage error, naming --cpus-per-run"
     assert not ray.is_initialized() and not (tmp_path / "r").exists()
 
 
@@ -201,16 +230,40 @@ def local_ray() -> Iterator[object]:
     assert not ray.is_initialized()
 
 
-def listening(port: int) -> set[str]:
-    """The local addresses (hex, as /proc/net has them) of the sockets listening on
-    ``port``, IPv4 and IPv6."""
-    out = set()
+def descendants(pid: int) -> set[int]:
+    """``pid`` and every process below it (from /proc)."""
+    children: dict[int, set[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), set()).add(int(stat.parent.name))
+    out, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        out.add(p)
+        todo += children.get(p, set()) - out
+    return out
+
+
+def listening_addresses(pids: set[int]) -> dict[str, set[int]]:
+    """The local addresses (hex, as /proc/net has them) of the listening TCP sockets of
+    ``pids``, each with its ports."""
+    inodes = set()
+    for pid in pids:
+        try:
+            links = [os.readlink(fd) for fd in Path(f"/proc/{pid}/fd").iterdir()]
+        except OSError:
+            continue
+        inodes |= {link[8:-1] for link in links if link.startswith("socket:[")}
+    out: dict[str, set[int]] = {}
     for table in ("/proc/net/tcp", "/proc/net/tcp6"):
         for line in Path(table).read_text().splitlines()[1:]:
-            local, state = line.split()[1], line.split()[3]
-            address, _, hex_port = local.partition(":")
-            if state == "0A" and int(hex_port, 16) == port:
-                out.add(address)
+            cols = line.split()
+            address, _, port = cols[1].partition(":")
+            if cols[3] == "0A" and cols[9] in inodes:
+                out.setdefault(address, set()).add(int(port, 16))
     return out
 
 
@@ -218,31 +271,48 @@ def listening(port: int) -> set[str]:
 def test_the_embedded_ray_listens_on_the_loopback_interface_only(local_ray: object) -> None:
     host, _, port = ray.get_runtime_context().gcs_address.rpartition(":")
     assert host == "127.0.0.1"
-    addresses = listening(int(port))
-    loopback = {"0100007F", "0000000000000000FFFF00000100007F"}
-    assert addresses and addresses <= loopback, addresses
-    # What a remote machine would reach: the GCS port on this host's other addresses.
-    others = {a for a in socket.gethostbyname_ex(socket.gethostname())[2] if a != "127.0.0.1"}
-    for address in others:
-        with socket.socket() as s:
-            s.settimeout(2)
-            assert s.connect_ex((address, int(port))) != 0, address
+    # Every server of this driver and the processes it started: GCS, raylet, workers,
+    # agents.
+    addresses = listening_addresses(descendants(os.getpid()))
+    ports = set().union(*addresses.values())
+    assert int(port) in ports and len(ports) >= 4, addresses
+    loopback = {"0100007F", "0000000000000000FFFF00000100007F", "00000000000000000000000001000000"}
+    assert set(addresses) <= loopback, addresses
 
 
 def test_executor_runs_calls_as_tasks_and_refuses_bad_input(local_ray: object) -> None:
-    def pid() -> int:
-        return os.getpid()
+    def pid() -> tuple[int, float]:
+        return os.getpid(), ray.get_runtime_context().get_assigned_resources()["CPU"]
 
-    with RayExecutor() as pool:
+    with RayExecutor(cpus_per_run=0.5) as pool:
         futures = [pool.submit(pid) for _ in range(3)]
         pids = [f.result(timeout=60) for f in futures]
-    assert len(set(pids)) == 3, "each run gets a worker process of its own"
-    assert os.getpid() not in pids
+    assert len({p for p, _ in pids}) == 3, "each run gets a worker process of its own"
+    assert os.getpid() not in {p for p, _ in pids}
+    assert {cpus for _, cpus in pids} == {0.5}, "each task holds its reservation"
     assert ray.is_initialized(), "a Ray the caller started is left running"
+    assert str(pool) == "each run a Ray task of 0.5 CPUs on the Ray this process runs, of 2 CPUs"
     with pytest.raises(RuntimeError, match="after shutdown"):
         pool.submit(pid)
-    with pytest.raises(ValueError, match="cpus_per_run must be > 0"):
-        RayExecutor(cpus_per_run=0)
+    for bad in (0, -1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="cpus_per_run must be a positive number"):
+            RayExecutor(cpus_per_run=bad)
+    with pytest.raises(ValueError, match=r"cpus_per_run \(3\) is more than the local Ray's 2"):
+        RayExecutor(cpus_per_run=3)
+
+
+def test_executor_cancels_the_runs_left_when_the_block_fails(local_ray: object) -> None:
+    def sleep() -> None:
+        time.sleep(120)
+
+    start = time.monotonic()
+    with pytest.raises(KeyError):
+        with RayExecutor() as pool:
+            future = pool.submit(sleep)
+            raise KeyError("a run failed")
+    assert time.monotonic() - start < 60, "the block waited for the run it should cancel"
+    with pytest.raises(ray.exceptions.TaskCancelledError):
+        future.result(timeout=10)
 
 
 def test_rllib_env_is_the_two_arm_cell() -> None:
@@ -274,7 +344,7 @@ def test_rllib_trains_one_policy_per_arm(local_ray: object, runners: int) -> Non
         for _ in range(2):
             result = algo.train()
             sampled = result["env_runners"]["num_env_steps_sampled_lifetime"]
-        assert sampled >= 2 * 80, "two iterations, each both arms' 160 steps"
+        assert sampled >= 2 * 160, "two iterations of at least 160 steps each"
         assert {"robot_1", "robot_2"} <= set(result["learners"])
         for agent, state in before.items():
             after = algo.get_module(agent).get_state()

@@ -15,7 +15,8 @@ from mldenv.learning.arms import ArmPolicy
 from mldenv.learning.config import TrainConfig
 from mldenv.learning.episodes import read_episodes
 from mldenv.learning.lockstep import AgentVecEnv, SharedWorld, row
-from mldenv.learning.trainer import Trainer
+from mldenv.learning.progress import TRAINED
+from mldenv.learning.trainer import Trainer, train_run
 from mldenv.world.config import WorkspaceConfig
 
 TINY: dict[str, Any] = {
@@ -298,3 +299,24 @@ def test_the_experiment_refuses_an_unknown_shield() -> None:
     with pytest.raises(ValueError, match="shield must be None or 'ssm'"):
         ExperimentConfig(shield="iso")
     assert ExperimentConfig(shield="ssm").scenario_runs["shield"] == "ssm"
+
+
+def test_train_run_reports_each_rollout_and_marks_the_run_trained(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    reports: list[tuple[int, dict[str, float]]] = []
+    config = TrainConfig(**{**TINY, "timesteps": 96, "checkpoint_every": 32})
+    train_run(config, run, lambda steps, success: reports.append((steps, dict(success))))
+    # One report per 32-step rollout, as progress.json had them, the last at the end.
+    assert [s for s, _ in reports] == [32, 64, 96]
+    assert all(set(success) <= {"robot_1", "robot_2"} for _, success in reports)
+    progress = json.loads((run / "progress.json").read_text())
+    assert progress["phase"] == TRAINED and progress["steps"] == 96
+    assert progress["success"] == reports[-1][1]
+    assert (run / "robot_1" / "model.zip").is_file() and (run / "robot_2" / "model.zip").is_file()
+    # Again to a longer total: it goes on from the checkpoint at 96 (a new run would
+    # start a new log), not from the start.
+    before = read_episodes(run / "episodes.csv")["robot_1"]
+    train_run(TrainConfig(**{**TINY, "timesteps": 128, "checkpoint_every": 32}), run)
+    assert json.loads((run / "progress.json").read_text())["steps"] == 128
+    after = read_episodes(run / "episodes.csv")["robot_1"]
+    assert after[: len(before)] == before and len(after) > len(before)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import tomllib
 from pathlib import Path
@@ -76,10 +77,27 @@ def _add_ray(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument(
         "--cpus-per-run",
         dest="cpus_per_run",
-        type=float,
-        default=1.0,
-        help="CPUs each run reserves on Ray (1: a run trains in one process, torch on one thread)",
+        type=_cpus,
+        help="CPUs each run reserves on Ray (default 1: a run trains in one process, torch "
+        "on one thread)",
     )
+
+
+def _cpus(value: str) -> float:
+    try:
+        cpus = float(value)
+    except ValueError:
+        cpus = math.nan
+    if not 0 < cpus < math.inf:
+        raise argparse.ArgumentTypeError(f"must be a positive number of CPUs, got {value!r}")
+    return cpus
+
+
+def _cpus_per_run(args: argparse.Namespace, on_ray: bool) -> float:
+    """``--cpus-per-run`` (1 if not given); refused where nothing runs on Ray."""
+    if args.cpus_per_run is not None and not on_ray:
+        raise SystemExit("--cpus-per-run is a reservation on Ray: pass --ray (or --sweep)")
+    return 1.0 if args.cpus_per_run is None else float(args.cpus_per_run)
 
 
 def _scenarios(value: str) -> str | tuple[str, ...]:
@@ -147,18 +165,29 @@ def _train_options(args: argparse.Namespace) -> dict[str, Any]:
     return d
 
 
+#: A value given as a bare word (a name such as ``kinematic``), read as a string.
+BARE_WORD = re.compile(r"[A-Za-z_][\w.\-/]*")
+
+
 def _sweep_axis(spec: str) -> tuple[str, list[Any]]:
-    """``NAME=V1,V2,...`` as the option's name and values (each read as a TOML value, a
-    bare word as a string)."""
+    """``NAME=V1,V2,...`` as the option's name and values: read as the items of a TOML
+    array (so ``true``, ``0.5``, ``[0.3, 1.5]``, ``"a b"``), or else as comma-separated
+    bare words (``kinematic,physics``), each a string."""
     name, sep, values = spec.partition("=")
     if not sep or not name or not values:
         raise SystemExit(f"--sweep {spec!r}: expected NAME=VALUE[,VALUE...], e.g. seed=0,1,2")
-    out: list[Any] = []
-    for item in values.split(","):
-        try:
-            out.append(tomllib.loads(f"v = {item}")["v"])
-        except tomllib.TOMLDecodeError:
-            out.append(item)
+    try:
+        out: list[Any] = tomllib.loads(f"v = [{values}]")["v"]
+    except tomllib.TOMLDecodeError:
+        out = values.split(",")
+        bad = [w for w in out if not BARE_WORD.fullmatch(w) or w in ("True", "False", "None")]
+        if bad:
+            raise SystemExit(
+                f"--sweep {spec!r}: {bad} are neither TOML values (true, 0.5, [1, 2], "
+                '"text") nor bare words'
+            ) from None
+    if not out:
+        raise SystemExit(f"--sweep {spec!r}: give at least one value")
     return name.replace("-", "_"), out
 
 
@@ -178,12 +207,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         if name in grid:
             raise SystemExit(f"--sweep names {name!r} twice: give its values once")
         grid[name] = values
+    # The swept values win over the same options in --config (as flags do).
+    base = {k: v for k, v in _train_options(args).items() if k not in grid}
     summary = sweep(
         grid,
-        _train_options(args),
+        base,
         args.run_dir,
         address=_ray_address(args.ray),
-        cpus_per_trial=args.cpus_per_run,
+        cpus_per_trial=_cpus_per_run(args, on_ray=True),
     )
     for run in summary:
         report = run["report"]
@@ -204,6 +235,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         return _cmd_sweep(args)
     if args.ray is not None:
         raise SystemExit("--ray trains on Ray with --sweep: one run trains here")
+    _cpus_per_run(args, on_ray=False)
     run_dir = Path(args.run_dir)
     if args.resume:
         trainer = Trainer.resume(run_dir, args.timesteps)
@@ -325,15 +357,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         shield=args.shield,
         train=base,
     )
-    executor = None
-    if args.ray is not None:
+    cpus_per_run = _cpus_per_run(args, args.ray is not None)
+    if args.ray is None:
+        report = reproduce(exp, progress=not args.quiet)
+    else:
         from mldenv.cluster.runtime import RayExecutor
 
         address = _ray_address(args.ray)
-        # The embedded Ray holds as many runs at once as --workers.
-        cpus = None if address else math.ceil(args.workers * args.cpus_per_run)
-        executor = RayExecutor(address, args.cpus_per_run, num_cpus=cpus)
-    report = reproduce(exp, progress=not args.quiet, executor=executor)
+        # The embedded Ray has room for --workers runs at once.
+        cpus = None if address else math.ceil(args.workers * cpus_per_run)
+        with RayExecutor(address, cpus_per_run, num_cpus=cpus) as executor:
+            report = reproduce(exp, progress=not args.quiet, executor=executor)
     print(report.read_text())
     return 0
 

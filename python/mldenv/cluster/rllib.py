@@ -3,12 +3,14 @@
 The PettingZoo env (:class:`~mldenv.envs.parallel.SharedWorkspaceParallelEnv`) is wrapped
 in RLlib's ``ParallelPettingZooEnv`` and registered as :data:`ENV_NAME`; ``robot_1`` and
 ``robot_2`` map to modules of the same names. :func:`ppo_config` is a PPO config on the
-new API stack with this package's training defaults (:class:`~mldenv.learning.config.
-TrainConfig`: the kinematic mode, the training joint limits, the discount, GAE, clip,
-entropy, rollout and minibatch sizes, the policy's layer sizes); the observation's dict is
-flattened for RLlib's default MLP encoder (the LSTM obstacle encoder is SB3's, in
-:mod:`mldenv.learning`). Every setting can be changed on the returned config, as RLlib's
-methods do::
+new API stack with this package's training defaults where RLlib has the same knob
+(:class:`~mldenv.learning.config.TrainConfig`: the kinematic mode, the training joint
+limits, the discount, GAE, clip, entropy, epochs, batch and minibatch sizes, the policy's
+layer sizes). It differs from :mod:`mldenv.learning`'s SB3 training in what RLlib does
+not have in the same form: the observation's dict is flattened for RLlib's MLP encoder
+(the LSTM obstacle encoder is SB3's), observations are not normalized (SB3's
+``VecNormalize``), and the value network has the policy's layer sizes (SB3's is 32 x 32).
+Every setting can be changed on the returned config, as RLlib's methods do::
 
     from mldenv.cluster import ray_session
     from mldenv.cluster.rllib import ppo_config
@@ -99,7 +101,8 @@ def ppo_config(
         .multi_agent(policies=set(AGENTS), policy_mapping_fn=_module_of)
         .rl_module(
             rl_module_spec=MultiRLModuleSpec(rl_module_specs={a: RLModuleSpec() for a in AGENTS}),
-            model_config=DefaultModelConfig(fcnet_hiddens=list(train.pi)),
+            # A value network of its own, as SB3's (RLlib shares the encoder by default).
+            model_config=DefaultModelConfig(fcnet_hiddens=list(train.pi), vf_share_layers=False),
         )
         .training(
             gamma=train.gamma,

@@ -12,14 +12,16 @@ process pool, and the results land in the same directories.
 from __future__ import annotations
 
 import importlib
+import math
 import os
 from collections.abc import Callable, Iterator
+from concurrent import futures
 from concurrent.futures import Executor, Future
 from contextlib import AbstractContextManager, contextmanager
 from types import ModuleType
 from typing import Any, TypeVar
 
-__all__ = ["LOOPBACK_ENV", "RayExecutor", "import_ray", "ray_session"]
+__all__ = ["LOOPBACK_ENV", "RayExecutor", "check_reservation", "import_ray", "ray_session"]
 
 T = TypeVar("T")
 
@@ -41,11 +43,11 @@ def import_ray() -> ModuleType:
 
 @contextmanager
 def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[ModuleType]:
-    """Connects to the Ray cluster at ``address`` (``host:port`` or ``auto``), or with
-    ``address=None`` starts a local Ray of ``num_cpus`` CPUs (default: this machine's)
-    listening on the loopback interface only, without its dashboard and usage reporting;
-    yields the ``ray`` module and on exit stops what it started. A Ray the caller started
-    is used as it is and left running.
+    """Connects to the Ray cluster at ``address`` (``host:port`` or ``auto``), or with ``address=None`` starts a local Ray of ``num_cpus`` CPUs (default:
+    this machine's) listening on the loopback interface only, without its dashboard and
+    usage reporting, whatever ``RAY_ADDRESS`` or a running ``ray start`` say; yields the
+    ``ray`` module and on exit stops what it started. A Ray the caller started is used as
+    it is and left running.
     """
     if address is not None and num_cpus is not None:
         raise ValueError("num_cpus is for the embedded Ray: a cluster has its own")
@@ -53,12 +55,13 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
         raise ValueError(f"num_cpus must be >= 1, got {num_cpus}")
     if address is not None and not address:
         raise ValueError("address must name a Ray cluster (host:port or 'auto')")
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray = import_ray()
     started = not ray.is_initialized()
     if started and address is None:
         with _one_machine():
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+            ray.init(
+                address="local", num_cpus=num_cpus, include_dashboard=False, log_to_driver=False
+            )
     elif started:
         ray.init(address=address, log_to_driver=False)
     try:
@@ -68,43 +71,76 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
             ray.shutdown()
 
 
+#: What the embedded Ray's processes read from the environment when they start.
+ONE_MACHINE_ENV = {LOOPBACK_ENV: "0", "RAY_USAGE_STATS_ENABLED": "0"}
+
+
 @contextmanager
 def _one_machine() -> Iterator[None]:
-    """Ray in one-machine mode while the block runs: :data:`LOOPBACK_ENV` for the
-    processes Ray starts, and the value Ray read from it when it was imported (a caller may
-    have imported Ray before this package set it), both restored after."""
+    """Ray in one-machine mode while the block runs: :data:`ONE_MACHINE_ENV` for the
+    processes Ray starts, and the value Ray read from :data:`LOOPBACK_ENV` when it was
+    imported (a caller may have imported Ray before this package set it), all restored
+    after."""
     from ray._private import ray_constants
 
-    before_env, before = os.environ.get(LOOPBACK_ENV), ray_constants.ENABLE_RAY_CLUSTER
-    os.environ[LOOPBACK_ENV] = "0"
+    before_env = {k: os.environ.get(k) for k in ONE_MACHINE_ENV}
+    before = ray_constants.ENABLE_RAY_CLUSTER
+    os.environ.update(ONE_MACHINE_ENV)
     ray_constants.ENABLE_RAY_CLUSTER = False
     try:
         yield
     finally:
         ray_constants.ENABLE_RAY_CLUSTER = before
-        if before_env is None:
-            del os.environ[LOOPBACK_ENV]
-        else:
-            os.environ[LOOPBACK_ENV] = before_env
+        for key, value in before_env.items():
+            if value is None:
+                del os.environ[key]
+            else:
+                os.environ[key] = value
+
+
+def check_reservation(ray: ModuleType, address: str | None, cpus: float, name: str) -> float:
+    """The CPUs of the Ray ``ray`` is connected to; ``ValueError`` naming ``name`` if a
+    local Ray (``address`` None) has fewer than one task reserves (``cpus``): the task
+    would wait for ever. On a cluster it waits for the autoscaler to add a node."""
+    have = float(ray.cluster_resources().get("CPU", 0))
+    if address is None and have < cpus:
+        raise ValueError(f"{name} ({cpus:g}) is more than the local Ray's {have:g} CPUs")
+    return have
 
 
 class RayExecutor(Executor):
     """Runs each submitted call as a Ray task of ``cpus_per_run`` CPUs on the cluster at
     ``address`` (``None``: an embedded local Ray of ``num_cpus`` CPUs, by default as many
     as this machine has), started on construction and stopped by :meth:`shutdown`.
+
+    Raises ``ValueError`` if ``cpus_per_run`` is not a positive finite number, or if the
+    embedded Ray has fewer CPUs than one run reserves (its task would wait for ever). On a
+    cluster, a reservation no node holds waits for the autoscaler to add one.
     """
 
     def __init__(
         self, address: str | None = None, cpus_per_run: float = 1.0, num_cpus: int | None = None
     ) -> None:
-        if not cpus_per_run > 0:
-            raise ValueError(f"cpus_per_run must be > 0, got {cpus_per_run}")
+        if not 0 < cpus_per_run < math.inf:
+            raise ValueError(f"cpus_per_run must be a positive number, got {cpus_per_run}")
         self.cpus_per_run = cpus_per_run
-        self.address = address
+        running = import_ray().is_initialized()
         self._session: AbstractContextManager[ModuleType] | None = ray_session(address, num_cpus)
         self._ray = self._session.__enter__()
+        self._refs: list[Any] = []
+        self._futures: list[Future[Any]] = []
+        try:
+            cpus = check_reservation(self._ray, address, cpus_per_run, "cpus_per_run")
+        except ValueError:
+            self.shutdown()
+            raise
+        if running:
+            self._where = f"the Ray this process runs, of {_cpus(cpus)}"
+        elif address is None:
+            self._where = f"a local Ray of {_cpus(cpus)}"
+        else:
+            self._where = f"the Ray cluster at {address}"
         self._tasks: dict[Callable[..., Any], Any] = {}
-        self._pending: list[Any] = []
 
     def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:
         if self._session is None:
@@ -114,33 +150,32 @@ class RayExecutor(Executor):
             task = self._ray.remote(num_cpus=self.cpus_per_run, max_calls=1)(fn)
             self._tasks[fn] = task
         ref = task.remote(*args, **kwargs)
-        self._pending.append(ref)
         future: Future[T] = ref.future()
+        self._refs.append(ref)
+        self._futures.append(future)
         return future
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        """As :meth:`Executor.shutdown`: ``cancel_futures`` cancels the tasks not done,
-        ``wait`` waits for the others; then stops the Ray this executor started."""
+        """Stops the Ray this executor started once every submitted task is done;
+        ``cancel_futures`` first cancels those not done (a run cancelled while training
+        resumes from its checkpoint when started again). Stopping Ray would lose the
+        tasks, so this waits for them whatever ``wait`` says."""
         if self._session is None:
             return
-        pending = self._pending
-        if pending:
-            if cancel_futures:
-                for ref in pending:
+        if cancel_futures:
+            for ref, future in zip(self._refs, self._futures, strict=True):
+                if not future.done():
                     self._ray.cancel(ref)
-            elif wait:
-                self._ray.wait(pending, num_returns=len(pending))
-        self._pending = []
+        futures.wait(self._futures)
         session, self._session = self._session, None
         session.__exit__(None, None, None)
 
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        # A failed run or an interrupt ends the command now, not after the other runs.
+        self.shutdown(cancel_futures=exc_type is not None)
+
     def __str__(self) -> str:
-        where = (
-            f"the Ray cluster at {self.address}"
-            if self.address is not None
-            else f"a local Ray of {_cpus(self._ray.cluster_resources().get('CPU', 0))}"
-        )
-        return f"each run a Ray task of {_cpus(self.cpus_per_run)} on {where}"
+        return f"each run a Ray task of {_cpus(self.cpus_per_run)} on {self._where}"
 
 
 def _cpus(n: float) -> str:

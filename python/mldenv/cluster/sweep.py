@@ -11,20 +11,25 @@ run. Tune's own records go to ``<run_dir>/tune/``.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mldenv.cluster.runtime import ray_session
+from mldenv.cluster.runtime import check_reservation, ray_session
 from mldenv.learning.config import TrainConfig
+from mldenv.learning.progress import TRAINED, read_progress
 from mldenv.records import json_ready, write_text_atomic
 
 __all__ = ["SUMMARY", "run_name", "sweep"]
 
 #: The sweep's summary in ``run_dir``: one entry per run, its options and last report.
 SUMMARY = "sweep.json"
+#: Options that name a trained arm's directory: made absolute in the driver, since a Tune
+#: trial runs in a working directory of its own.
+PATH_OPTIONS = ("robot_1", "robot_2")
 
 
 def run_name(point: Mapping[str, Any]) -> str:
@@ -32,39 +37,84 @@ def run_name(point: Mapping[str, Any]) -> str:
     return ",".join(f"{k}={v}" for k, v in point.items())
 
 
-def _finished(run: Path, learners: Sequence[str]) -> bool:
-    return all((run / a / "model.zip").is_file() for a in learners)
-
-
 def _trial(config: dict[str, Any]) -> None:
     """One grid point (``config["run"]``: its options and ``run_dir``), in a Tune trial:
-    train (or resume, or skip a finished run) and report after each rollout."""
+    train (or resume, or skip a run already trained) and report after each rollout."""
     from ray import tune
 
-    from mldenv.learning.trainer import Trainer
+    from mldenv.learning.trainer import train_run
 
     params = dict(config["run"])
     run = Path(params.pop("run_dir"))
-    options = TrainConfig.from_dict(params)
-    if _finished(run, options.learners):
-        progress = json.loads((run / "progress.json").read_text())
-        tune.report(_metrics(progress["steps"], progress["success"], done=True))
+    progress = read_progress(run)
+    if progress is None or progress["phase"] != TRAINED:
+        train_run(
+            TrainConfig.from_dict(params),
+            run,
+            lambda steps, success: tune.report(_metrics(steps, success, finished=False)),
+        )
+        progress = read_progress(run)
+        assert progress is not None
+    tune.report(_metrics(progress["steps"], progress["success"], finished=True))
+
+
+def _metrics(steps: int, success: Mapping[str, float], finished: bool) -> dict[str, Any]:
+    return {
+        "timesteps": steps,
+        "finished": finished,
+        **{f"success_{a}": v for a, v in success.items()},
+    }
+
+
+def _check_types(grid: Mapping[str, Sequence[Any]]) -> None:
+    """Each swept value of the type of its option's default (an int for a float, too): a
+    string "false" for ``human`` would train with the person."""
+    defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    for name, values in grid.items():
+        default = defaults.get(name, dataclasses.MISSING)
+        kind: tuple[type, ...]
+        if isinstance(default, bool):
+            kind = (bool,)
+        elif isinstance(default, int | float):
+            kind = (int,) if isinstance(default, int) else (int, float)
+        elif isinstance(default, str):
+            kind = (str,)
+        else:
+            continue
+        # bool is an int to isinstance, but true is no seed.
+        wrong = [v for v in values if not isinstance(v, kind) or _bool_for_number(v, kind)]
+        if wrong:
+            raise ValueError(
+                f"grid[{name!r}] holds {wrong[:3]}: {name} takes "
+                + " or ".join(k.__name__ for k in kind)
+            )
+
+
+def _bool_for_number(value: Any, kind: tuple[type, ...]) -> bool:
+    return isinstance(value, bool) and bool not in kind
+
+
+def _absolute(options: dict[str, Any]) -> dict[str, Any]:
+    """``options`` with the trained arms' directories made absolute."""
+    out = dict(options)
+    for name in PATH_OPTIONS:
+        if name in out and Path(str(out[name]), "model.zip").is_file():
+            out[name] = str(Path(str(out[name])).resolve())
+    return out
+
+
+def _check_kept(run: Path, options: Mapping[str, Any]) -> None:
+    """A run directory that holds a run must hold this one: the same options."""
+    saved = run / "config.json"
+    if not saved.is_file():
         return
-    if (run / "checkpoint" / "state.pkl").is_file():
-        trainer = Trainer.resume(run, options.timesteps)
-    else:
-        trainer = Trainer(options, run)
-    try:
-        trainer.train(lambda steps, success: tune.report(_metrics(steps, success, done=False)))
-        trainer.save()
-    finally:
-        trainer.close()
-    progress = json.loads((run / "progress.json").read_text())
-    tune.report(_metrics(progress["steps"], progress["success"], done=True))
-
-
-def _metrics(steps: int, success: Mapping[str, float], done: bool) -> dict[str, Any]:
-    return {"timesteps": steps, "done": done, **{f"success_{a}": v for a, v in success.items()}}
+    want = json.loads(json.dumps(json_ready(TrainConfig.from_dict(options).to_dict())))
+    have = json.loads(saved.read_text())
+    differ = sorted(k for k in want.keys() | have.keys() if want.get(k) != have.get(k))
+    if differ:
+        raise ValueError(
+            f"{run} holds a run with other {differ}: start the sweep in another run_dir"
+        )
 
 
 def sweep(
@@ -80,29 +130,38 @@ def sweep(
     ``num_cpus`` CPUs); returns, per run in the grid's order, its directory, options and
     last report, also written to ``<run_dir>/sweep.json``.
 
-    Raises ``ValueError`` for an empty grid, an option of no values, an option set both in
-    ``grid`` and ``base``, and (before any trial starts) any point :class:`TrainConfig`
-    refuses.
+    Raises ``ValueError`` (before any trial starts) for an empty grid, an option of no
+    values, of repeated values, of a value of the wrong type or with a ``/`` in it, an
+    option set both in ``grid`` and ``base``, any point :class:`TrainConfig` refuses, a
+    run directory holding a run of other options, and a reservation of more CPUs than
+    the embedded Ray has.
     """
     if not grid:
         raise ValueError("grid must name at least one training option to sweep")
     for name, values in grid.items():
         if isinstance(values, str) or not len(values):
             raise ValueError(f"grid[{name!r}] must be a non-empty list of values")
+        names = [str(v) for v in values]
+        if len(set(names)) < len(names):
+            raise ValueError(f"grid[{name!r}] repeats a value: {list(values)}")
+        if any("/" in v for v in names):
+            raise ValueError(f"grid[{name!r}]: a value with '/' cannot name a run directory")
+    _check_types(grid)
     both = sorted(set(grid) & set(base))
     if both:
         raise ValueError(f"options {both} are both swept and fixed: give each once")
     if not cpus_per_trial > 0:
         raise ValueError(f"cpus_per_trial must be > 0, got {cpus_per_trial}")
     root = Path(run_dir).resolve()
-    names = list(grid)
-    points = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*grid.values())]
+    points = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
     runs = []
     for point in points:
-        options = {**base, **point, "progress": False}
+        options = _absolute({**base, **point, "progress": False})
         TrainConfig.from_dict(options)
+        _check_kept(root / run_name(point), options)
         runs.append({**options, "run_dir": str(root / run_name(point))})
-    with ray_session(address, num_cpus):
+    with ray_session(address, num_cpus) as ray:
+        check_reservation(ray, address, cpus_per_trial, "cpus_per_trial")
         from ray import tune
 
         tuner = tune.Tuner(
@@ -111,23 +170,23 @@ def sweep(
             run_config=tune.RunConfig(storage_path=str(root / "tune"), verbose=0),
         )
         results = tuner.fit()
-        by_dir = {r.config["run"]["run_dir"]: r for r in (results[i] for i in range(len(results)))}
-        summary = []
-        for run in runs:
-            result = by_dir[run["run_dir"]]
-            if result.error is not None:
-                raise RuntimeError(f"the sweep's run {run['run_dir']} failed") from result.error
-            summary.append(
-                {
-                    "run_dir": run["run_dir"],
-                    "options": {k: v for k, v in run.items() if k != "run_dir"},
-                    "report": {k: result.metrics[k] for k in result.metrics if _reported(k)},
-                }
-            )
+    by_dir = {r.config["run"]["run_dir"]: r for r in (results[i] for i in range(len(results)))}
+    summary = []
+    for run in runs:
+        result = by_dir[run["run_dir"]]
+        if result.error is not None:
+            raise RuntimeError(f"the sweep's run {run['run_dir']} failed") from result.error
+        summary.append(
+            {
+                "run_dir": run["run_dir"],
+                "options": {k: v for k, v in run.items() if k != "run_dir"},
+                "report": {k: result.metrics[k] for k in result.metrics if _reported(k)},
+            }
+        )
     root.mkdir(parents=True, exist_ok=True)
     write_text_atomic(root / SUMMARY, json.dumps(json_ready(summary), indent=2) + "\n")
     return summary
 
 
 def _reported(key: str) -> bool:
-    return key in ("timesteps", "done") or key.startswith("success_")
+    return key in ("timesteps", "finished") or key.startswith("success_")

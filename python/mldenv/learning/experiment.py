@@ -93,7 +93,8 @@ class ExperimentConfig:
     bin: int = 2000
 
     def __post_init__(self) -> None:
-        self.output = Path(self.output)
+        # Absolute: the runs may run in other working directories (Ray workers).
+        self.output = Path(self.output).absolute()
         if self.seeds < 1 or self.timesteps < 1 or self.workers < 1 or self.eval_episodes < 1:
             raise ValueError("seeds, timesteps, workers and eval_episodes must be >= 1")
         unknown = set(self.conditions) - set(CONDITIONS)
@@ -141,9 +142,8 @@ def _run(
     ``scenario_runs``. ``evaluation.json`` is written after each part, so a run started
     again skips what is done."""
     from mldenv.learning.arms import trained_world
-    from mldenv.learning.config import TrainConfig
     from mldenv.learning.evaluation import Evaluation, evaluate
-    from mldenv.learning.trainer import Trainer
+    from mldenv.learning.trainer import train_run
 
     run = Path(run_dir)
     done = run / "evaluation.json"
@@ -151,15 +151,7 @@ def _run(
     total = options["timesteps"]
     if "train_seconds" not in result:
         start = time.perf_counter()
-        if (run / "checkpoint" / "state.pkl").is_file():
-            trainer = Trainer.resume(run, total)
-        else:
-            trainer = Trainer(TrainConfig.from_dict(options), run)
-        try:
-            trainer.train()
-            trainer.save()
-        finally:
-            trainer.close()
+        train_run(TrainConfig.from_dict(options), run)
         result = {"train_seconds": time.perf_counter() - start, "evaluations": {}}
         _save(done, result)
     arms = (str(run / "robot_1"), str(run / "robot_2"))

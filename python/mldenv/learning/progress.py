@@ -19,9 +19,11 @@ from typing import Any, TextIO
 
 from mldenv.records import write_text_atomic
 
-__all__ = ["Monitor", "read_progress", "write_progress"]
+__all__ = ["TRAINED", "Monitor", "read_progress", "write_progress"]
 
 FILE = "progress.json"
+#: The phase of a run whose arms are trained and saved whole.
+TRAINED = "trained"
 
 
 def write_progress(

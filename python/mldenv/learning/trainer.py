@@ -46,11 +46,11 @@ from mldenv.learning.arms import batch_controller, load_model
 from mldenv.learning.config import TrainConfig
 from mldenv.learning.episodes import EPISODE_FIELDS, EpisodeStats, truncate_log
 from mldenv.learning.lockstep import AgentVecEnv, SharedWorld, Step
-from mldenv.learning.progress import write_progress
+from mldenv.learning.progress import TRAINED, write_progress
 from mldenv.policies import lstm_policy_kwargs, mlp_policy_kwargs
 from mldenv.sim.cell import AGENTS
 
-__all__ = ["Trainer"]
+__all__ = ["Trainer", "train_run"]
 
 #: Observation keys VecNormalize scales; the mask stays 0/1 for the extractor.
 NORMALIZED_KEYS = ["joint_positions", "obstacle_points", "obstacle_distances"]
@@ -197,9 +197,9 @@ class Trainer:
             csv_file.close()
             bar(None)
 
-    def _write_progress(self, steps: int) -> dict[str, float]:
+    def _write_progress(self, steps: int, phase: str = "training") -> dict[str, float]:
         success = {a: float(np.mean(r)) for a, r in self._recent.items() if r}
-        write_progress(self.run_dir, steps, self.config.timesteps, success, "training")
+        write_progress(self.run_dir, steps, self.config.timesteps, success, phase)
         return success
 
     def _rollout(self, writer: csv.DictWriter[str]) -> None:
@@ -363,6 +363,28 @@ class Trainer:
         for model in self.models.values():
             model.logger.close()
         self.shared.close()
+
+
+def train_run(
+    config: TrainConfig,
+    run_dir: str | Path,
+    on_rollout: Callable[[int, dict[str, float]], None] | None = None,
+) -> None:
+    """Trains ``config``'s run in ``run_dir`` to the end and saves its arms: from its last
+    checkpoint if it has one (to ``config.timesteps``), from the start otherwise; then
+    marks ``progress.json`` "trained" (after the arms are whole on disk). ``on_rollout`` as
+    :meth:`Trainer.train`."""
+    run = Path(run_dir)
+    if (run / "checkpoint" / "state.pkl").is_file():
+        trainer = Trainer.resume(run, config.timesteps)
+    else:
+        trainer = Trainer(config, run)
+    try:
+        trainer.train(on_rollout)
+        trainer.save()
+        trainer._write_progress(min(m.num_timesteps for m in trainer.models.values()), TRAINED)
+    finally:
+        trainer.close()
 
 
 def _restored(directory: Path, env: VecEnv) -> PPO | RecurrentPPO:
