@@ -43,10 +43,11 @@ def import_ray() -> ModuleType:
 
 @contextmanager
 def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[ModuleType]:
-    """Connects to the Ray cluster at ``address`` (``host:port`` or ``auto``), or with ``address=None`` starts a local Ray of ``num_cpus`` CPUs (default:
-    this machine's) listening on the loopback interface only, without its dashboard and
-    usage reporting, whatever ``RAY_ADDRESS`` or a running ``ray start`` say; yields the
-    ``ray`` module and on exit stops what it started. A Ray the caller started is used as
+    """Connects to the Ray cluster at ``address`` (``host:port`` or ``auto``), or with
+    ``address=None`` starts a local Ray of ``num_cpus`` CPUs (default: this machine's)
+    listening on the loopback interface only, without its dashboard and usage reporting,
+    whatever ``RAY_ADDRESS`` or a running ``ray start`` say; yields the ``ray`` module and
+    on exit stops what it started. A Ray the caller started is used as
     it is and left running.
     """
     if address is not None and num_cpus is not None:
