@@ -301,16 +301,25 @@ def test_executor_runs_calls_as_tasks_and_refuses_bad_input(local_ray: object) -
         RayExecutor(cpus_per_run=3)
 
 
-def test_executor_cancels_the_runs_left_when_the_block_fails(local_ray: object) -> None:
+def test_executor_cancels_the_runs_left_when_the_block_fails(
+    local_ray: object, tmp_path: Path
+) -> None:
+    started = tmp_path / "started"
+
     def sleep() -> None:
+        started.write_text("running")
         time.sleep(120)
 
-    start = time.monotonic()
     with pytest.raises(KeyError):
         with RayExecutor() as pool:
             future = pool.submit(sleep)
+            deadline = time.monotonic() + 60
+            while not started.exists():  # a running task, not one still queued
+                assert time.monotonic() < deadline, "the task did not start in 60 s"
+                time.sleep(0.05)
+            start = time.monotonic()
             raise KeyError("a run failed")
-    assert time.monotonic() - start < 60, "the block waited for the run it should cancel"
+    assert time.monotonic() - start < 30, "the block waited for the run it should cancel"
     with pytest.raises(ray.exceptions.TaskCancelledError):
         future.result(timeout=10)
 

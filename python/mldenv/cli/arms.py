@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import math
-import re
 import sys
-import tomllib
 from pathlib import Path
 from typing import Any
 
+from mldenv.cli.cluster import add_ray_flags, cpus_per_run, ray_executor, run_sweep
 from mldenv.cli.common import config_file, overrides
 
 __all__ = ["add_arm_parsers"]
@@ -63,41 +61,6 @@ def _add_shield(p: argparse.ArgumentParser, what: str) -> None:
         help=f"speed and separation monitoring (ISO/TS 15066) {what} to keep every person "
         "beyond the protective separation distance (default: none)",
     )
-
-
-def _add_ray(p: argparse.ArgumentParser, what: str) -> None:
-    p.add_argument(
-        "--ray",
-        nargs="?",
-        const="",
-        metavar="ADDRESS",
-        help=f"{what} on Ray: the cluster at ADDRESS (host:port or auto), or without one a "
-        'local Ray the command starts and stops (pip install "mldenv[ray]")',
-    )
-    p.add_argument(
-        "--cpus-per-run",
-        dest="cpus_per_run",
-        type=_cpus,
-        help="CPUs each run reserves on Ray (default 1: a run trains in one process, torch "
-        "on one thread)",
-    )
-
-
-def _cpus(value: str) -> float:
-    try:
-        cpus = float(value)
-    except ValueError:
-        cpus = math.nan
-    if not 0 < cpus < math.inf:
-        raise argparse.ArgumentTypeError(f"must be a positive number of CPUs, got {value!r}")
-    return cpus
-
-
-def _cpus_per_run(args: argparse.Namespace, on_ray: bool) -> float:
-    """``--cpus-per-run`` (1 if not given); refused where nothing runs on Ray."""
-    if args.cpus_per_run is not None and not on_ray:
-        raise SystemExit("--cpus-per-run is a reservation on Ray: pass --ray (or --sweep)")
-    return 1.0 if args.cpus_per_run is None else float(args.cpus_per_run)
 
 
 def _scenarios(value: str) -> str | tuple[str, ...]:
@@ -165,77 +128,15 @@ def _train_options(args: argparse.Namespace) -> dict[str, Any]:
     return d
 
 
-#: A value given as a bare word (a name such as ``kinematic``), read as a string.
-BARE_WORD = re.compile(r"[A-Za-z_][\w.\-/]*")
-
-
-def _sweep_axis(spec: str) -> tuple[str, list[Any]]:
-    """``NAME=V1,V2,...`` as the option's name and values: read as the items of a TOML
-    array (so ``true``, ``0.5``, ``[0.3, 1.5]``, ``"a b"``), or else as comma-separated
-    bare words (``kinematic,physics``), each a string."""
-    name, sep, values = spec.partition("=")
-    if not sep or not name or not values:
-        raise SystemExit(f"--sweep {spec!r}: expected NAME=VALUE[,VALUE...], e.g. seed=0,1,2")
-    try:
-        out: list[Any] = tomllib.loads(f"v = [{values}]")["v"]
-    except tomllib.TOMLDecodeError:
-        out = values.split(",")
-        bad = [w for w in out if not BARE_WORD.fullmatch(w) or w in ("True", "False", "None")]
-        if bad:
-            raise SystemExit(
-                f"--sweep {spec!r}: {bad} are neither TOML values (true, 0.5, [1, 2], "
-                '"text") nor bare words'
-            ) from None
-    if not out:
-        raise SystemExit(f"--sweep {spec!r}: give at least one value")
-    return name.replace("-", "_"), out
-
-
-def _ray_address(flag: str | None) -> str | None:
-    """``--ray``'s cluster address; None (the flag without one): the embedded Ray."""
-    return flag or None
-
-
-def _cmd_sweep(args: argparse.Namespace) -> int:
-    from mldenv.cluster.sweep import sweep
-
-    if args.resume:
-        raise SystemExit("--sweep resumes by itself: start it again with the same --run-dir")
-    grid: dict[str, list[Any]] = {}
-    for spec in args.sweep:
-        name, values = _sweep_axis(spec)
-        if name in grid:
-            raise SystemExit(f"--sweep names {name!r} twice: give its values once")
-        grid[name] = values
-    # The swept values win over the same options in --config (as flags do).
-    base = {k: v for k, v in _train_options(args).items() if k not in grid}
-    summary = sweep(
-        grid,
-        base,
-        args.run_dir,
-        address=_ray_address(args.ray),
-        cpus_per_trial=_cpus_per_run(args, on_ray=True),
-    )
-    for run in summary:
-        report = run["report"]
-        success = ", ".join(
-            f"{k.removeprefix('success_')} {v:.0%}"
-            for k, v in report.items()
-            if k.startswith("success_") and v is not None
-        )
-        print(f"{run['run_dir']}: {report.get('timesteps', 0)} steps; recent success {success}")
-    return 0
-
-
 def cmd_train(args: argparse.Namespace) -> int:
     from mldenv.learning.config import TrainConfig
     from mldenv.learning.trainer import Trainer
 
     if args.sweep:
-        return _cmd_sweep(args)
+        return run_sweep(args, _train_options(args))
     if args.ray is not None:
         raise SystemExit("--ray trains on Ray with --sweep: one run trains here")
-    _cpus_per_run(args, on_ray=False)
+    cpus_per_run(args, on_ray=False)
     run_dir = Path(args.run_dir)
     if args.resume:
         trainer = Trainer.resume(run_dir, args.timesteps)
@@ -357,16 +258,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         shield=args.shield,
         train=base,
     )
-    cpus_per_run = _cpus_per_run(args, args.ray is not None)
     if args.ray is None:
+        cpus_per_run(args, on_ray=False)
         report = reproduce(exp, progress=not args.quiet)
     else:
-        from mldenv.cluster.runtime import RayExecutor
-
-        address = _ray_address(args.ray)
-        # The embedded Ray has room for --workers runs at once.
-        cpus = None if address else math.ceil(args.workers * cpus_per_run)
-        with RayExecutor(address, cpus_per_run, num_cpus=cpus) as executor:
+        with ray_executor(args) as executor:
             report = reproduce(exp, progress=not args.quiet, executor=executor)
     print(report.read_text())
     return 0
@@ -430,7 +326,7 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "RUN_DIR/NAME=V,... as a Ray Tune trial (on an embedded Ray unless --ray names one); "
         "started again, finished runs are kept and the others resume",
     )
-    _add_ray(p, "with --sweep, the runs train")
+    add_ray_flags(p, "with --sweep, the runs train")
     _add_world(p, "kinematic")
     p.set_defaults(func=cmd_train)
 
@@ -511,7 +407,7 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="where the obstacle state comes from (pointnet: the paper's full pipeline)",
     )
     _add_shield(p, "in the scenario tables (arms and baselines alike; training unshielded)")
-    _add_ray(p, "each run a Ray task,")
+    add_ray_flags(p, "each run a Ray task,")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser(

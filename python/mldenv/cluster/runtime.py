@@ -158,15 +158,16 @@ class RayExecutor(Executor):
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         """Stops the Ray this executor started once every submitted task is done;
-        ``cancel_futures`` first cancels those not done (a run cancelled while training
-        resumes from its checkpoint when started again). Stopping Ray would lose the
+        ``cancel_futures`` first cancels those not done, ending the worker processes of
+        those running (each has its own; a run ended so resumes from its checkpoint when
+        started again). Stopping Ray would lose the
         tasks, so this waits for them whatever ``wait`` says."""
         if self._session is None:
             return
         if cancel_futures:
             for ref, future in zip(self._refs, self._futures, strict=True):
                 if not future.done():
-                    self._ray.cancel(ref)
+                    self._ray.cancel(ref, force=True)
         futures.wait(self._futures)
         session, self._session = self._session, None
         session.__exit__(None, None, None)
