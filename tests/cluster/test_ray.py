@@ -27,16 +27,8 @@ pytestmark = pytest.mark.timeout(300)
 from mldenv.cli import main  # noqa: E402  (after the skip: these need Ray)
 from mldenv.cluster import RayExecutor, ray_session, sweep  # noqa: E402
 from mldenv.cluster.rllib import ENV_NAME, env_creator, ppo_config  # noqa: E402
+from tests.cli.test_cli import TOML  # noqa: E402  (the CLI tests' tiny budget)
 
-TOML = """
-[train]
-cells = 2
-n_steps = 32
-batch_size = 32
-n_epochs = 1
-episode_steps = 10
-tensorboard = false
-"""
 #: A tiny experiment: one condition, the kinematic mode only, one scenario.
 TINY = [
     "--timesteps", "32", "--eval-episodes", "1", "--eval-dynamics", "kinematic",
