@@ -215,6 +215,16 @@ def test_bad_ray_input_is_named(tiny: Path, tmp_path: Path) -> None:
     assert not ray.is_initialized() and not (tmp_path / "r").exists()
 
 
+def test_the_embedded_ray_is_started_whatever_ray_address_says(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # What `ray job submit` sets for its driver: a cluster this command must not join.
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:9")
+    with ray_session(num_cpus=1) as session:
+        assert session.cluster_resources()["CPU"] == 1
+    assert not ray.is_initialized()
+
+
 @pytest.fixture(scope="module")
 def local_ray() -> Iterator[object]:
     with ray_session(num_cpus=2) as session:
