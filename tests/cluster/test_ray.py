@@ -190,6 +190,8 @@ def test_bad_ray_input_is_named(tiny: Path, tmp_path: Path) -> None:
         sweep({"human": ["false"]}, {}, tmp_path)
     with pytest.raises(ValueError, match=r"grid\['seed'\] holds \[True\]: seed takes int"):
         sweep({"seed": [True]}, {}, tmp_path)
+    with pytest.raises(ValueError, match="cpus_per_trial must be a positive number"):
+        sweep({"seed": [0]}, {}, tmp_path, cpus_per_trial=float("inf"))
     with pytest.raises(ValueError, match="a value with '/' cannot name a run directory"):
         sweep({"robot_2": ["scripted", "a/b"]}, {}, tmp_path)
     with pytest.raises(ValueError, match="num_env_runners must be >= 0"):

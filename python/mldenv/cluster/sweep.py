@@ -4,9 +4,9 @@ Every point of the grid is one training run, in ``<run_dir>/<name>=<value>,...``
 same files as ``mldenv train --run-dir`` writes there (:class:`~mldenv.learning.trainer.
 Trainer`), trained in a Tune trial that reserves ``cpus_per_trial`` CPUs and reports the
 steps and each learner's recent training success after every rollout. A sweep started
-again with the same ``run_dir`` skips the finished runs (their arms saved) and resumes the
-others from their checkpoints, so a killed driver loses at most a checkpoint interval per
-run. Tune's own records go to ``<run_dir>/tune/``.
+again with the same ``run_dir`` skips the runs marked trained (their arms saved whole) and
+resumes the others from their checkpoints, so a killed driver loses at most a checkpoint
+interval per run. Tune's own records go to ``<run_dir>/tune/``.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -150,8 +151,8 @@ def sweep(
     both = sorted(set(grid) & set(base))
     if both:
         raise ValueError(f"options {both} are both swept and fixed: give each once")
-    if not cpus_per_trial > 0:
-        raise ValueError(f"cpus_per_trial must be > 0, got {cpus_per_trial}")
+    if not 0 < cpus_per_trial < math.inf:
+        raise ValueError(f"cpus_per_trial must be a positive number, got {cpus_per_trial}")
     root = Path(run_dir).resolve()
     points = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
     runs = []

@@ -225,10 +225,11 @@ def reproduce(
                 "progress": False,
             }
             jobs[(cond, seed)] = (str(out / "runs" / cond / f"seed{seed}"), options)
-    runner = str(executor)
     if executor is None:
         runner = f"{config.workers} runs at a time in local processes"
         executor = ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"))
+    else:
+        runner = str(executor)
     with executor as pool:
         tables_job = None
         if config.scenarios and "person" in config.conditions:
