@@ -7,7 +7,10 @@ import argparse
 import math
 import re
 import tomllib
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mldenv.cluster.runtime import RayExecutor
 
 __all__ = ["add_ray_flags", "cpus_per_run", "ray_executor", "run_sweep"]
 
@@ -110,7 +113,7 @@ def run_sweep(args: argparse.Namespace, options: dict[str, Any]) -> int:
     return 0
 
 
-def ray_executor(args: argparse.Namespace) -> Any:
+def ray_executor(args: argparse.Namespace) -> RayExecutor:
     """``reproduce --ray``'s executor: a :class:`~mldenv.cluster.runtime.RayExecutor` on
     the cluster ``--ray`` names, or an embedded Ray with room for ``--workers`` runs."""
     from mldenv.cluster.runtime import RayExecutor

@@ -21,7 +21,14 @@ from contextlib import AbstractContextManager, contextmanager
 from types import ModuleType
 from typing import Any, TypeVar
 
-__all__ = ["LOOPBACK_ENV", "RayExecutor", "check_reservation", "import_ray", "ray_session"]
+__all__ = [
+    "LOOPBACK_ENV",
+    "RayExecutor",
+    "check_cpus",
+    "check_reservation",
+    "import_ray",
+    "ray_session",
+]
 
 T = TypeVar("T")
 
@@ -47,8 +54,8 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     ``address=None`` starts a local Ray of ``num_cpus`` CPUs (default: this machine's)
     listening on the loopback interface only, without its dashboard and usage reporting,
     whatever ``RAY_ADDRESS`` or a running ``ray start`` say; yields the ``ray`` module and
-    on exit stops what it started. A Ray the caller started is used as
-    it is and left running.
+    on exit stops what it started. A Ray the caller started is used as it is and left
+    running.
     """
     if address is not None and num_cpus is not None:
         raise ValueError("num_cpus is for the embedded Ray: a cluster has its own")
@@ -99,6 +106,13 @@ def _one_machine() -> Iterator[None]:
                 os.environ[key] = value
 
 
+def check_cpus(cpus: float, name: str) -> None:
+    """``ValueError`` naming ``name`` unless ``cpus`` is a positive finite number; checked
+    before Ray starts."""
+    if not 0 < cpus < math.inf:
+        raise ValueError(f"{name} must be a positive number, got {cpus}")
+
+
 def check_reservation(ray: ModuleType, address: str | None, cpus: float, name: str) -> float:
     """The CPUs of the Ray ``ray`` is connected to; ``ValueError`` naming ``name`` if a
     local Ray (``address`` None) has fewer than one task reserves (``cpus``): the task
@@ -122,8 +136,7 @@ class RayExecutor(Executor):
     def __init__(
         self, address: str | None = None, cpus_per_run: float = 1.0, num_cpus: int | None = None
     ) -> None:
-        if not 0 < cpus_per_run < math.inf:
-            raise ValueError(f"cpus_per_run must be a positive number, got {cpus_per_run}")
+        check_cpus(cpus_per_run, "cpus_per_run")
         self.cpus_per_run = cpus_per_run
         running = import_ray().is_initialized()
         self._session: AbstractContextManager[ModuleType] | None = ray_session(address, num_cpus)
@@ -160,8 +173,8 @@ class RayExecutor(Executor):
         """Stops the Ray this executor started once every submitted task is done;
         ``cancel_futures`` first cancels those not done, ending the worker processes of
         those running (each has its own; a run ended so resumes from its checkpoint when
-        started again). Stopping Ray would lose the
-        tasks, so this waits for them whatever ``wait`` says."""
+        started again). Stopping Ray would lose the tasks, so this waits for them whatever
+        ``wait`` says."""
         if self._session is None:
             return
         if cancel_futures:

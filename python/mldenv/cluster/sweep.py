@@ -14,12 +14,11 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mldenv.cluster.runtime import check_reservation, ray_session
+from mldenv.cluster.runtime import check_cpus, check_reservation, ray_session
 from mldenv.learning.config import TrainConfig
 from mldenv.learning.progress import TRAINED, read_progress
 from mldenv.records import json_ready, write_text_atomic
@@ -151,8 +150,7 @@ def sweep(
     both = sorted(set(grid) & set(base))
     if both:
         raise ValueError(f"options {both} are both swept and fixed: give each once")
-    if not 0 < cpus_per_trial < math.inf:
-        raise ValueError(f"cpus_per_trial must be a positive number, got {cpus_per_trial}")
+    check_cpus(cpus_per_trial, "cpus_per_trial")
     root = Path(run_dir).resolve()
     points = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
     runs = []
