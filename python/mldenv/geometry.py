@@ -27,6 +27,7 @@ __all__ = [
     "DEFAULT_LINK_SAMPLES",
     "DEFAULT_REWARD_WEIGHTS",
     "STOP_GAP",
+    "ArmField",
     "ArmModel",
     "KinematicCells",
     "ObstacleFeatures",
@@ -494,6 +495,50 @@ class Verdicts(NamedTuple):
     protective: FloatArray
     """(N, A) the protective separation distance S_p of the pair that sets the verdict (at
     the granted scale), metres; 0 where no pair counts."""
+
+
+class ArmField:
+    """How far points lie from A arms, in Rust: each point's signed distance to each
+    arm's surface at given joint angles, the surface being the capsules that hold the
+    arm's solids (exact for capsule links; the tight capsule about a hull). What a
+    segmenter that knows the arms reads: camera points on an arm lie on its capsules
+    (through a renderer's polygons, just inside), a person beside it outside.
+
+    Args:
+        arms: the arms (:class:`ArmModel`), with as many joint angles each.
+
+    Raises:
+        ValueError: a bad model (as :class:`KinematicCells`), no arm, or arms with
+            different numbers of joint angles.
+    """
+
+    __slots__ = ("_field",)
+
+    def __init__(self, arms: Sequence[ArmModel]) -> None:
+        self._field = _core.ArmField([_arm_args(a) for a in arms])
+
+    def __len__(self) -> int:
+        """A, the number of arms."""
+        return len(self._field)
+
+    @property
+    def dof(self) -> int:
+        """Joint angles per arm."""
+        return self._field.dof
+
+    def distances(self, q: ArrayLike, points: ArrayLike) -> FloatArray:
+        """Signed distances, metres, negative inside (the GIL released; on rayon's threads
+        from 8,192 points on).
+
+        Args:
+            q: (A, D) the arms' joint angles, rad (outside the limits too: a distance is
+                defined in every pose); or (B, A, D), one set per cloud.
+            points: (N, 3) world points; or (B, N, 3), B clouds.
+
+        Returns:
+            (N, A), or (B, N, A): each point's distance to each arm's surface.
+        """
+        return self._field.distances(q, points)
 
 
 class SeparationMonitor:

@@ -76,11 +76,16 @@ pub struct Part {
     pub solid: Solid,
 }
 
+/// A capsule: segment ends and radius.
+pub type Capsule = (nalgebra::Point3<f64>, nalgebra::Point3<f64>, f64);
+
 /// An arm: its chain and its solids.
 #[derive(Debug, Clone)]
 pub struct Arm {
     pub chain: Chain,
     pub parts: Vec<Part>,
+    /// Per solid, the capsule that holds it in its link's (or the base's) frame.
+    capsules: Vec<Capsule>,
     /// Per joint angle and solid, how far the solid reaches from the joint's axis in any
     /// pose (0 for a solid the joint does not move).
     reach: Vec<Vec<f64>>,
@@ -136,12 +141,39 @@ impl Arm {
                     .collect()
             })
             .collect();
+        let capsules = parts
+            .iter()
+            .map(|p| {
+                let (a, b, r) = p.solid.enclosing_capsule();
+                (p.local * a, p.local * b, r)
+            })
+            .collect();
         Ok(Self {
             chain,
             parts,
+            capsules,
             reach,
             after,
         })
+    }
+
+    /// Every link's frame in the world at joint angles `q` (checked by the caller).
+    pub fn frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        let mut frames = Vec::new();
+        self.chain.link_frames(q, &mut frames);
+        frames
+    }
+
+    /// Each solid's holding capsule in the world, the links at `frames`.
+    pub fn world_capsules(&self, frames: &[Isometry3<f64>]) -> Vec<Capsule> {
+        self.parts
+            .iter()
+            .zip(&self.capsules)
+            .map(|(p, &(a, b, r))| {
+                let frame = p.link.map_or(self.chain.base, |l| frames[l]);
+                (frame * a, frame * b, r)
+            })
+            .collect()
     }
 
     /// How far solid `part` reaches from angle `i`'s axis in any pose (0 where the joint

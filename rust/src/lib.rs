@@ -4,6 +4,7 @@
 //! optional `python` feature adds the one binding module that maturin builds into
 //! `mldenv._core`.
 
+pub mod armfield;
 pub mod cell;
 pub mod collide;
 pub mod dbscan;

@@ -40,6 +40,7 @@
 //! arm stays at rest.
 
 use crate::cell::Arm;
+pub use crate::cell::Capsule;
 use crate::collide::{point_segment_sq, segment_segment_sq};
 use crate::error::{check_finite, check_rows, GeometryError, Result};
 use nalgebra::{Isometry3, Point3};
@@ -226,33 +227,16 @@ pub struct Verdict {
     pub pair: Option<(usize, usize)>,
 }
 
-/// A capsule: segment ends and radius.
-pub type Capsule = (Point3<f64>, Point3<f64>, f64);
-
 /// An arm's speed and separation monitor (see the module docstring).
 #[derive(Debug, Clone)]
 pub struct Monitor {
     arm: Arm,
-    /// Per solid, the capsule that holds it in its link's (or the base's) frame.
-    capsules: Vec<Capsule>,
     params: Params,
 }
 
 impl Monitor {
     pub fn new(arm: Arm, params: Params) -> Self {
-        let capsules = arm
-            .parts
-            .iter()
-            .map(|p| {
-                let (a, b, r) = p.solid.enclosing_capsule();
-                (p.local * a, p.local * b, r)
-            })
-            .collect();
-        Self {
-            arm,
-            capsules,
-            params,
-        }
+        Self { arm, params }
     }
 
     pub fn params(&self) -> &Params {
@@ -278,25 +262,7 @@ impl Monitor {
     /// radius.
     pub fn capsules(&self, q: &[f64]) -> Result<Vec<Capsule>> {
         self.check_joints(&[("q", q)])?;
-        Ok(self.world_capsules(&self.frames(q)))
-    }
-
-    fn frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
-        let mut frames = Vec::new();
-        self.arm.chain.link_frames(q, &mut frames);
-        frames
-    }
-
-    fn world_capsules(&self, frames: &[Isometry3<f64>]) -> Vec<Capsule> {
-        self.arm
-            .parts
-            .iter()
-            .zip(&self.capsules)
-            .map(|(p, &(a, b, r))| {
-                let frame = p.link.map_or(self.arm.chain.base, |l| frames[l]);
-                (frame * a, frame * b, r)
-            })
-            .collect()
+        Ok(self.arm.world_capsules(&self.arm.frames(q)))
     }
 
     /// Per solid, `(a, b)` of its speed bound `a + b t` at joint angles `q` (world link
@@ -340,8 +306,8 @@ impl Monitor {
         elements: &[Element],
     ) -> Result<Verdict> {
         self.check_joints(&[("q", q), ("qdot", qdot), ("current", current)])?;
-        let frames = self.frames(q);
-        let caps = self.world_capsules(&frames);
+        let frames = self.arm.frames(q);
+        let caps = self.arm.world_capsules(&frames);
         let rates = self.rates(&frames, &caps, qdot);
         let (k, m) = self.params.profile();
         let ts = self.params.stopping_time;
