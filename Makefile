@@ -60,15 +60,24 @@ main: $(BUILD_STAMP) ## The main job: the paper's experiment (mldenv reproduce),
 	$(VENV)/bin/mldenv reproduce --output results
 
 PERC := results/perception
-perception: $(BUILD_STAMP) ## PointNet as shipped: datasets, 30 epochs, held-out evaluation (results/perception)
+PREVIOUS := python/mldenv/assets/perception/previous/pointnet.pt
+HELD_OUT := val close val-pybullet close-pybullet composites
+perception: $(BUILD_STAMP) ## The shipped segmenter: datasets, training, held-out evaluation against the previous PointNet (results/perception)
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/train --scenes 480 --composites 320 --seed 0 --pixel-jitter
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val --scenes 100 --composites 0 --seed 1000
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/close --scenes 100 --composites 0 --seed 2000 --close-fraction 1.0
+	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val-pybullet --scenes 100 --composites 0 --seed 1000 --camera-backend pybullet
+	$(VENV)/bin/mldenv dataset --output $(PERC)/data/close-pybullet --scenes 100 --composites 0 --seed 2000 --close-fraction 1.0 --camera-backend pybullet
+	$(VENV)/bin/mldenv dataset --output $(PERC)/data/composites --scenes 0 --composites 100 --seed 3000
 	$(VENV)/bin/mldenv perception train --dataset $(PERC)/data/train --val-dataset $(PERC)/data/val --run-dir $(PERC)/run --threads 2 --epochs 30
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val --output $(PERC)/eval-val
-	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/close --output $(PERC)/eval-close
-	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val-pybullet --scenes 100 --composites 0 --seed 1000 --camera-backend pybullet
-	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val-pybullet --output $(PERC)/eval-val-pybullet
+	$(VENV)/bin/mldenv perception compare --output $(PERC)/compare \
+	  --model arms+filter=$(PERC)/run/model.pt --model arms=$(PERC)/run/model.pt@none \
+	  --model previous+filter=$(PREVIOUS)@0.02 --model previous=$(PREVIOUS) \
+	  $(foreach d,$(HELD_OUT),--dataset $(d)=$(PERC)/data/$(d))
+	$(VENV)/bin/mldenv perception agreement --model $(PERC)/run/model.pt --episodes 25 --output $(PERC)/agreement-rust.json
+	$(VENV)/bin/mldenv perception agreement --model $(PERC)/run/model.pt --episodes 10 --camera-backend pybullet --output $(PERC)/agreement-pybullet.json
+	$(VENV)/bin/mldenv perception agreement --model $(PREVIOUS) --episodes 25 --output $(PERC)/agreement-previous.json
 
 bench-env: $(BUILD_STAMP) ## env steps/s, simulated s per wall s against panda-gym, share in stepSimulation
 	$(PY) -m mldenv.bench env --steps 500

@@ -27,8 +27,8 @@ __all__ = [
     "DEFAULT_LINK_SAMPLES",
     "DEFAULT_REWARD_WEIGHTS",
     "STOP_GAP",
-    "ArmField",
     "ArmModel",
+    "CellField",
     "KinematicCells",
     "ObstacleFeatures",
     "PinholeCamera",
@@ -497,29 +497,49 @@ class Verdicts(NamedTuple):
     the granted scale), metres; 0 where no pair counts."""
 
 
-class ArmField:
-    """How far points lie from A arms, in Rust: each point's signed distance to each
-    arm's surface at given joint angles, the surface being the capsules that hold the
-    arm's solids (exact for capsule links; the tight capsule about a hull). What a
-    segmenter that knows the arms reads: camera points on an arm lie on its capsules
-    (through a renderer's polygons, just inside), a person beside it outside.
+class CellField:
+    """How far points lie from a cell's known bodies, in Rust: each point's signed distance
+    to each of A arms' surfaces at given joint angles (the capsules that hold the arm's
+    solids: exact for capsule links, the tight capsule about a hull), then to each of G
+    groups of solids fixed in the cell (boxes exactly, other solids by their holding
+    capsule). What a segmenter that knows the cell reads: camera points on an arm or a
+    fixture lie on its surface (through a renderer's polygons, just inside), a person
+    beside it outside.
 
     Args:
         arms: the arms (:class:`ArmModel`), with as many joint angles each.
+        fixtures: ``(group, pose (4, 4), solid)`` per fixed solid, the groups numbered
+            ``0 .. G-1`` without gaps.
 
     Raises:
-        ValueError: a bad model (as :class:`KinematicCells`), no arm, or arms with
-            different numbers of joint angles.
+        ValueError: a bad model or solid (as :class:`KinematicCells`), no arm, arms with
+            different numbers of joint angles, or a group without a solid.
     """
 
     __slots__ = ("_field",)
 
-    def __init__(self, arms: Sequence[ArmModel]) -> None:
-        self._field = _core.ArmField([_arm_args(a) for a in arms])
+    def __init__(
+        self, arms: Sequence[ArmModel], fixtures: Sequence[tuple[int, ArrayLike, Solid]] = ()
+    ) -> None:
+        self._field = _core.CellField(
+            [_arm_args(a) for a in arms],
+            [(group, pose, *_solid_args(solid)) for group, pose, solid in fixtures],
+        )
 
-    def __len__(self) -> int:
+    @property
+    def arms(self) -> int:
         """A, the number of arms."""
-        return len(self._field)
+        return self._field.arms
+
+    @property
+    def groups(self) -> int:
+        """G, the number of groups of fixed solids."""
+        return self._field.groups
+
+    @property
+    def channels(self) -> int:
+        """A + G: the distances per point."""
+        return self._field.arms + self._field.groups
 
     @property
     def dof(self) -> int:
@@ -536,7 +556,8 @@ class ArmField:
             points: (N, 3) world points; or (B, N, 3), B clouds.
 
         Returns:
-            (N, A), or (B, N, A): each point's distance to each arm's surface.
+            (N, A + G), or (B, N, A + G): each point's distance to each arm's surface,
+            then to each group's.
         """
         return self._field.distances(q, points)
 

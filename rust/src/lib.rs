@@ -4,8 +4,8 @@
 //! optional `python` feature adds the one binding module that maturin builds into
 //! `mldenv._core`.
 
-pub mod armfield;
 pub mod cell;
+pub mod cellfield;
 pub mod collide;
 pub mod dbscan;
 pub mod deproject;

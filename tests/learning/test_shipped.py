@@ -44,9 +44,10 @@ def test_shipped_pointnet_segments_unseen_scenes() -> None:
     from mldenv.perception.metrics import accuracy, class_iou, confusion_matrix
     from mldenv.sensing.labels import HUMAN
     from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
+    from mldenv.world.cellfield import cell_field
 
-    seg = Segmenter(shipped_segmenter())
     gen = SceneGenerator()
+    seg = Segmenter(shipped_segmenter(), field=cell_field(gen.world.sim, gen.world.cell))
     try:
         # Seeds no dataset of the recipe draws from (those are SeedSequence([seed, ...])),
         # every person right next to an arm.
@@ -55,7 +56,7 @@ def test_shipped_pointnet_segments_unseen_scenes() -> None:
         ]
     finally:
         gen.close()
-    cm = sum(confusion_matrix(seg.labels(p), lab, 5) for p, lab in clouds)
+    cm = sum(confusion_matrix(seg.labels(p, q), lab, 5) for p, lab, q in clouds)
     # The shipped network's level on such scenes (100 held-out ones: accuracy 0.976,
     # human IoU 0.865; the perception issue's targets, 0.995 and 0.98, are not reached).
     assert accuracy(cm) > 0.96

@@ -33,10 +33,55 @@ def test_layout_of_a_generated_dataset(reference: Path) -> None:
     kinds = [e["kind"] for e in manifest["shards"]]
     assert kinds == ["scene", "scene", "composite"]
     assert [e["samples"] for e in manifest["shards"]] == [2, 1, 2]
-    points, labels = read_dataset(reference)
+    points, labels, joints = read_dataset(reference)
     assert points.shape == (5, 256, 3) and points.dtype == np.float32
     assert labels.shape == (5, 256) and labels.dtype == np.uint8
+    assert joints is not None and joints.shape == (5, 2, 6) and joints.dtype == np.float32
     assert manifest["config"]["seed"] == 7 and manifest["num_points"] == 256
+    assert manifest["version"] == dataset.FORMAT_VERSION == 2
+
+
+def test_each_cloud_carries_the_joint_angles_it_was_captured_at() -> None:
+    gen = SceneGenerator()
+    try:
+        for seed, kind in ((0, "scene"), (1, "composite")):
+            rng = np.random.default_rng(seed)
+            points, labels, joints = gen.scene(rng, 1.0) if kind == "scene" else gen.composite(rng)
+            # The angles the arms hold after the capture (nothing moves them in between).
+            assert joints.shape == (2, 6)
+            for arm, q in zip(gen.world.cell.robots.values(), joints, strict=True):
+                np.testing.assert_array_equal(arm.joint_positions(), q)
+            assert len(points) == len(labels) > 100
+    finally:
+        gen.close()
+
+
+def test_format_1_datasets_still_load_without_joint_angles(tmp_path: Path) -> None:
+    points = np.zeros((2, 4, 3), np.float32)
+    labels = np.zeros((2, 4), np.uint8)
+    entry = dataset.write_shard(tmp_path, 0, points, labels)
+    dataset.write_manifest(tmp_path, [entry])
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    (tmp_path / "manifest.json").write_text(json.dumps({**manifest, "version": 1}))
+    data = read_dataset(tmp_path)
+    assert data.joints is None and data.points.shape == (2, 4, 3)
+    # Resuming one with the format-2 writer is refused, naming the format.
+    config = {**manifest, "version": 1, "config": json.loads(json.dumps(SMALL.to_dict()))}
+    (tmp_path / "manifest.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="format-1"):
+        generate(tmp_path, SMALL, progress=False)
+
+
+def test_shards_with_and_without_joint_angles_do_not_mix(tmp_path: Path) -> None:
+    points = np.zeros((2, 4, 3), np.float32)
+    labels = np.zeros((2, 4), np.uint8)
+    entries = [
+        dataset.write_shard(tmp_path, 0, points, labels, np.zeros((2, 2, 6))),
+        dataset.write_shard(tmp_path, 1, points, labels),
+    ]
+    dataset.write_manifest(tmp_path, entries)
+    with pytest.raises(ValueError, match="1 of 2 shards carry joint angles"):
+        read_dataset(tmp_path)
 
 
 def test_same_seed_same_bytes_other_seed_other_clouds(reference: Path, tmp_path: Path) -> None:
@@ -99,7 +144,7 @@ def test_scenes_show_the_cell_and_people_close_to_arms() -> None:
         seen_close = False
         for seed in range(6):
             poses = ("task", "uniform")[seed % 2]
-            points, labels = gen.scene(np.random.default_rng(seed), 1.0, poses)
+            points, labels, _ = gen.scene(np.random.default_rng(seed), 1.0, poses)
             # Nobody stands inside an arm, a stand, the table or a box.
             for person in gen.world.people:
                 if person.present:
@@ -112,7 +157,7 @@ def test_scenes_show_the_cell_and_people_close_to_arms() -> None:
                 seen_close |= gap < 0.3
         assert seen_close
         # A composite holds every object captured alone: one table, boxes, arms, people.
-        points, labels = gen.composite(np.random.default_rng(0))
+        points, labels, _ = gen.composite(np.random.default_rng(0))
         assert set(np.unique(labels).tolist()) >= {TABLE, HUMAN, BOX, ROBOT}
         # Task poses lie between the start pose and the pose above the box; uniform ones
         # anywhere within the limits: over many draws their spread differs.
@@ -169,6 +214,12 @@ def test_bad_shards_and_manifests_are_rejected(tmp_path: Path) -> None:
         dataset.write_shard(tmp_path, 0, np.zeros((1, 5, 3)), np.full((1, 5), 9))
     with pytest.raises(ValueError, match="finite"):
         dataset.write_shard(tmp_path, 0, np.full((1, 5, 3), np.nan), np.zeros((1, 5)))
+    with pytest.raises(ValueError, match="joints must have shape"):
+        dataset.write_shard(tmp_path, 0, np.zeros((1, 5, 3)), np.zeros((1, 5)), np.zeros((2, 6)))
+    with pytest.raises(ValueError, match="joints must be finite"):
+        dataset.write_shard(
+            tmp_path, 0, np.zeros((1, 5, 3)), np.zeros((1, 5)), np.full((1, 2, 6), np.inf)
+        )
     with pytest.raises(FileNotFoundError, match="manifest"):
         read_dataset(tmp_path / "nothing")
     (tmp_path / "manifest.json").write_text(json.dumps({"version": 99}))

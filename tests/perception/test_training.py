@@ -14,7 +14,9 @@ import pytest
 import torch
 
 from mldenv.cli.perception import add_perception_parsers
+from mldenv.perception.dataset import write_manifest, write_shard
 from mldenv.perception.evaluation import evaluate, plot_accuracy
+from mldenv.perception.generation import default_cell_field
 from mldenv.perception.training import (
     LOG_FIELDS,
     SegTrainConfig,
@@ -22,10 +24,11 @@ from mldenv.perception.training import (
     recalibrate_batchnorm,
     train,
 )
-from mldenv.sensing.labels import CLASSES, NUM_CLASSES
+from mldenv.sensing.labels import CLASSES, NUM_CLASSES, ROBOT, TABLE
 from mldenv.sensing.pointnet import PointNetSeg, fold_batchnorm
-from mldenv.sensing.segmenter import Segmenter, load_segmenter
+from mldenv.sensing.segmenter import Segmenter, load_segmenter, point_features
 from tests.nets import SMALL
+from tests.perception.conftest import random_joints
 
 
 def _config(**kw: Any) -> SegTrainConfig:
@@ -62,7 +65,7 @@ def test_bad_configurations_name_the_option() -> None:
 
 
 def _weights(path: Path) -> dict[str, torch.Tensor]:
-    return dict(load_segmenter(path).state_dict())
+    return dict(load_segmenter(path).model.state_dict())
 
 
 def _rows_without_time(path: Path) -> list[dict[str, float]]:
@@ -88,15 +91,55 @@ def test_tiny_training_learns_and_saves(
     plot_accuracy(tmp_path / "run" / "log.csv", tmp_path / "accuracy.png")
     assert (tmp_path / "accuracy.png").read_bytes().startswith(b"\x89PNG")
 
-    segmenter = Segmenter(model_path)
-    points = clouds(1, 40, 5)[0][0]
-    labels = segmenter.labels(points)
+    # The per-frame segmenter labels as the trained network on the same inputs.
+    saved = load_segmenter(model_path)
+    assert saved.inputs == "cell" and saved.self_filter == 0.02
+    segmenter = Segmenter(model_path, field=default_cell_field(), self_filter=None)
+    points, joints = clouds(1, 40, 5)[0][0], random_joints(1, 5)[0]
+    labels = segmenter.labels(points, joints)
     assert labels.shape == (40,) and labels.dtype == np.int64
-    np.testing.assert_array_equal(
-        labels, fold_batchnorm(load_segmenter(model_path)).predict(points)
-    )
+    features = point_features(points, default_cell_field().distances(joints, points), 5)
+    np.testing.assert_array_equal(labels, fold_batchnorm(saved.model).predict(features))
     with pytest.raises(ValueError, match="points"):
-        segmenter.labels(points[None])
+        segmenter.labels(points[:, :2], joints)
+    with pytest.raises(ValueError, match="joints"):
+        segmenter.labels(points)
+    with pytest.raises(ValueError, match="give field"):
+        Segmenter(model_path)
+
+
+def test_the_arms_inputs_learn_what_coordinates_alone_cannot(tmp_path: Path) -> None:
+    """The 30% of the points nearest an arm are robot, the rest table: where the arms
+    stand changes from cloud to cloud, so only a network that reads the arms can tell."""
+    rng = np.random.default_rng(4)
+    joints = random_joints(24, seed=4)
+    # Around the arms' bases and reach, so both classes are common.
+    points = rng.uniform([-1.5, -1.8, 0.3], [1.5, 0.6, 1.8], (24, 512, 3)).astype(np.float32)
+    d = default_cell_field().distances(joints, points)[..., :2].min(axis=2)
+    near = d < np.quantile(d, 0.3)
+    labels = np.where(near, ROBOT, TABLE).astype(np.uint8)
+    data = tmp_path / "data"
+    write_manifest(data, [write_shard(data, 0, points, labels, joints)])
+    scores = {}
+    for inputs in ("arms", "xyz"):
+        config = _config(epochs=10, batch_size=4, inputs=inputs, self_filter=None)
+        model = train(data, tmp_path / inputs, config, progress=False)
+        scores[inputs] = evaluate(model, data)["iou"]["robot"]
+    assert scores["arms"] > 0.85 and scores["arms"] > scores["xyz"] + 0.2, scores
+
+
+def test_format_1_datasets_serve_coordinates_only(
+    dataset: Path, old_dataset: Path, tmp_path: Path
+) -> None:
+    with pytest.raises(ValueError, match="carries no joint angles"):
+        train(old_dataset, tmp_path / "arms", _config(epochs=1), progress=False)
+    xyz = _config(epochs=1, inputs="xyz", self_filter=None)
+    model = train(old_dataset, tmp_path / "xyz", xyz, progress=False)
+    assert evaluate(model, old_dataset)["inputs"] == "xyz"
+    # A model that reads the arms is not evaluated on them either.
+    arms = train(dataset, tmp_path / "with", _config(epochs=1), progress=False)
+    with pytest.raises(ValueError, match="carries no joint angles"):
+        evaluate(arms, old_dataset)
 
 
 def test_resume_gives_the_uninterrupted_run(dataset: Path, tmp_path: Path) -> None:

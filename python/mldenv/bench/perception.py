@@ -1,6 +1,6 @@
 """The perception suite: env steps per second per obstacle source, with the share of a
 step in each stage (physics, render, de-projection and crop, PointNet, DBSCAN, features),
-and PointNet's inference time."""
+and the shipped segmenter's inference time against the paper's PointNet in the same run."""
 
 from __future__ import annotations
 
@@ -60,11 +60,47 @@ def run_perception(
         lines.append(f"| {source} | {steps / wall:.0f} | {cells} | {1 - sum(shares):.0%} |")
     table = "\n".join(lines)
     try:
-        from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
-
-        seg = Segmenter(shipped_segmenter())
+        inference = _inference(points)
     except FileNotFoundError:
         return table
-    cloud = np.random.default_rng(0).uniform(-1.5, 1.5, (points, 3))
-    t = median_time(lambda: seg.labels(cloud), 20, 10.0)
-    return f"{table}\n\nPointNet inference, {points} points: {t * 1e3:.1f} ms (median of 20)"
+    return f"{table}\n\n{inference}"
+
+
+def _inference(points: int) -> str:
+    """The shipped segmenter's time per cloud (its inputs computed, the self filter run)
+    against the paper's PointNet of the same layers on coordinates alone (the network of
+    the checkpoint shipped before: its cost does not depend on its weights)."""
+    import torch
+
+    from mldenv.perception.generation import default_cell_field
+    from mldenv.sensing.pointnet import PointNetSeg, fold_batchnorm
+    from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
+
+    shipped = Segmenter(shipped_segmenter(), field=default_cell_field())
+    torch.manual_seed(0)
+    paper = fold_batchnorm(PointNetSeg())
+    rng = np.random.default_rng(0)
+    cloud = rng.uniform(-1.5, 1.5, (points, 3))
+    joints = rng.uniform(-3.0, 3.0, (2, 6))
+    timed = [
+        (
+            "PointNet on x, y, z (the paper's; the checkpoint shipped before)",
+            lambda: paper.predict(cloud),
+        ),
+        (
+            f"shipped: inputs {shipped.inputs!r}, self filter {shipped.self_filter} m",
+            lambda: shipped.labels(cloud, joints),
+        ),
+    ]
+    times = [median_time(fn, 20, 10.0) for _, fn in timed]
+    lines = [
+        f"Segmenter inference, {points} points (median of 20 calls):",
+        "",
+        "| segmenter | ms | against the paper's |",
+        "|---|---:|---:|",
+    ]
+    lines += [
+        f"| {name} | {t * 1e3:.1f} | {t / times[0]:.2f} |"
+        for (name, _), t in zip(timed, times, strict=True)
+    ]
+    return "\n".join(lines)

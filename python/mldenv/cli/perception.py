@@ -1,5 +1,7 @@
-"""The segmenter's commands: ``dataset`` (annotated clouds), ``perception train`` and
-``perception eval``."""
+"""The segmenter's commands: ``dataset`` (annotated clouds), ``perception train``,
+``perception eval``, ``perception compare`` (segmenters against each other on the same
+datasets) and ``perception agreement`` (the ``pointnet`` source against ``camera_labels``
+in the stress scenarios)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,26 @@ from mldenv.cli.common import config_file, overrides
 from mldenv.records import json_ready
 
 __all__ = ["add_perception_parsers"]
+
+#: ``--self-filter``'s word for no filter.
+NO_FILTER = "none"
+
+
+def _margin(text: str) -> float | str:
+    """``--self-filter``'s value: a margin in metres, or ``none``."""
+    if text == NO_FILTER:
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected metres or {NO_FILTER!r}, got {text!r}"
+        ) from None
+
+
+def _self_filter(value: float | str | None) -> float | str | None:
+    """An option's self filter as the library takes it (``none``: None)."""
+    return None if value == NO_FILTER else value
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:
@@ -66,8 +88,11 @@ def cmd_perception_train(args: argparse.Namespace) -> int:
         "feature_transform",
         "val_dataset",
         "val_fraction",
+        "inputs",
     ]
     given = overrides(args, names)
+    if args.self_filter is not None:
+        given["self_filter"] = _self_filter(args.self_filter)
     if args.threads is not None:
         given["torch_threads"] = args.threads
     try:
@@ -94,10 +119,18 @@ def cmd_perception_eval(args: argparse.Namespace) -> int:
 
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    result = evaluate(args.model, args.dataset, args.batch_size)
+    self_filter = "model" if args.self_filter is None else _self_filter(args.self_filter)
+    try:
+        result = evaluate(args.model, args.dataset, args.batch_size, self_filter)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(str(e)) from e
     print(f"accuracy {result['accuracy']:.4f}  mIoU {result['miou']:.4f}")
     for name, v in result["iou"].items():
         print(f"  {name:<6} IoU {v:.4f}")
+    print(
+        f"  robot points labelled human {100 * result['robot_as_human']:.3f}%, "
+        f"human points labelled robot {100 * result['human_as_robot']:.3f}%"
+    )
     if args.output is not None:
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
@@ -107,6 +140,72 @@ def cmd_perception_eval(args: argparse.Namespace) -> int:
             plot_accuracy(log, out / "accuracy.png")
         elif args.log is not None:
             raise SystemExit(f"--log {args.log} does not exist")
+        print(f"wrote {out}")
+    return 0
+
+
+def _named(text: str) -> tuple[str, str]:
+    """``NAME=VALUE`` of ``--model`` and ``--dataset``."""
+    name, sep, value = text.partition("=")
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f"expected NAME=PATH, got {text!r}")
+    return name, value
+
+
+def cmd_perception_compare(args: argparse.Namespace) -> int:
+    from mldenv.perception.evaluation import compare, comparison_table
+
+    models: list[tuple[str, str, float | str | None]] = []
+    for name, spec in args.model:
+        path, at, margin = spec.rpartition("@")
+        if not at:
+            models.append((name, spec, "model"))
+            continue
+        try:
+            models.append((name, path, _self_filter(_margin(margin))))
+        except argparse.ArgumentTypeError as e:
+            raise SystemExit(f"--model {name}: {e}") from None
+    try:
+        results = compare(models, args.dataset, args.batch_size)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(str(e)) from e
+    table = comparison_table(results)
+    print(table)
+    if args.output is not None:
+        out = Path(args.output)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "comparison.md").write_text(table + "\n")
+        (out / "comparison.json").write_text(json.dumps(json_ready(results), indent=1) + "\n")
+        print(f"wrote {out}")
+    return 0
+
+
+def cmd_perception_agreement(args: argparse.Namespace) -> int:
+    from mldenv.perception.agreement import STRESS, source_agreement
+
+    try:
+        result = source_agreement(
+            args.model,
+            args.scenarios or STRESS,
+            args.episodes,
+            tolerance=args.tolerance,
+            camera_backend=args.camera_backend,
+            dynamics=args.dynamics,
+        )
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(str(e)) from e
+    print("| scenario | steps | agree | with a person in view | worst, m | missed | phantom |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for name, r in [*result["scenarios"].items(), ("all", result["all"])]:
+        print(
+            f"| {name} | {r['steps']} | {100 * r['agree']:.1f}% | "
+            f"{100 * r['agree_in_view']:.1f}% of {r['steps_in_view']} | {r['worst']:.3f} | "
+            f"{r['missed']} | {r['phantom']} |"
+        )
+    if args.output is not None:
+        out = Path(args.output)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(json_ready(result), indent=1) + "\n")
         print(f"wrote {out}")
     return 0
 
@@ -191,6 +290,20 @@ def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentPars
         type=float,
         help="clouds held out for validation without --val-dataset (0.1)",
     )
+    p.add_argument(
+        "--inputs",
+        choices=["arms", "xyz"],
+        help="what the network reads per point: coordinates and distances to the arms "
+        "(arms, the default), or coordinates alone (xyz, the paper's)",
+    )
+    p.add_argument(
+        "--self-filter",
+        dest="self_filter",
+        type=_margin,
+        metavar="METRES",
+        help="the self filter saved with the model: points this close to an arm are robot "
+        "(0.02; 'none': no filter)",
+    )
     p.add_argument("--threads", type=int, help="torch CPU threads (1)")
     p.set_defaults(func=cmd_perception_train)
 
@@ -201,4 +314,46 @@ def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentPars
     p.add_argument("--log", help="the run's log.csv for accuracy.png (default: beside --model)")
     p.add_argument("--batch-size", dest="batch_size", type=int, default=8)
     p.add_argument("--threads", type=int, help="torch CPU threads (as set)")
+    p.add_argument(
+        "--self-filter",
+        dest="self_filter",
+        type=_margin,
+        metavar="METRES",
+        help="run this self filter instead of the model's own ('none': no filter)",
+    )
     p.set_defaults(func=cmd_perception_eval)
+
+    p = psub.add_parser(
+        "compare", help="several segmenters on several datasets, one table (same run, same host)"
+    )
+    p.add_argument(
+        "--model",
+        type=_named,
+        action="append",
+        required=True,
+        metavar="NAME=PATH[@METRES]",
+        help="a segmenter; @METRES (or @none) runs that self filter instead of its own",
+    )
+    p.add_argument("--dataset", type=_named, action="append", required=True, metavar="NAME=DIR")
+    p.add_argument("--output", help="write comparison.md and comparison.json here")
+    p.add_argument("--batch-size", dest="batch_size", type=int, default=8)
+    p.set_defaults(func=cmd_perception_compare)
+
+    p = psub.add_parser(
+        "agreement",
+        help="per-joint person distances of the pointnet source against camera_labels, per step",
+    )
+    p.add_argument("--model", help="the segmenter's model.pt (default: the shipped one)")
+    p.add_argument(
+        "--scenarios",
+        nargs="+",
+        help="scenarios (default: the stress scenarios in_the_way crossing lingering two_people)",
+    )
+    p.add_argument("--episodes", type=int, default=20, help="episodes per scenario (20)")
+    p.add_argument("--tolerance", type=float, default=0.03, help="metres (0.03)")
+    p.add_argument(
+        "--camera-backend", dest="camera_backend", choices=["rust", "pybullet"], default="rust"
+    )
+    p.add_argument("--dynamics", choices=["kinematic", "physics"], default="kinematic")
+    p.add_argument("--output", help="write the result as JSON to this file")
+    p.set_defaults(func=cmd_perception_agreement)

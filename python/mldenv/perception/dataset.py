@@ -2,11 +2,15 @@
 :mod:`~mldenv.perception.generation`, read by the segmenter's training and evaluation).
 
 A dataset is a directory with ``manifest.json`` and compressed shards
-``shard_00000.npz``, ... Each shard holds ``points`` (S, N, 3) float32 world coordinates
-and ``labels`` (S, N) uint8 class indices (:data:`mldenv.sensing.labels.CLASSES`); every
-cloud of a dataset has the same N. The manifest names the shards in order with their
-sample counts and SHA-256 digests, so a reader sees exactly the shards that were
-completely written.
+``shard_00000.npz``, ... Each shard holds ``points`` (S, N, 3) float32 world coordinates,
+``labels`` (S, N) uint8 class indices (:data:`mldenv.sensing.labels.CLASSES`) and, from
+format 2 on, ``joints`` (S, A, D) float32: the joint angles of the cell's A arms when the
+cloud was captured (what a segmenter that knows the arms needs). Every cloud of a dataset
+has the same N. The manifest names the shards in order with their sample counts and
+SHA-256 digests, so a reader sees exactly the shards that were completely written.
+
+Format 1 datasets (no joint angles) still load, with ``joints`` None: a segmenter of
+points alone trains and evaluates on them, one that knows the arms refuses them by name.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -26,6 +30,7 @@ from mldenv.sensing.labels import CLASSES, NUM_CLASSES
 
 __all__ = [
     "MANIFEST",
+    "Dataset",
     "read_dataset",
     "read_manifest",
     "shard_name",
@@ -34,7 +39,21 @@ __all__ = [
 ]
 
 MANIFEST = "manifest.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: The versions :func:`read_manifest` reads (1: written before shards carried joints).
+READABLE_VERSIONS = (1, 2)
+
+
+class Dataset(NamedTuple):
+    """A dataset's clouds, in shard order."""
+
+    points: npt.NDArray[np.float32]
+    """(M, N, 3) world coordinates, metres."""
+    labels: npt.NDArray[np.uint8]
+    """(M, N) class indices."""
+    joints: npt.NDArray[np.float32] | None
+    """(M, A, D) the arms' joint angles per cloud, rad; None for a dataset without them
+    (format 1, or shards written without)."""
 
 
 def shard_name(index: int) -> str:
@@ -50,9 +69,11 @@ def write_shard(
     index: int,
     points: npt.ArrayLike,
     labels: npt.ArrayLike,
+    joints: npt.ArrayLike | None = None,
 ) -> dict[str, Any]:
     """Writes one shard atomically (a temporary file renamed into place, so an interrupted
-    run never leaves a partial shard under its final name) and returns its manifest entry."""
+    run never leaves a partial shard under its final name) and returns its manifest entry.
+    ``joints``: (S, A, D) the arms' joint angles per cloud, or None."""
     p = np.ascontiguousarray(points, dtype=np.float32)
     lab = np.asarray(labels)
     if p.ndim != 3 or p.shape[2] != 3:
@@ -63,12 +84,22 @@ def write_shard(
         raise ValueError("points must be finite")
     if lab.size and (lab.min() < 0 or lab.max() >= NUM_CLASSES):
         raise ValueError(f"labels must lie in [0, {NUM_CLASSES}), got {lab.min()}..{lab.max()}")
+    q = None
+    if joints is not None:
+        q = np.ascontiguousarray(joints, dtype=np.float32)
+        if q.ndim != 3 or q.shape[0] != p.shape[0]:
+            raise ValueError(f"joints must have shape ({p.shape[0]}, A, D), got {q.shape}")
+        if not np.isfinite(q).all():
+            raise ValueError("joints must be finite")
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     final = directory / shard_name(index)
     tmp = directory / (final.name + ".tmp")
     with open(tmp, "wb") as f:
-        np.savez_compressed(f, points=p, labels=lab.astype(np.uint8))
+        if q is None:
+            np.savez_compressed(f, points=p, labels=lab.astype(np.uint8))
+        else:
+            np.savez_compressed(f, points=p, labels=lab.astype(np.uint8), joints=q)
     os.replace(tmp, final)
     return {"file": final.name, "samples": int(p.shape[0]), "sha256": _digest(final)}
 
@@ -87,21 +118,20 @@ def read_manifest(directory: str | os.PathLike[str]) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"no dataset at {directory}: {MANIFEST} is missing")
     manifest: dict[str, Any] = json.loads(path.read_text())
-    if manifest.get("version") != FORMAT_VERSION:
+    if manifest.get("version") not in READABLE_VERSIONS:
         raise ValueError(f"{path}: unknown dataset version {manifest.get('version')!r}")
     if tuple(manifest.get("classes", ())) != CLASSES:
         raise ValueError(f"{path}: classes {manifest.get('classes')} are not {CLASSES}")
     return manifest
 
 
-def read_dataset(
-    directory: str | os.PathLike[str], verify: bool = True
-) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]]:
-    """All clouds of a dataset: points (M, N, 3) float32 and labels (M, N) uint8, in shard
-    order. ``verify`` checks each shard's digest against the manifest."""
+def read_dataset(directory: str | os.PathLike[str], verify: bool = True) -> Dataset:
+    """All clouds of a dataset, in shard order. ``verify`` checks each shard's digest
+    against the manifest. A dataset whose shards carry joint angles in some shards only is
+    refused (it was assembled from different writers)."""
     directory = Path(directory)
     manifest = read_manifest(directory)
-    points, labels = [], []
+    points, labels, joints = [], [], []
     for entry in manifest["shards"]:
         path = directory / entry["file"]
         if verify and _digest(path) != entry["sha256"]:
@@ -109,6 +139,15 @@ def read_dataset(
         with np.load(path) as shard:
             points.append(shard["points"])
             labels.append(shard["labels"])
+            if "joints" in shard.files:
+                joints.append(shard["joints"])
     if not points:
         raise ValueError(f"{directory}: the dataset has no shards")
-    return np.concatenate(points), np.concatenate(labels)
+    if joints and len(joints) != len(points):
+        raise ValueError(
+            f"{directory}: {len(joints)} of {len(points)} shards carry joint angles "
+            "(all or none must)"
+        )
+    return Dataset(
+        np.concatenate(points), np.concatenate(labels), np.concatenate(joints) if joints else None
+    )

@@ -14,15 +14,18 @@ segmentation mask (:mod:`mldenv.sensing.pointcloud`):
   the cell, which never looks otherwise to its camera. Objects may overlap and
   occlusions between them are absent, as in the paper.
 
-Every sample is drawn from ``SeedSequence([seed, shard, sample])`` and sets every pose it
-needs, so a shard's contents depend only on the seed and its index: generation is
-deterministic and an interrupted run resumes at the first shard the manifest lacks.
+Every sample also records the joint angles of both arms as captured (``joints``: what a
+segmenter that knows the arms' geometry reads). Every sample is drawn from
+``SeedSequence([seed, shard, sample])`` and sets every pose it needs, so a shard's
+contents depend only on the seed and its index: generation is deterministic and an
+interrupted run resumes at the first shard the manifest lacks.
 
 The dataset's format is :mod:`~mldenv.perception.dataset`'s.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -34,18 +37,26 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mldenv.perception.dataset import MANIFEST, read_manifest, write_manifest, write_shard
+from mldenv.geometry import CellField
+from mldenv.perception.dataset import (
+    FORMAT_VERSION,
+    MANIFEST,
+    read_manifest,
+    write_manifest,
+    write_shard,
+)
 from mldenv.records import Options
 from mldenv.sensing.backends import make_camera
 from mldenv.sensing.camera import CameraConfig, check_camera_backend
 from mldenv.sensing.labels import ITEM
 from mldenv.sensing.pointcloud import CloudConfig, PointCloudSensor, SensorNoise, downsample
 from mldenv.sim.people import Person
+from mldenv.world.cellfield import cell_field
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.task import pose_above_box
 from mldenv.world.workspace import Workspace
 
-__all__ = ["ARM_POSES", "DatasetConfig", "SceneGenerator", "generate"]
+__all__ = ["ARM_POSES", "DatasetConfig", "SceneGenerator", "default_cell_field", "generate"]
 
 
 @dataclass(frozen=True)
@@ -258,6 +269,10 @@ class SceneGenerator:
                 item, pos, _lying(float(rng.uniform(0, 2 * math.pi)))
             )
 
+    def _joints(self) -> npt.NDArray[np.float64]:
+        """(A, D) the arms' joint angles now, in :data:`~mldenv.sim.cell.AGENTS` order."""
+        return np.stack([arm.joint_positions() for arm in self.world.cell.robots.values()])
+
     def _capture(
         self, rng: np.random.Generator
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
@@ -270,9 +285,9 @@ class SceneGenerator:
 
     def scene(
         self, rng: np.random.Generator, close_fraction: float = 0.5, arm_poses: str = "mixed"
-    ) -> tuple[Any, Any]:
-        """One whole-cell sample: (P, 3) world points and (P,) labels (``arm_poses`` as in
-        :class:`DatasetConfig`)."""
+    ) -> tuple[Any, Any, Any]:
+        """One whole-cell sample: (P, 3) world points, (P,) labels and (A, D) the arms'
+        joint angles (``arm_poses`` as in :class:`DatasetConfig`)."""
         if arm_poses not in ARM_POSES:
             raise ValueError(f"arm_poses must be one of {ARM_POSES}, got {arm_poses!r}")
         self._restore()
@@ -286,10 +301,11 @@ class SceneGenerator:
         for person in self.world.people[:people]:
             self._place_person(person, rng, close=bool(rng.uniform() < close_fraction))
         self._loose_items(rng, (0.0, 0.0), 0.0)
-        return self._capture(rng)
+        return (*self._capture(rng), self._joints())
 
-    def composite(self, rng: np.random.Generator) -> tuple[Any, Any]:
-        """One sample of the paper's recipe: objects captured alone, clouds combined."""
+    def composite(self, rng: np.random.Generator) -> tuple[Any, Any, Any]:
+        """One sample of the paper's recipe: objects captured alone, clouds combined; with
+        the joint angles each arm was captured at."""
         c = self.client
         cell = self.world.cell
         parts: list[tuple[Any, Any]] = []
@@ -314,7 +330,11 @@ class SceneGenerator:
         self._park_all()
         self._loose_items(rng, (0.0, 0.0), 0.0)
         parts.append(self._capture(rng))
-        return np.vstack([p for p, _ in parts]), np.concatenate([lab for _, lab in parts])
+        return (
+            np.vstack([p for p, _ in parts]),
+            np.concatenate([lab for _, lab in parts]),
+            self._joints(),
+        )
 
     def _park_all(self) -> None:
         """Every body out of the camera's view."""
@@ -323,15 +343,26 @@ class SceneGenerator:
         self._park_loose()
 
 
+@functools.cache
+def default_cell_field() -> CellField:
+    """The cell's known bodies as the segmenter measures points against them (what a
+    dataset's joint angles move), read once per process from a cell built for it."""
+    world = Workspace(WorkspaceConfig(human=False))
+    try:
+        return cell_field(world.sim, world.cell)
+    finally:
+        world.close()
+
+
 def _sample(
     gen: SceneGenerator, kind: str, rng: np.random.Generator, config: DatasetConfig
-) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]]:
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
     if kind == "scene":
-        points, labels = gen.scene(rng, config.close_fraction, config.arm_poses)
+        points, labels, joints = gen.scene(rng, config.close_fraction, config.arm_poses)
     else:
-        points, labels = gen.composite(rng)
+        points, labels, joints = gen.composite(rng)
     idx = downsample(len(points), config.num_points, rng)
-    return points[idx].astype(np.float32), labels[idx].astype(np.uint8)
+    return points[idx].astype(np.float32), labels[idx].astype(np.uint8), joints.astype(np.float32)
 
 
 def generate(
@@ -346,6 +377,11 @@ def generate(
     done: list[dict[str, Any]] = []
     if (directory / MANIFEST).is_file():
         manifest = read_manifest(directory)
+        if manifest["version"] != FORMAT_VERSION:
+            raise ValueError(
+                f"{directory} holds a format-{manifest['version']} dataset (shards without "
+                f"joint angles): write the format-{FORMAT_VERSION} one to another directory"
+            )
         if manifest.get("config") != meta["config"]:
             raise ValueError(
                 f"{directory} holds a dataset of another configuration: {manifest.get('config')}"
@@ -365,14 +401,17 @@ def generate(
         ) as bar:
             for index in range(len(done), len(plan)):
                 kind, samples = plan[index]
-                points, labels = [], []
+                points, labels, joints = [], [], []
                 for i in range(samples):
                     rng = np.random.default_rng(np.random.SeedSequence([config.seed, index, i]))
-                    p, lab = _sample(gen, kind, rng, config)
+                    p, lab, q = _sample(gen, kind, rng, config)
                     points.append(p)
                     labels.append(lab)
+                    joints.append(q)
                     bar.update(1)
-                entry = write_shard(directory, index, np.stack(points), np.stack(labels))
+                entry = write_shard(
+                    directory, index, np.stack(points), np.stack(labels), np.stack(joints)
+                )
                 done.append({**entry, "kind": kind})
                 write_manifest(directory, done, num_points=config.num_points, **meta)
     finally:

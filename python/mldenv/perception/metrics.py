@@ -17,6 +17,7 @@ __all__ = [
     "class_iou",
     "confusion_matrix",
     "mean_iou",
+    "mistaken_share",
     "model_confusion",
     "predict_clouds",
 ]
@@ -68,6 +69,14 @@ def class_iou(cm: npt.NDArray[np.integer[Any]]) -> npt.NDArray[np.float64]:
     out = np.full(cm.shape[0], np.nan)
     np.divide(tp, union, out=out, where=union > 0)
     return out
+
+
+def mistaken_share(cm: npt.NDArray[np.integer[Any]], true: int, pred: int) -> float:
+    """The share of class ``true``'s points labelled ``pred`` (NaN when the class has no
+    points)."""
+    _check_confusion(cm)
+    total = int(cm[true].sum())
+    return float(cm[true, pred]) / total if total else math.nan
 
 
 def mean_iou(cm: npt.NDArray[np.integer[Any]]) -> float:

@@ -15,6 +15,12 @@ A run directory holds:
   :func:`~mldenv.sensing.segmenter.load_segmenter` and
   :class:`~mldenv.sensing.segmenter.Segmenter` read.
 
+What the network reads of each point (``inputs``: the coordinates, or also their
+distances to the arms at each cloud's joint angles) is computed once per cloud before the
+first epoch (:func:`~mldenv.sensing.segmenter.point_features`); the self filter the model
+is saved with is applied by its users (:class:`~mldenv.sensing.segmenter.Segmenter`), not
+in the per-epoch validation, which scores the network alone.
+
 A seeded run is deterministic on the CPU for a fixed ``torch_threads``; an interrupted and
 resumed run ends with the same weights as one that ran through.
 """
@@ -23,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import inspect
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -35,12 +42,21 @@ import numpy.typing as npt
 import torch
 import torch.nn.functional as F
 
-from mldenv.perception.dataset import read_dataset
+from mldenv.geometry import CellField
+from mldenv.perception.dataset import Dataset, read_dataset
+from mldenv.perception.generation import default_cell_field
 from mldenv.perception.metrics import accuracy, class_iou, mean_iou, model_confusion
 from mldenv.records import Options
 from mldenv.sensing.labels import HUMAN, NUM_CLASSES
 from mldenv.sensing.pointnet import PointNetSeg
-from mldenv.sensing.segmenter import load_checkpoint, save_atomic, save_segmenter
+from mldenv.sensing.segmenter import (
+    check_inputs,
+    input_channels,
+    load_checkpoint,
+    point_features,
+    save_atomic,
+    save_segmenter,
+)
 
 __all__ = [
     "LOG_FIELDS",
@@ -65,7 +81,13 @@ LOG_FIELDS = (
     "seconds",
 )
 #: PointNetSeg arguments that have their own config fields.
-_OWN_MODEL_FIELDS = ("num_classes", "input_transform", "feature_transform", "dropout")
+_OWN_MODEL_FIELDS = (
+    "num_classes",
+    "in_features",
+    "input_transform",
+    "feature_transform",
+    "dropout",
+)
 #: Config fields a resumed run may change: neither alters what is computed (more threads
 #: may change the low bits of float sums, not the training).
 _RESUMABLE_CHANGES = ("epochs", "torch_threads")
@@ -104,6 +126,15 @@ class SegTrainConfig(Options):
     val_dataset: str | None = None
     """A separate validation dataset; the training dataset is then used whole."""
     torch_threads: int = 1
+    inputs: str = "cell"
+    """What the network reads of each point (:data:`~mldenv.sensing.segmenter.INPUTS`):
+    ``"cell"`` (the coordinates and the distances to the arms and the fixed bodies),
+    ``"arms"`` (to the arms only; both need datasets with joint angles) or ``"xyz"`` (the
+    coordinates alone, the paper's PointNet)."""
+    self_filter: float | None = 0.02
+    """The self filter the model is saved with: points labelled human within this many
+    metres of an arm's surface are robot (None: no filter). Needs the arms' joint angles where the
+    model runs."""
     model: dict[str, Any] = field(default_factory=dict)
     """Further :class:`~mldenv.pointnet.PointNetSeg` arguments (layer widths)."""
 
@@ -127,6 +158,11 @@ class SegTrainConfig(Options):
                 "batch_size must be >= 2 with input_transform or feature_transform "
                 f"(the T-Nets' BatchNorm needs two clouds), got {self.batch_size}"
             )
+        check_inputs(self.inputs)
+        if self.self_filter is not None and not (
+            math.isfinite(self.self_filter) and self.self_filter >= 0
+        ):
+            raise ValueError(f"self_filter must be finite and >= 0 or None, got {self.self_filter}")
         known = _model_parameters() - set(_OWN_MODEL_FIELDS)
         bad = sorted(set(self.model) - known)
         if bad:
@@ -136,10 +172,12 @@ class SegTrainConfig(Options):
         if self.val_dataset is not None:
             self.val_dataset = str(self.val_dataset)
 
-    def model_kwargs(self) -> dict[str, Any]:
+    def model_kwargs(self, field: CellField) -> dict[str, Any]:
+        """The network's arguments for the cell of ``field``."""
         return {
             **self.model,
             "num_classes": NUM_CLASSES,
+            "in_features": 3 + input_channels(self.inputs, field),
             "input_transform": self.input_transform,
             "feature_transform": self.feature_transform,
             "dropout": self.dropout,
@@ -205,9 +243,17 @@ def _append_log(path: Path, row: dict[str, float]) -> None:
         writer.writerow(row)
 
 
+#: What a checkpoint written before a config field existed was trained with.
+_BEFORE_THE_FIELD = {"inputs": "xyz", "self_filter": None}
+
+
+def _saved_config(state: dict[str, Any]) -> dict[str, Any]:
+    return {**_BEFORE_THE_FIELD, **state["config"]}
+
+
 def checkpoint_config(run_dir: str | os.PathLike[str]) -> SegTrainConfig:
     """The config a run directory's checkpoint was trained with."""
-    return SegTrainConfig.from_dict(load_checkpoint(Path(run_dir) / CHECKPOINT)["config"])
+    return SegTrainConfig.from_dict(_saved_config(load_checkpoint(Path(run_dir) / CHECKPOINT)))
 
 
 def train(
@@ -237,7 +283,7 @@ def train(
         if not ckpt_path.is_file():
             raise FileNotFoundError(f"run_dir {run_dir} has no {CHECKPOINT} to resume from")
         state = load_checkpoint(ckpt_path)
-        saved = state["config"]
+        saved = _saved_config(state)
         changed = sorted(
             k
             for k, v in config.to_dict().items()
@@ -248,7 +294,8 @@ def train(
     elif ckpt_path.exists():
         raise FileExistsError(f"run_dir {run_dir} holds a run already: resume it or use another")
 
-    points, labels = read_dataset(dataset_dir)
+    dataset = read_dataset(dataset_dir)
+    points, labels = _features(config, dataset, dataset_dir), dataset.labels
     if config.num_points is not None and config.num_points > points.shape[1]:
         raise ValueError(
             f"num_points must be at most the dataset's {points.shape[1]} points per cloud, "
@@ -256,7 +303,8 @@ def train(
         )
     split_seed, train_seed = np.random.SeedSequence(config.seed).spawn(2)
     if config.val_dataset is not None:
-        val_points, val_labels = read_dataset(config.val_dataset)
+        val = read_dataset(config.val_dataset)
+        val_points, val_labels = _features(config, val, config.val_dataset), val.labels
         train_points, train_labels = points, labels
     else:
         tr, va = _split(len(points), config.val_fraction, np.random.default_rng(split_seed))
@@ -270,7 +318,7 @@ def train(
     try:
         torch.manual_seed(config.seed)
         rng = np.random.default_rng(train_seed)
-        model = PointNetSeg(**config.model_kwargs())
+        model = PointNetSeg(**config.model_kwargs(default_cell_field()))
         optimizer = torch.optim.Adam(
             model.parameters(), lr=config.lr, weight_decay=config.weight_decay
         )
@@ -299,10 +347,26 @@ def train(
             progress,
         )
         model_path = run_dir / MODEL
-        save_segmenter(model, model_path)
+        save_segmenter(model, model_path, config.inputs, config.self_filter)
     finally:
         torch.set_num_threads(threads)
     return model_path
+
+
+def _features(
+    config: SegTrainConfig, dataset: Dataset, where: str | os.PathLike[str]
+) -> npt.NDArray[np.float32]:
+    """(M, N, C) what the network reads of every cloud of ``dataset``."""
+    if config.inputs == "xyz":
+        return point_features(dataset.points, None, 0)
+    if dataset.joints is None:
+        raise ValueError(
+            f"{where} carries no joint angles (a format-1 dataset): a segmenter that reads "
+            "the cell's bodies needs them; write it again with `mldenv dataset`"
+        )
+    field = default_cell_field()
+    distances = field.distances(dataset.joints, dataset.points)
+    return point_features(dataset.points, distances, input_channels(config.inputs, field))
 
 
 def _run_epochs(

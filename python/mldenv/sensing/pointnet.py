@@ -1,11 +1,13 @@
 """PointNet semantic segmentation (Qi et al. 2017, "PointNet: Deep Learning on Point Sets
 for 3D Classification and Segmentation"): one class label per point of a cloud.
 
-The network, as in the paper's Fig. 2:
+The network, as in the paper's Fig. 2 (on ``in_features`` channels per point: the
+coordinates, then any further per-point inputs, such as the distances to the arms of
+:func:`mldenv.sensing.segmenter.point_features`):
 
 - optional input transform: a T-Net predicts a 3 x 3 matrix from the cloud, and every
   point is multiplied by it;
-- shared per-point MLP 3 -> 64 -> 64: the *local* feature of each point;
+- shared per-point MLP in_features -> 64 -> 64: the *local* feature of each point;
 - optional feature transform: a T-Net predicts a 64 x 64 matrix applied to the local
   features, kept near orthogonal by the paper's regulariser ``||I - A A^T||_F^2``;
 - shared per-point MLP 64 -> 64 -> 128 -> 1024, max-pooled over the points: the cloud's
@@ -112,10 +114,13 @@ class TNet(nn.Module):
 
 
 class PointNetSeg(nn.Module):
-    """PointNet for semantic segmentation: (B, N, 3) points -> (B, N, num_classes) logits.
+    """PointNet for semantic segmentation: (B, N, in_features) points -> (B, N,
+    num_classes) logits.
 
     Args:
         num_classes: labels per point (the cell's five classes by default).
+        in_features: channels per point: x, y, z first (the input transform turns those),
+            then any further inputs (3: the coordinates alone, as in the paper).
         local_widths: the per-point MLP before the global one; its last width is the local
             feature concatenated into the head (paper: 64, 64).
         global_widths: the per-point MLP whose max over the points is the global feature
@@ -133,6 +138,7 @@ class PointNetSeg(nn.Module):
         self,
         num_classes: int = NUM_CLASSES,
         *,
+        in_features: int = 3,
         local_widths: Sequence[int] = (64, 64),
         global_widths: Sequence[int] = (64, 128, 1024),
         head_widths: Sequence[int] = (512, 256, 128),
@@ -145,6 +151,8 @@ class PointNetSeg(nn.Module):
         super().__init__()
         if num_classes < 1:
             raise ValueError(f"num_classes must be >= 1, got {num_classes}")
+        if in_features < 3:
+            raise ValueError(f"in_features must be >= 3 (x, y, z first), got {in_features}")
         if not 0.0 <= dropout < 1.0:
             raise ValueError(f"dropout must lie in [0, 1), got {dropout}")
         local_widths = _check_widths("local_widths", local_widths)
@@ -155,6 +163,7 @@ class PointNetSeg(nn.Module):
         #: The constructor's arguments: what a saved model needs to be rebuilt.
         self.kwargs: dict[str, Any] = {
             "num_classes": int(num_classes),
+            "in_features": int(in_features),
             "local_widths": list(local_widths),
             "global_widths": list(global_widths),
             "head_widths": list(head_widths),
@@ -166,7 +175,8 @@ class PointNetSeg(nn.Module):
         }
         local_dim, global_dim = local_widths[-1], global_widths[-1]
         self.input_tnet = TNet(3, tnet_point_widths, tnet_fc_widths) if input_transform else None
-        self.local_mlp = _mlp(3, local_widths)
+        self.in_features = int(in_features)
+        self.local_mlp = _mlp(self.in_features, local_widths)
         self.feature_tnet = (
             TNet(local_dim, tnet_point_widths, tnet_fc_widths) if feature_transform else None
         )
@@ -185,12 +195,14 @@ class PointNetSeg(nn.Module):
     def features(self, points: Tensor) -> tuple[Tensor, Tensor]:
         """Each point's local feature (B, N, local) and each cloud's global feature
         (B, global), after the transforms that are enabled."""
-        if points.ndim != 3 or points.shape[2] != 3 or points.shape[1] < 1:
-            raise ValueError(f"points must have shape (B, N, 3), got {tuple(points.shape)}")
+        c = self.in_features
+        if points.ndim != 3 or points.shape[2] != c or points.shape[1] < 1:
+            raise ValueError(f"points must have shape (B, N, {c}), got {tuple(points.shape)}")
         b, n, _ = points.shape
         if self.input_tnet is not None:
-            points = torch.bmm(points, self.input_tnet(points))
-        local = self.local_mlp(points.reshape(b * n, 3)).reshape(b, n, -1)
+            xyz = torch.bmm(points[..., :3], self.input_tnet(points[..., :3]))
+            points = torch.cat([xyz, points[..., 3:]], dim=2)
+        local = self.local_mlp(points.reshape(b * n, c)).reshape(b, n, -1)
         if self.feature_tnet is not None:
             matrix = self.feature_tnet(local)
             self._feature_matrix = matrix
@@ -202,7 +214,8 @@ class PointNetSeg(nn.Module):
         """Per-point class logits.
 
         Args:
-            points: (B, N, 3) float32, metres, world frame.
+            points: (B, N, in_features) float32: metres, world frame, then the further
+                inputs.
 
         Returns:
             (B, N, num_classes) logits.
@@ -228,7 +241,7 @@ class PointNetSeg(nn.Module):
         """The most likely class of every point, in eval mode and without autograd.
 
         Args:
-            points: (N, 3) or (B, N, 3) floating-point, metres, world frame.
+            points: (N, C) or (B, N, C) floating-point, C = ``in_features``.
 
         Returns:
             (N,) or (B, N) int64 labels, as ``points`` is shaped.
@@ -236,8 +249,9 @@ class PointNetSeg(nn.Module):
         if not isinstance(points, np.ndarray) or not np.issubdtype(points.dtype, np.floating):
             kind = points.dtype if isinstance(points, np.ndarray) else type(points).__name__
             raise ValueError(f"points must be a floating-point numpy array, got {kind}")
-        if points.ndim not in (2, 3) or points.shape[-1] != 3 or points.shape[-2] < 1:
-            raise ValueError(f"points must have shape (N, 3) or (B, N, 3), got {points.shape}")
+        c = self.in_features
+        if points.ndim not in (2, 3) or points.shape[-1] != c or points.shape[-2] < 1:
+            raise ValueError(f"points must have shape (N, {c}) or (B, N, {c}), got {points.shape}")
         if not np.isfinite(points).all():
             raise ValueError("points must be finite (no NaN or inf)")
         batch = points if points.ndim == 3 else points[None]

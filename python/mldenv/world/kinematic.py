@@ -43,7 +43,7 @@ from mldenv.sim.shapes import (
 from mldenv.sim.simulation import Simulation
 from mldenv.world.physics import NO_CONTACTS
 
-__all__ = ["KinematicDynamics", "arm_model", "cell_fixtures", "solid"]
+__all__ = ["KinematicDynamics", "arm_model", "body_solids", "cell_fixtures", "solid"]
 
 FloatArray = npt.NDArray[np.float64]
 _KINDS = geometry.CONTACT_KINDS
@@ -131,16 +131,21 @@ def arm_model(sim: Simulation, arm: UR10) -> geometry.ArmModel:
     )
 
 
+def body_solids(sim: Simulation, body: int) -> list[tuple[FloatArray, geometry.Solid]]:
+    """A fixed body's solids where they stand: (pose (4, 4) in the world, solid) each."""
+    pos, orn = sim.client.getBasePositionAndOrientation(body)
+    com = geometry.pose_to_matrix(pos, orn)
+    return [(com @ s.local, solid(s)) for s in collision_shapes(sim, body)]
+
+
 def cell_fixtures(sim: Simulation, cell: Cell) -> list[tuple[bool, FloatArray, geometry.Solid]]:
     """The cell's fixed solids where they stand: the table's, and the floor's, the
     stands' and the boxes'."""
-    out = []
-    for body in [cell.table, cell.floor, *cell.stands, *cell.boxes.values()]:
-        pos, orn = sim.client.getBasePositionAndOrientation(body)
-        com = geometry.pose_to_matrix(pos, orn)
-        for s in collision_shapes(sim, body):
-            out.append((body == cell.table, com @ s.local, solid(s)))
-    return out
+    return [
+        (body == cell.table, pose, s)
+        for body in [cell.table, cell.floor, *cell.stands, *cell.boxes.values()]
+        for pose, s in body_solids(sim, body)
+    ]
 
 
 def _body(sim: Simulation, person: Person) -> list[tuple[FloatArray, geometry.Solid]]:

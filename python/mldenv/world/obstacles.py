@@ -162,7 +162,12 @@ class CameraObstacles(ObstacleSource):
     def person_cloud(self, poses: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
         cloud = self.sensor.capture()
         labels = cloud.labels if self.segmenter is None else self.segmenter(cloud.points)
-        human = cloud.points[labels == HUMAN]
+        return self.clusters(cloud.points, labels)
+
+    def clusters(self, points: FloatArray, labels: IntArray) -> tuple[FloatArray, IntArray]:
+        """The people in a labelled cloud as this source finds them: the (M, 3) points
+        labelled human that DBSCAN puts in a cluster, and (M,) their cluster ids."""
+        human = points[labels == HUMAN]
         clusters = geometry.dbscan(human, self.eps, self.min_samples)
         keep = clusters >= 0
         return human[keep], clusters[keep].astype(np.int64)

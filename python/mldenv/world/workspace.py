@@ -32,6 +32,7 @@ from mldenv.sim.cell import AGENTS, Cell, CellLayout
 from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
 from mldenv.sim.robot import long_links
 from mldenv.sim.simulation import Simulation
+from mldenv.world.cellfield import cell_field
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics, arm_model
 from mldenv.world.observation import POINT_BOUND, ArmState, Obs, observation, observation_space
@@ -181,7 +182,15 @@ class Workspace:
         from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
 
         path = self.config.segmenter
-        return Segmenter(shipped_segmenter() if path is None else path).labels
+        field = cell_field(self.sim, self.cell)
+        segmenter = Segmenter(shipped_segmenter() if path is None else path, field=field)
+
+        def labels(points: FloatArray) -> npt.NDArray[np.int64]:
+            # The camera source serves one cell: its arms' angles at the capture.
+            joints = np.stack([self.joint_positions(a) for a in AGENTS])
+            return segmenter.labels(points, joints)
+
+        return labels
 
     def body_classes(self, extra: Sequence[tuple[int, int]] = ()) -> BodyClasses:
         """The cell's bodies as the five classes: the stands count as robot, the held

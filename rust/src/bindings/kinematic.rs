@@ -13,7 +13,11 @@ use rayon::prelude::*;
 
 /// Runs `f`, prefixing the message of any `ValueError` it raises with `prefix`: errors
 /// about an element of a nested argument name where it sits (`parts[0][3] radius ...`).
-fn within<T>(py: Python<'_>, prefix: &str, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+pub(super) fn within<T>(
+    py: Python<'_>,
+    prefix: &str,
+    f: impl FnOnce() -> PyResult<T>,
+) -> PyResult<T> {
     f().map_err(|e| {
         if e.is_instance_of::<PyValueError>(py) {
             value_error(format!("{prefix} {}", e.value(py)))
@@ -24,7 +28,7 @@ fn within<T>(py: Python<'_>, prefix: &str, f: impl FnOnce() -> PyResult<T>) -> P
 }
 
 /// A solid from `(kind, params (3,), vertices (V, 3) or None, margin)`.
-fn solid_arg(
+pub(super) fn solid_arg(
     kind: &str,
     params: &Bound<'_, PyAny>,
     vertices: &Bound<'_, PyAny>,

@@ -1,7 +1,7 @@
 //! The binding layer: converts and validates Python arguments, runs the pure kernels with
 //! the GIL released, and hands results to NumPy without copying them.
 
-mod armfield;
+mod cellfield;
 mod kinematic;
 mod ssm;
 
@@ -1181,7 +1181,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<RayScene>()?;
     m.add_class::<kinematic::KinematicCells>()?;
     m.add_class::<ssm::SeparationMonitor>()?;
-    m.add_class::<armfield::ArmField>()?;
+    m.add_class::<cellfield::CellField>()?;
     m.add_function(wrap_pyfunction!(sample_link, m)?)?;
     m.add_function(wrap_pyfunction!(sample_links, m)?)?;
     m.add_function(wrap_pyfunction!(nearest_points, m)?)?;

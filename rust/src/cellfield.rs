@@ -1,33 +1,90 @@
-//! How far points lie from the arms: each point's signed distance to each arm's surface
-//! at given joint angles, the surface being the capsules that hold the arm's solids
-//! ([`Arm::world_capsules`]: exact for the capsule links, the tight capsule about the
-//! base's and the gripper's hulls).
+//! How far points lie from the cell's known bodies: each point's signed distance to each
+//! arm's surface at given joint angles, the surface being the capsules that hold the arm's
+//! solids ([`Arm::world_capsules`]: exact for the capsule links, the tight capsule about
+//! the base's and the gripper's hulls), and to each group of solids fixed in the cell (the
+//! table, the boxes, the stands: boxes exactly, other solids by their holding capsule).
 //!
-//! This is what a point-cloud segmenter that knows the arms reads (the robot self filter
-//! of real cells: the arm's own geometry from its joint angles): a camera point on an arm
-//! lies on (or, through a renderer's coarser polygons, just inside) one of its capsules,
-//! a person beside the arm lies outside all of them. The distances are in double
-//! precision, in closed form, for one cloud or a batch of clouds at once (on rayon's
-//! threads).
+//! This is what a point-cloud segmenter that knows the cell reads (the robot self filter
+//! of real cells: the arm's own geometry from its joint angles; the fixtures from the
+//! cell's layout): a camera point on an arm or a fixture lies on (or, through a renderer's
+//! coarser polygons, just inside) its surface, a person beside it outside. The distances
+//! are in double precision, in closed form, for one cloud or a batch of clouds at once (on
+//! rayon's threads).
 
 use crate::cell::{Arm, Capsule};
-use crate::collide::point_segment_sq;
+use crate::collide::{point_segment_sq, Solid};
 use crate::error::{check_coordinates, check_finite, check_rows, GeometryError, Result};
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
 /// Points per task on rayon's threads: below this a hand-off costs more than it saves.
 const CHUNK: usize = 4096;
 
-/// The arms of a cell, each with the capsules that hold its solids.
+/// A solid fixed in the cell, as the field measures it.
 #[derive(Debug, Clone)]
-pub struct ArmField {
-    arms: Vec<Arm>,
+enum Fixed {
+    /// A box: the world-to-box transform, its core's half extents and its margin.
+    Cuboid {
+        inverse: Isometry3<f64>,
+        half: [f64; 3],
+        margin: f64,
+    },
+    /// Any other solid, by the capsule that holds it, in the world.
+    Capsule(Capsule),
 }
 
-impl ArmField {
-    /// A field of `arms` (at least one, as many joint angles each).
-    pub fn new(arms: Vec<Arm>) -> Result<Self> {
+impl Fixed {
+    fn new(pose: &Isometry3<f64>, solid: &Solid) -> Self {
+        match solid {
+            Solid::Cuboid { half, margin } => Fixed::Cuboid {
+                inverse: pose.inverse(),
+                half: *half,
+                margin: *margin,
+            },
+            other => {
+                let (a, b, r) = other.enclosing_capsule();
+                Fixed::Capsule((pose * a, pose * b, r))
+            }
+        }
+    }
+
+    /// The signed distance from `x` to the solid's surface, less than 0 inside.
+    fn distance(&self, x: &Point3<f64>) -> f64 {
+        match self {
+            Fixed::Cuboid {
+                inverse,
+                half,
+                margin,
+            } => {
+                let p = inverse * x;
+                let q = Vector3::new(
+                    p.x.abs() - half[0],
+                    p.y.abs() - half[1],
+                    p.z.abs() - half[2],
+                );
+                let outside = q.sup(&Vector3::zeros()).norm();
+                let inside = q.max().min(0.0);
+                outside + inside - margin
+            }
+            Fixed::Capsule((a, b, r)) => point_segment_sq(x, a, b).sqrt() - r,
+        }
+    }
+}
+
+/// The arms of a cell, each with the capsules that hold its solids, and groups of solids
+/// fixed in the cell.
+#[derive(Debug, Clone)]
+pub struct CellField {
+    arms: Vec<Arm>,
+    /// Per group, its solids.
+    groups: Vec<Vec<Fixed>>,
+}
+
+impl CellField {
+    /// A field of `arms` (at least one, as many joint angles each) and `fixtures`: each a
+    /// group index, the solid's pose in the world and the solid; the groups numbered
+    /// `0..G` without gaps.
+    pub fn new(arms: Vec<Arm>, fixtures: Vec<(usize, Isometry3<f64>, Solid)>) -> Result<Self> {
         let Some(first) = arms.first() else {
             return Err(GeometryError::range("arms", "must hold at least one arm"));
         };
@@ -41,12 +98,33 @@ impl ArmField {
                 ),
             ));
         }
-        Ok(Self { arms })
+        let count = fixtures.iter().map(|(g, ..)| g + 1).max().unwrap_or(0);
+        let mut groups: Vec<Vec<Fixed>> = vec![Vec::new(); count];
+        for (g, pose, solid) in &fixtures {
+            groups[*g].push(Fixed::new(pose, solid));
+        }
+        if let Some(g) = groups.iter().position(Vec::is_empty) {
+            return Err(GeometryError::range(
+                "fixtures",
+                format!("must number their groups 0..{count} without gaps: group {g} has no solid"),
+            ));
+        }
+        Ok(Self { arms, groups })
     }
 
     /// A, the number of arms.
     pub fn arms(&self) -> usize {
         self.arms.len()
+    }
+
+    /// G, the number of groups of fixed solids.
+    pub fn groups(&self) -> usize {
+        self.groups.len()
+    }
+
+    /// Distances per point: A + G (the arms, then the groups).
+    pub fn channels(&self) -> usize {
+        self.arms() + self.groups()
     }
 
     /// D, joint angles per arm.
@@ -75,17 +153,18 @@ impl ArmField {
             .collect())
     }
 
-    /// Signed distances (N x A, point by point) from `points` (N rows `[x, y, z]`, world)
-    /// to each arm's surface at joint angles `q` (A x D): the least over the arm's
-    /// capsules of the distance to the capsule's surface, negative inside.
+    /// Signed distances (N x C, point by point, C = [`CellField::channels`]) from
+    /// `points` (N rows `[x, y, z]`, world) to each arm's surface at joint angles `q`
+    /// (A x D), then to each group of fixed solids: the least over the arm's capsules
+    /// (the group's solids) of the distance to the surface, negative inside.
     pub fn distances(&self, q: &[f64], points: &[f64]) -> Result<Vec<f64>> {
         self.distances_batch(q, points, 1)
     }
 
-    /// [`ArmField::distances`] for `clouds` clouds at once: `q` holds `clouds` blocks of
-    /// A x D angles, `points` `clouds` blocks of N rows; out: `clouds` blocks of N x A.
+    /// [`CellField::distances`] for `clouds` clouds at once: `q` holds `clouds` blocks of
+    /// A x D angles, `points` `clouds` blocks of N rows; out: `clouds` blocks of N x C.
     pub fn distances_batch(&self, q: &[f64], points: &[f64], clouds: usize) -> Result<Vec<f64>> {
-        let (a, d) = (self.arms(), self.dof());
+        let (a, d, c) = (self.arms(), self.dof(), self.channels());
         if clouds == 0 || q.len() != clouds * a * d {
             return Err(GeometryError::shape(
                 "q",
@@ -106,17 +185,27 @@ impl ArmField {
             .chunks_exact(a * d)
             .map(|qc| self.capsules(qc))
             .collect::<Result<Vec<_>>>()?;
-        let mut out = vec![0.0; rows * a];
+        let mut out = vec![0.0; rows * c];
         let fill = |(chunk, out): (&[f64], &mut [f64]), first: usize| {
             for (i, (p, o)) in chunk
                 .chunks_exact(3)
-                .zip(out.chunks_exact_mut(a))
+                .zip(out.chunks_exact_mut(c))
                 .enumerate()
             {
                 let cloud = &caps[(first + i) / n.max(1)];
                 let x = Point3::new(p[0], p[1], p[2]);
-                for (arm, o) in cloud.iter().zip(o.iter_mut()) {
-                    *o = surface_distance(&x, arm);
+                let (arms, fixed) = o.split_at_mut(a);
+                for (arm, o) in cloud.iter().zip(arms.iter_mut()) {
+                    *o = arm
+                        .iter()
+                        .map(|(s, e, r)| point_segment_sq(&x, s, e).sqrt() - r)
+                        .fold(f64::INFINITY, f64::min);
+                }
+                for (group, o) in self.groups.iter().zip(fixed.iter_mut()) {
+                    *o = group
+                        .iter()
+                        .map(|f| f.distance(&x))
+                        .fold(f64::INFINITY, f64::min);
                 }
             }
         };
@@ -125,21 +214,12 @@ impl ArmField {
         } else {
             points
                 .par_chunks(3 * CHUNK)
-                .zip(out.par_chunks_mut(a * CHUNK))
+                .zip(out.par_chunks_mut(c * CHUNK))
                 .enumerate()
                 .for_each(|(k, pair)| fill(pair, k * CHUNK));
         }
         Ok(out)
     }
-}
-
-/// The signed distance from `x` to the union of `capsules` (their surfaces' nearest, less
-/// than 0 inside).
-fn surface_distance(x: &Point3<f64>, capsules: &[Capsule]) -> f64 {
-    capsules
-        .iter()
-        .map(|(a, b, r)| point_segment_sq(x, a, b).sqrt() - r)
-        .fold(f64::INFINITY, f64::min)
 }
 
 #[cfg(test)]
@@ -190,7 +270,7 @@ mod tests {
 
     #[test]
     fn hand_worked_distances_of_a_link_standing_up_and_lying_down() {
-        let field = ArmField::new(vec![arm(0.0), arm(3.0)]).unwrap();
+        let field = CellField::new(vec![arm(0.0), arm(3.0)], vec![]).unwrap();
         // Arm 0 upright: its link from (0, 0, 1) to (0, 0, 2); arm 1 pitched 90 degrees
         // about y: its link from (3, 0, 1) to (4, 0, 1).
         let q = [0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2];
@@ -223,7 +303,7 @@ mod tests {
 
     #[test]
     fn a_batch_equals_its_clouds_one_by_one_and_brute_force() {
-        let field = ArmField::new(vec![arm(0.0), arm(1.5)]).unwrap();
+        let field = CellField::new(vec![arm(0.0), arm(1.5)], vec![]).unwrap();
         let mut rng = Lcg(7);
         let (clouds, n) = (3, 3 * CHUNK + 17);
         let q: Vec<f64> = (0..clouds * 4).map(|_| rng.range(-3.0, 3.0)).collect();
@@ -262,9 +342,64 @@ mod tests {
     }
 
     #[test]
+    fn hand_worked_distances_to_fixed_boxes_and_a_ball_in_groups() {
+        // Group 0: a 2 x 1 x 0.2 box with a 0.01 margin (its faces where its extents
+        // say), centred at (0, 0, 1) and turned 90 degrees about z; group 1: a ball of
+        // radius 0.5 at (5, 0, 0) and a box at (-5, 0, 0).
+        let turned = Isometry3::new(
+            Vector3::new(0.0, 0.0, 1.0),
+            Vector3::z() * std::f64::consts::FRAC_PI_2,
+        );
+        let fixtures = vec![
+            (0, turned, Solid::cuboid([1.0, 0.5, 0.1], 0.01).unwrap()),
+            (
+                1,
+                Isometry3::translation(5.0, 0.0, 0.0),
+                Solid::ball(0.5).unwrap(),
+            ),
+            (
+                1,
+                Isometry3::translation(-5.0, 0.0, 0.0),
+                Solid::cuboid([0.1; 3], 0.0).unwrap(),
+            ),
+        ];
+        let field = CellField::new(vec![arm(10.0)], fixtures).unwrap();
+        assert_eq!((field.arms(), field.groups(), field.channels()), (1, 2, 3));
+        let points = [
+            0.0, 0.0, 1.5, // 0.4 above the top face
+            0.0, 0.9, 1.0, // turned: 0.1 inside the face at y = 1
+            0.8, 1.3, 1.0, // beyond the vertical edge, rounded by the margin
+            0.0, 0.0, 1.0, // the centre: 0.1 inside the nearest faces (z)
+            5.0, 0.0, 1.0, // 0.5 above the ball
+        ];
+        let d = field.distances(&[0.0, 0.0], &points).unwrap();
+        // The edge: 0.31 by 0.31 from the core's edge, less the margin.
+        let box_d = [0.4, -0.1, 0.31 * 2f64.sqrt() - 0.01, -0.1];
+        for (i, want) in box_d.iter().enumerate() {
+            assert!(
+                (d[3 * i + 1] - want).abs() < 1e-12,
+                "point {i}: {}",
+                d[3 * i + 1]
+            );
+        }
+        assert!((d[3 * 4 + 2] - 0.5).abs() < 1e-12, "{}", d[3 * 4 + 2]);
+        // The far group's nearest for the centre: the ball (the box at x = -5 lies
+        // sqrt(4.9^2 + 0.9^2) away).
+        assert!(
+            (d[3 * 3 + 2] - (26f64.sqrt() - 0.5)).abs() < 1e-12,
+            "{}",
+            d[3 * 3 + 2]
+        );
+        // Groups must be numbered without gaps.
+        let gap = vec![(1, Isometry3::identity(), Solid::ball(0.1).unwrap())];
+        let err = CellField::new(vec![arm(0.0)], gap).unwrap_err().to_string();
+        assert!(err.contains("fixtures") && err.contains("group 0"), "{err}");
+    }
+
+    #[test]
     fn bad_input_is_refused_by_name() {
-        assert!(ArmField::new(vec![]).is_err());
-        let field = ArmField::new(vec![arm(0.0)]).unwrap();
+        assert!(CellField::new(vec![], vec![]).is_err());
+        let field = CellField::new(vec![arm(0.0)], vec![]).unwrap();
         let err = field.distances(&[0.0], &[0.0; 3]).unwrap_err().to_string();
         assert!(err.contains('q'), "{err}");
         let err = field
