@@ -2,8 +2,8 @@
 //! signed distances of one cloud or a batch of clouds to every arm and group of fixed
 //! solids, the GIL released.
 
-use super::kinematic::{arm_arg, solid_arg, within};
-use super::{check_shape, float_array, isometry_arg, to_numpy, value_error};
+use super::kinematic::{arm_arg, placed_solid};
+use super::{check_shape, float_array, to_numpy, value_error};
 use crate::cellfield::CellField as Field;
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
@@ -31,28 +31,15 @@ impl CellField {
             .map_err(|_| value_error("fixtures must be a sequence"))?
             .enumerate()
         {
-            let (group, pose, kind, params, vertices, margin): (
-                i64,
-                Bound<'_, PyAny>,
-                String,
-                Bound<'_, PyAny>,
-                Bound<'_, PyAny>,
-                f64,
-            ) = item?.extract().map_err(|_| {
-                value_error(format!(
-                    "fixtures[{i}] must be (group, pose, kind, params, vertices, margin)"
-                ))
-            })?;
-            let group = usize::try_from(group).map_err(|_| {
-                value_error(format!("fixtures[{i}] group must be >= 0, got {group}"))
-            })?;
-            fixed.push(within(py, &format!("fixtures[{i}]"), || {
-                Ok((
-                    group,
-                    isometry_arg(&pose, "pose")?,
-                    solid_arg(&kind, &params, &vertices, margin)?,
-                ))
-            })?);
+            let name = format!("fixtures[{i}]");
+            let layout = "(group, pose, kind, params, vertices, margin)";
+            let (group, pose, solid) = placed_solid(py, &item?, &name, layout, "pose")?;
+            let group: i64 = group
+                .extract()
+                .map_err(|_| value_error(format!("{name} must be {layout}")))?;
+            let group = usize::try_from(group)
+                .map_err(|_| value_error(format!("{name} group must be >= 0, got {group}")))?;
+            fixed.push((group, pose, solid));
         }
         Ok(Self {
             field: Field::new(arms, fixed)?,

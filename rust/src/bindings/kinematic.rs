@@ -6,6 +6,7 @@ use crate::cell::{self, Arm, Cell, Fixture, Part, State};
 use crate::collide::Solid;
 use crate::kinematics::{unit_axis, Chain, Joint};
 use crate::walk::Walk;
+use nalgebra::Isometry3;
 use numpy::{PyArray1, PyArray2, PyArray3, PyArray4};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -13,11 +14,7 @@ use rayon::prelude::*;
 
 /// Runs `f`, prefixing the message of any `ValueError` it raises with `prefix`: errors
 /// about an element of a nested argument name where it sits (`parts[0][3] radius ...`).
-pub(super) fn within<T>(
-    py: Python<'_>,
-    prefix: &str,
-    f: impl FnOnce() -> PyResult<T>,
-) -> PyResult<T> {
+fn within<T>(py: Python<'_>, prefix: &str, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     f().map_err(|e| {
         if e.is_instance_of::<PyValueError>(py) {
             value_error(format!("{prefix} {}", e.value(py)))
@@ -28,7 +25,7 @@ pub(super) fn within<T>(
 }
 
 /// A solid from `(kind, params (3,), vertices (V, 3) or None, margin)`.
-pub(super) fn solid_arg(
+fn solid_arg(
     kind: &str,
     params: &Bound<'_, PyAny>,
     vertices: &Bound<'_, PyAny>,
@@ -54,6 +51,37 @@ pub(super) fn solid_arg(
                 "kind must be 'capsule', 'box', 'ball' or 'convex', got {other:?}"
             )))
         }
+    })
+}
+
+/// A placed solid's tuple `(key, pose, kind, params, vertices, margin)`: its key (what it
+/// belongs to: a link, a group, whether it is the table; read by the caller), its pose
+/// and the solid. Errors name the item `name` (`parts[0]`) with the tuple's `layout`, and
+/// the pose `pose`.
+pub(super) fn placed_solid<'py>(
+    py: Python<'py>,
+    item: &Bound<'py, PyAny>,
+    name: &str,
+    layout: &str,
+    pose: &'static str,
+) -> PyResult<(Bound<'py, PyAny>, Isometry3<f64>, Solid)> {
+    type Tuple<'py> = (
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+        String,
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+        f64,
+    );
+    let (key, at, kind, params, vertices, margin): Tuple = item
+        .extract()
+        .map_err(|_| value_error(format!("{name} must be {layout}")))?;
+    within(py, name, || {
+        Ok((
+            key,
+            isometry_arg(&at, pose)?,
+            solid_arg(&kind, &params, &vertices, margin)?,
+        ))
     })
 }
 
@@ -135,25 +163,17 @@ pub(super) fn arm_arg(py: Python<'_>, name: &str, obj: &Bound<'_, PyAny>) -> PyR
         let chain = Chain::new(base, joints, act, lower, upper)?;
         let mut out = Vec::new();
         for (i, item) in parts.try_iter()?.enumerate() {
-            let (link, local, kind, params, vertices, margin): (
-                i64,
-                Bound<'_, PyAny>,
-                String,
-                Bound<'_, PyAny>,
-                Bound<'_, PyAny>,
-                f64,
-            ) = item?.extract().map_err(|_| {
-                value_error(format!(
-                    "parts[{i}] must be (link, local, kind, params, vertices, margin)"
-                ))
-            })?;
-            out.push(within(py, &format!("parts[{i}]"), || {
-                Ok(Part {
-                    link: usize::try_from(link).ok(),
-                    local: isometry_arg(&local, "local")?,
-                    solid: solid_arg(&kind, &params, &vertices, margin)?,
-                })
-            })?);
+            let name = format!("parts[{i}]");
+            let layout = "(link, local, kind, params, vertices, margin)";
+            let (link, local, solid) = placed_solid(py, &item?, &name, layout, "local")?;
+            let link: i64 = link
+                .extract()
+                .map_err(|_| value_error(format!("{name} must be {layout}")))?;
+            out.push(Part {
+                link: usize::try_from(link).ok(),
+                local,
+                solid,
+            });
         }
         Ok(Arm::new(chain, out)?)
     })
@@ -248,25 +268,13 @@ impl KinematicCells {
         }
         let mut fx = Vec::new();
         for (i, item) in fixtures.try_iter()?.enumerate() {
-            let (table, pose, kind, params, vertices, margin): (
-                bool,
-                Bound<'_, PyAny>,
-                String,
-                Bound<'_, PyAny>,
-                Bound<'_, PyAny>,
-                f64,
-            ) = item?.extract().map_err(|_| {
-                value_error(format!(
-                    "fixtures[{i}] must be (table, pose, kind, params, vertices, margin)"
-                ))
-            })?;
-            fx.push(within(py, &format!("fixtures[{i}]"), || {
-                Ok(Fixture::new(
-                    table,
-                    isometry_arg(&pose, "pose")?,
-                    solid_arg(&kind, &params, &vertices, margin)?,
-                ))
-            })?);
+            let name = format!("fixtures[{i}]");
+            let layout = "(table, pose, kind, params, vertices, margin)";
+            let (table, pose, solid) = placed_solid(py, &item?, &name, layout, "pose")?;
+            let table: bool = table
+                .extract()
+                .map_err(|_| value_error(format!("{name} must be {layout}")))?;
+            fx.push(Fixture::new(table, pose, solid));
         }
         let mut parts = Vec::new();
         for (i, item) in body.try_iter()?.enumerate() {
