@@ -69,10 +69,10 @@ perception: $(BUILD_STAMP) ## The shipped segmenter: datasets, training, held-ou
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val-pybullet --scenes 100 --composites 0 --seed 1000 --camera-backend pybullet
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/close-pybullet --scenes 100 --composites 0 --seed 2000 --close-fraction 1.0 --camera-backend pybullet
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/composites --scenes 0 --composites 100 --seed 3000
-	$(VENV)/bin/mldenv perception train --dataset $(PERC)/data/train --val-dataset $(PERC)/data/val --run-dir $(PERC)/run --threads 2 --epochs 30
+	$(VENV)/bin/mldenv perception train --config python/mldenv/assets/perception/train.toml --dataset $(PERC)/data/train --val-dataset $(PERC)/data/val --run-dir $(PERC)/run --threads 2
 	$(VENV)/bin/mldenv perception eval --model $(PERC)/run/model.pt --dataset $(PERC)/data/val --output $(PERC)/eval-val
 	$(VENV)/bin/mldenv perception compare --output $(PERC)/compare \
-	  --model arms+filter=$(PERC)/run/model.pt --model arms=$(PERC)/run/model.pt@none \
+	  --model cell+filter=$(PERC)/run/model.pt --model cell=$(PERC)/run/model.pt@none \
 	  --model previous+filter=$(PREVIOUS)@0.02 --model previous=$(PREVIOUS) \
 	  $(foreach d,$(HELD_OUT),--dataset $(d)=$(PERC)/data/$(d))
 	$(VENV)/bin/mldenv perception agreement --model $(PERC)/run/model.pt --episodes 25 --output $(PERC)/agreement-rust.json

@@ -98,6 +98,17 @@ impl CellField {
                 ),
             ));
         }
+        // Without gaps, every group is below the number of solids.
+        if let Some(i) = fixtures.iter().position(|(g, ..)| *g >= fixtures.len()) {
+            return Err(GeometryError::range(
+                "fixtures",
+                format!(
+                    "must number their groups 0..G without gaps: fixtures[{i}] has group {} of {} solids",
+                    fixtures[i].0,
+                    fixtures.len()
+                ),
+            ));
+        }
         let count = fixtures.iter().map(|(g, ..)| g + 1).max().unwrap_or(0);
         let mut groups: Vec<Vec<Fixed>> = vec![Vec::new(); count];
         for (g, pose, solid) in &fixtures {
@@ -180,6 +191,8 @@ impl CellField {
             ));
         }
         check_coordinates("points", points)?;
+        // Checked whole, so an error gives the angle's place in all of `q`.
+        check_finite("q", q)?;
         let n = rows / clouds;
         let caps = q
             .chunks_exact(a * d)
@@ -391,9 +404,18 @@ mod tests {
             d[3 * 3 + 2]
         );
         // Groups must be numbered without gaps.
-        let gap = vec![(1, Isometry3::identity(), Solid::ball(0.1).unwrap())];
+        let ball = || Solid::ball(0.1).unwrap();
+        let gap = vec![
+            (0, Isometry3::identity(), ball()),
+            (2, Isometry3::identity(), ball()),
+            (2, Isometry3::identity(), ball()),
+        ];
         let err = CellField::new(vec![arm(0.0)], gap).unwrap_err().to_string();
-        assert!(err.contains("fixtures") && err.contains("group 0"), "{err}");
+        assert!(err.contains("fixtures") && err.contains("group 1"), "{err}");
+        // A group number far past the solids is refused before anything is allocated.
+        let far = vec![(usize::MAX, Isometry3::identity(), ball())];
+        let err = CellField::new(vec![arm(0.0)], far).unwrap_err().to_string();
+        assert!(err.contains("fixtures[0]"), "{err}");
     }
 
     #[test]

@@ -13,6 +13,7 @@ from mldenv.perception import dataset, generation
 from mldenv.perception.dataset import read_dataset, read_manifest
 from mldenv.perception.generation import DatasetConfig, SceneGenerator, generate
 from mldenv.sensing.labels import BOX, HUMAN, ROBOT, TABLE
+from mldenv.world.cellfield import CHANNELS, cell_field
 
 SMALL = DatasetConfig(scenes=3, composites=2, num_points=256, shard_size=2, seed=7)
 
@@ -43,15 +44,18 @@ def test_layout_of_a_generated_dataset(reference: Path) -> None:
 
 def test_each_cloud_carries_the_joint_angles_it_was_captured_at() -> None:
     gen = SceneGenerator()
+    field = cell_field(gen.world.sim, gen.world.cell)
+    stand = CHANNELS.index("stand")
     try:
-        for seed, kind in ((0, "scene"), (1, "composite")):
+        for seed, kind in ((0, "scene"), (1, "composite"), (2, "composite")):
             rng = np.random.default_rng(seed)
             points, labels, joints = gen.scene(rng, 1.0) if kind == "scene" else gen.composite(rng)
-            # The angles the arms hold after the capture (nothing moves them in between).
             assert joints.shape == (2, 6)
-            for arm, q in zip(gen.world.cell.robots.values(), joints, strict=True):
-                np.testing.assert_array_equal(arm.joint_positions(), q)
-            assert len(points) == len(labels) > 100
+            # Every robot point lies on an arm at the recorded angles (the Rust camera's
+            # truth is the collision geometry), or on a stand.
+            d = field.distances(joints, points[labels == ROBOT])
+            on_arm = np.abs(d[:, :2]).min(axis=1) < 1e-3
+            assert on_arm.sum() > 100 and np.all(on_arm | (d[:, stand] < 1e-3)), kind
     finally:
         gen.close()
 

@@ -184,7 +184,7 @@ def test_no_arm_and_a_group_without_solids_are_refused(world: Workspace) -> None
         geometry.CellField([])
     model = arm_model(world.sim, world.cell.robots["robot_1"])
     ball = geometry.Solid("ball", (0.1, 0.0, 0.0))
-    with pytest.raises(ValueError, match="group 0 has no solid"):
+    with pytest.raises(ValueError, match="without gaps"):
         geometry.CellField([model], [(1, np.eye(4), ball)])
     with pytest.raises(ValueError, match=r"fixtures\[0\] group must be >= 0"):
         geometry.CellField([model], [(-1, np.eye(4), ball)])

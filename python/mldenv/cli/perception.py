@@ -157,14 +157,14 @@ def cmd_perception_compare(args: argparse.Namespace) -> int:
 
     models: list[tuple[str, str, float | str | None]] = []
     for name, spec in args.model:
+        # A trailing @METRES or @none is the filter; any other @ belongs to the path.
         path, at, margin = spec.rpartition("@")
-        if not at:
-            models.append((name, spec, "model"))
-            continue
         try:
-            models.append((name, path, _self_filter(_margin(margin))))
-        except argparse.ArgumentTypeError as e:
-            raise SystemExit(f"--model {name}: {e}") from None
+            models.append(
+                (name, path, _self_filter(_margin(margin))) if at else (name, spec, "model")
+            )
+        except argparse.ArgumentTypeError:
+            models.append((name, spec, "model"))
     try:
         results = compare(models, args.dataset, args.batch_size)
     except (ValueError, FileNotFoundError) as e:
@@ -211,7 +211,8 @@ def cmd_perception_agreement(args: argparse.Namespace) -> int:
 
 
 def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Registers ``dataset``, ``perception train`` and ``perception eval`` under ``sub``."""
+    """Registers ``dataset`` and ``perception train / eval / compare / agreement`` under
+    ``sub``."""
     p = sub.add_parser(
         "dataset", help="annotated point clouds for PointNet (scenes and the paper's composites)"
     )
@@ -292,9 +293,10 @@ def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentPars
     )
     p.add_argument(
         "--inputs",
-        choices=["arms", "xyz"],
-        help="what the network reads per point: coordinates and distances to the arms "
-        "(arms, the default), or coordinates alone (xyz, the paper's)",
+        choices=["cell", "arms", "xyz"],
+        help="what the network reads per point: coordinates and distances to the arms and "
+        "the fixed bodies (cell, the default), to the arms only (arms), or coordinates "
+        "alone (xyz, the paper's)",
     )
     p.add_argument(
         "--self-filter",

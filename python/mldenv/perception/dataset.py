@@ -140,7 +140,13 @@ def read_dataset(directory: str | os.PathLike[str], verify: bool = True) -> Data
             points.append(shard["points"])
             labels.append(shard["labels"])
             if "joints" in shard.files:
-                joints.append(shard["joints"])
+                q = shard["joints"]
+                if joints and q.shape[1:] != joints[0].shape[1:]:
+                    raise ValueError(
+                        f"{path}: joints of shape {q.shape[1:]} per cloud, the first "
+                        f"shard's {joints[0].shape[1:]}"
+                    )
+                joints.append(q)
     if not points:
         raise ValueError(f"{directory}: the dataset has no shards")
     if joints and len(joints) != len(points):

@@ -90,7 +90,7 @@ def predict_clouds(
     model: PointNetSeg, points: npt.NDArray[np.float32], batch_size: int
 ) -> npt.NDArray[np.int64]:
     """Every point's label from ``model``, ``batch_size`` clouds at a time: (M, N) from
-    (M, N, 3) clouds."""
+    (M, N, C) clouds."""
     return np.concatenate(
         [model.predict(points[i : i + batch_size]) for i in range(0, len(points), batch_size)]
     )
@@ -102,7 +102,7 @@ def model_confusion(
     labels: npt.NDArray[np.uint8],
     batch_size: int,
 ) -> npt.NDArray[np.int64]:
-    """The confusion matrix of ``model``'s labels of ``points`` (M, N, 3) against
+    """The confusion matrix of ``model``'s labels of ``points`` (M, N, C) against
     ``labels`` (M, N)."""
     if not len(points):
         return np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
