@@ -76,7 +76,7 @@ perception: $(BUILD_STAMP) ## The shipped segmenter: datasets, training, held-ou
 	  --model previous+filter=$(PREVIOUS)@0.02 --model previous=$(PREVIOUS) \
 	  $(foreach d,$(HELD_OUT),--dataset $(d)=$(PERC)/data/$(d))
 	$(VENV)/bin/mldenv perception agreement --model $(PERC)/run/model.pt --episodes 25 --output $(PERC)/agreement-rust.json
-	$(VENV)/bin/mldenv perception agreement --model $(PERC)/run/model.pt --episodes 10 --camera-backend pybullet --output $(PERC)/agreement-pybullet.json
+	$(VENV)/bin/mldenv perception agreement --model $(PERC)/run/model.pt --episodes 25 --camera-backend pybullet --output $(PERC)/agreement-pybullet.json
 	$(VENV)/bin/mldenv perception agreement --model $(PREVIOUS) --episodes 25 --output $(PERC)/agreement-previous.json
 
 bench-env: $(BUILD_STAMP) ## env steps/s, simulated s per wall s against panda-gym, share in stepSimulation

@@ -39,26 +39,35 @@ def test_unknown_arm() -> None:
         shipped_arm("robot_3")
 
 
-def test_shipped_pointnet_segments_unseen_scenes() -> None:
+def test_shipped_segmenter_knows_the_arms_in_unseen_scenes_of_both_backends() -> None:
     from mldenv.perception.generation import SceneGenerator
-    from mldenv.perception.metrics import accuracy, class_iou, confusion_matrix
-    from mldenv.sensing.labels import HUMAN
+    from mldenv.perception.metrics import accuracy, class_iou, confusion_matrix, mistaken_share
+    from mldenv.sensing.labels import HUMAN, ROBOT
     from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
-    from mldenv.world.cellfield import cell_field
+    from mldenv.world.cellfield import ROBOT_CHANNELS, cell_field
 
-    gen = SceneGenerator()
-    seg = Segmenter(shipped_segmenter(), field=cell_field(gen.world.sim, gen.world.cell))
-    try:
-        # Seeds no dataset of the recipe draws from (those are SeedSequence([seed, ...])),
-        # every person right next to an arm.
-        clouds = [
-            gen.scene(np.random.default_rng(90_000 + i), close_fraction=1.0) for i in range(8)
-        ]
-    finally:
-        gen.close()
-    cm = sum(confusion_matrix(seg.labels(p, q), lab, 5) for p, lab, q in clouds)
-    # The shipped network's level on such scenes (100 held-out ones: accuracy 0.976,
-    # human IoU 0.865; the perception issue's targets, 0.995 and 0.98, are not reached).
-    assert accuracy(cm) > 0.96
-    assert class_iou(cm)[HUMAN] > 0.85
-    assert "mldenv perception train" in (shipped_segmenter().parent / "TRAINED.md").read_text()
+    for backend in ("rust", "pybullet"):
+        gen = SceneGenerator(camera_backend=backend)
+        try:
+            seg = Segmenter(
+                shipped_segmenter(),
+                field=cell_field(gen.world.sim, gen.world.cell),
+                robot_channels=ROBOT_CHANNELS,
+            )
+            assert seg.inputs == "cell" and seg.self_filter == 0.02
+            # Seeds no dataset of the recipe draws from (those are SeedSequence([seed,
+            # ...])), every person right next to an arm.
+            clouds = [
+                gen.scene(np.random.default_rng(90_000 + i), close_fraction=1.0) for i in range(8)
+            ]
+        finally:
+            gen.close()
+        cm = sum(confusion_matrix(seg.labels(p, q), lab, 5) for p, lab, q in clouds)
+        # Its level on such scenes (100 held-out ones, docs/perception.md: accuracy
+        # THRESH_ACC, human IoU THRESH_IOU; the previous PointNet 0.978 and 0.882).
+        assert accuracy(cm) > 0.99, backend
+        assert class_iou(cm)[HUMAN] > 0.97, backend
+        assert mistaken_share(cm, ROBOT, HUMAN) < 0.005, backend
+        assert mistaken_share(cm, HUMAN, ROBOT) < 0.02, backend
+    text = (shipped_segmenter().parent / "TRAINED.md").read_text()
+    assert "mldenv perception train" in text and "previous/" in text

@@ -75,8 +75,11 @@ def _inference(points: int) -> str:
     from mldenv.perception.generation import default_cell_field
     from mldenv.sensing.pointnet import PointNetSeg, fold_batchnorm
     from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
+    from mldenv.world.cellfield import ROBOT_CHANNELS
 
-    shipped = Segmenter(shipped_segmenter(), field=default_cell_field())
+    shipped = Segmenter(
+        shipped_segmenter(), field=default_cell_field(), robot_channels=ROBOT_CHANNELS
+    )
     torch.manual_seed(0)
     paper = fold_batchnorm(PointNetSeg())
     rng = np.random.default_rng(0)

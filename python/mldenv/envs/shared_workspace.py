@@ -86,7 +86,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         sensor_noise: seeded depth noise, dropout, quantisation
             (:class:`~mldenv.sensing.pointcloud.SensorNoise`).
         dbscan_eps, dbscan_min_samples: DBSCAN's parameters for the camera sources.
-        segmenter: the ``pointnet`` source's ``model.pt`` (None: the shipped PointNet).
+        segmenter: the ``pointnet`` source's ``model.pt`` (None: the shipped segmenter,
+            which reads the cell's known bodies besides the coordinates).
         shield: None, or ``"ssm"``: speed and separation monitoring (ISO/TS 15066) scales
             both arms' commands, whatever gave them, to keep every person beyond the
             protective separation distance (:mod:`mldenv.world.separation`); ``info``

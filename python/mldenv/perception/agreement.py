@@ -24,7 +24,7 @@ from mldenv import geometry
 from mldenv.envs.parallel import SharedWorkspaceParallelEnv
 from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
 from mldenv.sim.cell import AGENTS
-from mldenv.world.cellfield import cell_field
+from mldenv.world.cellfield import ROBOT_CHANNELS, cell_field
 from mldenv.world.controllers import scripted_action
 from mldenv.world.obstacles import CameraObstacles
 from mldenv.world.workspace import Workspace
@@ -101,6 +101,7 @@ def source_agreement(
             segmenter = Segmenter(
                 shipped_segmenter() if model_path is None else model_path,
                 field=cell_field(w.sim, w.cell),
+                robot_channels=ROBOT_CHANNELS,
                 self_filter=self_filter,
             )
             diffs = pairs[scenario] = []

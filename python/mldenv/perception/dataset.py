@@ -131,7 +131,8 @@ def read_dataset(directory: str | os.PathLike[str], verify: bool = True) -> Data
     refused (it was assembled from different writers)."""
     directory = Path(directory)
     manifest = read_manifest(directory)
-    points, labels, joints = [], [], []
+    points, labels = [], []
+    joints: list[npt.NDArray[np.float32]] = []
     for entry in manifest["shards"]:
         path = directory / entry["file"]
         if verify and _digest(path) != entry["sha256"]:

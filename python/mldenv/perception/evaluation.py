@@ -23,6 +23,7 @@ from mldenv.perception.metrics import (
 from mldenv.perception.training import read_log
 from mldenv.sensing.labels import CLASSES, HUMAN, NUM_CLASSES, ROBOT
 from mldenv.sensing.segmenter import FROM_MODEL, Segmenter
+from mldenv.world.cellfield import ROBOT_CHANNELS
 
 __all__ = ["compare", "comparison_table", "evaluate", "plot_accuracy"]
 
@@ -53,7 +54,12 @@ def evaluate(
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     data = read_dataset(dataset_dir)
-    segmenter = Segmenter(model_path, field=default_cell_field(), self_filter=self_filter)
+    segmenter = Segmenter(
+        model_path,
+        field=default_cell_field(),
+        self_filter=self_filter,
+        robot_channels=ROBOT_CHANNELS,
+    )
     if segmenter.reads_arms and data.joints is None:
         raise ValueError(
             f"{dataset_dir} carries no joint angles (a format-1 dataset): {model_path} reads "

@@ -136,6 +136,8 @@ def _check_pixel_jitter(pixel_jitter: bool, camera_backend: str) -> None:
 
 #: Loose items on the table per scene, drawn from 0 to this.
 MAX_LOOSE_ITEMS = 6
+#: How far a person's body reaches from their axis, metres (the arms held out).
+BODY_REACH = 0.3
 #: Where bodies wait while a composite captures another object alone.
 _PARKED = (0.0, 0.0, -50.0)
 _UPRIGHT = (0.0, 0.0, 0.0, 1.0)
@@ -198,11 +200,14 @@ class SceneGenerator:
         self.footprint = self._footprint()
 
     def _footprint(self) -> tuple[float, float, float, float]:
-        """(x0, x1, y0, y1) of the floor area the camera sees at a person's head height."""
+        """(x0, x1, y0, y1) of where a person may stand and be seen, if only in part: the
+        floor the camera sees, grown by a body's reach. Why: people walk in from outside
+        the view, and a segmenter that only ever saw whole bodies (placed where the camera
+        sees their heads) took the legs of one entering at the image's edge for a box or
+        a stand, in 4 of 249 steps of the ``crossing`` scenario."""
         cam = self.world.config.camera
-        height = cam.position[2] - 1.75
-        half_y = height * math.tan(math.radians(cam.fov_y_deg) / 2)
-        half_x = half_y * cam.width / cam.height
+        half_y = cam.position[2] * math.tan(math.radians(cam.fov_y_deg) / 2) + BODY_REACH
+        half_x = (half_y - BODY_REACH) * cam.width / cam.height + BODY_REACH
         x, y = cam.target[0], cam.target[1]
         return (x - half_x, x + half_x, y - half_y, y + half_y)
 

@@ -16,7 +16,8 @@ A segmenter reads one of :data:`INPUTS` per point:
   otherwise taken for the box, and the box for a person, as the arms were.
 
 And, either way, an optional *self filter* (after ROS's robot self filter): a point the
-network labels human that lies within ``self_filter`` metres of an arm's surface is
+network labels human that lies within ``self_filter`` metres of the robot's known
+surfaces (the arms', and the stands' where the field has them: ``robot_channels``) is
 robot. Only human labels are overruled: an arm point taken for a person is a phantom
 obstacle inside the arm's own safety spheres, while the bolt or nut a gripper holds (an
 item) lies inside the gripper's capsule and the table is touched by arms reaching down.
@@ -25,6 +26,7 @@ item) lies inside the gripper's capsule and the table is touched by arms reachin
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from importlib.resources import files
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -94,12 +96,12 @@ def point_features(
 
 
 def apply_self_filter(
-    labels: npt.NDArray[np.int64], arm_distances: npt.NDArray[np.floating[Any]], margin: float
+    labels: npt.NDArray[np.int64], robot_distances: npt.NDArray[np.floating[Any]], margin: float
 ) -> npt.NDArray[np.int64]:
-    """``labels`` with every point labelled human within ``margin`` metres of an arm's
-    surface (its least distance over the arms, ``arm_distances`` (..., N, A)) labelled
-    robot, in place."""
-    labels[(labels == HUMAN) & (arm_distances.min(axis=-1) <= margin)] = ROBOT
+    """``labels`` with every point labelled human within ``margin`` metres of the robot's
+    surface (its least distance over the robot's bodies, ``robot_distances`` (..., N, R))
+    labelled robot, in place."""
+    labels[(labels == HUMAN) & (robot_distances.min(axis=-1) <= margin)] = ROBOT
     return labels
 
 
@@ -164,7 +166,7 @@ def load_segmenter(path: str | os.PathLike[str]) -> SavedSegmenter:
 
 
 def shipped_segmenter() -> Path:
-    """The shipped PointNet of the ``pointnet`` obstacle source (``TRAINED.md`` beside it
+    """The shipped segmenter of the ``pointnet`` obstacle source (``TRAINED.md`` beside it
     gives the command that reproduces it)."""
     path = Path(str(files("mldenv") / "assets" / "perception" / "pointnet.pt"))
     if not path.is_file():
@@ -188,6 +190,8 @@ class Segmenter:
             a self filter.
         self_filter: the self filter's margin, metres; None: no filter; ``"model"``: the
             one the model was saved with.
+        robot_channels: which of ``field``'s distances are to the robot's bodies (what
+            the self filter measures); None: the arms'.
     """
 
     def __init__(
@@ -196,6 +200,7 @@ class Segmenter:
         threads: int | None = None,
         field: CellField | None = None,
         self_filter: float | str | None = FROM_MODEL,
+        robot_channels: Sequence[int] | None = None,
     ) -> None:
         if threads is not None:
             if threads < 1:
@@ -223,6 +228,12 @@ class Segmenter:
                 f"{model_path} was trained on {saved.model.in_features - 3}"
             )
         self.field = field
+        arms = 0 if field is None else field.arms
+        self.robot_channels = list(range(arms)) if robot_channels is None else list(robot_channels)
+        if field is not None and not all(0 <= c < field.channels for c in self.robot_channels):
+            raise ValueError(
+                f"robot_channels must lie in [0, {field.channels}), got {self.robot_channels}"
+            )
         self.model = fold_batchnorm(saved.model)
 
     @property
@@ -254,6 +265,6 @@ class Segmenter:
                 raise ValueError("joints must be given: this segmenter reads the arms")
             distances = self.field.distances(joints, points)
         labels = self.model.predict(point_features(points, distances, self.channels))
-        if self.self_filter is not None and distances is not None and self.field is not None:
-            apply_self_filter(labels, distances[..., : self.field.arms], self.self_filter)
+        if self.self_filter is not None and distances is not None:
+            apply_self_filter(labels, distances[..., self.robot_channels], self.self_filter)
         return labels

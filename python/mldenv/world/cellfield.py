@@ -11,12 +11,15 @@ from mldenv.sim.cell import AGENTS, Cell
 from mldenv.sim.simulation import Simulation
 from mldenv.world.kinematic import arm_model, body_solids
 
-__all__ = ["CHANNELS", "FIXED_GROUPS", "cell_field"]
+__all__ = ["CHANNELS", "FIXED_GROUPS", "ROBOT_CHANNELS", "cell_field"]
 
 #: The groups of fixed bodies, in the field's order after the arms.
 FIXED_GROUPS = ("table", "box", "stand")
 #: Every distance the field gives per point, in order.
 CHANNELS = (*AGENTS, *FIXED_GROUPS)
+#: The channels of the bodies the camera labels robot: the arms and their stands (what
+#: the segmenter's self filter measures).
+ROBOT_CHANNELS = (*range(len(AGENTS)), CHANNELS.index("stand"))
 
 
 def cell_field(sim: Simulation, cell: Cell) -> geometry.CellField:

@@ -32,7 +32,7 @@ from mldenv.sim.cell import AGENTS, Cell, CellLayout
 from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
 from mldenv.sim.robot import long_links
 from mldenv.sim.simulation import Simulation
-from mldenv.world.cellfield import cell_field
+from mldenv.world.cellfield import ROBOT_CHANNELS, cell_field
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics, arm_model
 from mldenv.world.observation import POINT_BOUND, ArmState, Obs, observation, observation_space
@@ -183,7 +183,11 @@ class Workspace:
 
         path = self.config.segmenter
         field = cell_field(self.sim, self.cell)
-        segmenter = Segmenter(shipped_segmenter() if path is None else path, field=field)
+        segmenter = Segmenter(
+            shipped_segmenter() if path is None else path,
+            field=field,
+            robot_channels=ROBOT_CHANNELS,
+        )
 
         def labels(points: FloatArray) -> npt.NDArray[np.int64]:
             # The camera source serves one cell: its arms' angles at the capture.
