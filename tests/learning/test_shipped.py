@@ -64,7 +64,8 @@ def test_shipped_segmenter_knows_the_arms_in_unseen_scenes_of_both_backends() ->
             gen.close()
         cm = sum(confusion_matrix(seg.labels(p, q), lab, 5) for p, lab, q in clouds)
         # Its level on such scenes (100 held-out ones, docs/perception.md: accuracy
-        # THRESH_ACC, human IoU THRESH_IOU; the previous PointNet 0.978 and 0.882).
+        # 0.9983 and human IoU 0.9953, TinyRenderer 0.9980 and 0.9963; the previous
+        # PointNet 0.978 and 0.882).
         assert accuracy(cm) > 0.99, backend
         assert class_iou(cm)[HUMAN] > 0.97, backend
         assert mistaken_share(cm, ROBOT, HUMAN) < 0.005, backend

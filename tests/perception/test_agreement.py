@@ -1,11 +1,16 @@
 """The pointnet source against camera_labels, per step: hand-worked summaries (no one seen,
-one side blind, a near miss), a short run in a stress scenario, and bad input."""
+one side blind, a near miss), a short run in a stress scenario, the CLI, and bad input."""
 
 from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from mldenv.cli.perception import add_perception_parsers
 from mldenv.perception.agreement import agreement_summary, source_agreement
 
 INF = np.inf
@@ -41,7 +46,9 @@ def test_a_short_run_in_a_stress_scenario() -> None:
     assert every["steps"] >= 1 and 0.0 <= every["agree"] <= 1.0
     # The person walks into robot-1's way: in view on most steps.
     assert every["steps_in_view"] > every["steps"] / 2
-    assert every["missed"] + every["phantom"] <= every["steps"]
+    # The shipped segmenter's level (100% of 996 stress steps, docs/perception.md); the
+    # previous PointNet agreed on 85% of this scenario's steps.
+    assert every["agree"] >= 0.95 and every["missed"] == every["phantom"] == 0
 
 
 @pytest.mark.parametrize(
@@ -56,3 +63,21 @@ def test_a_short_run_in_a_stress_scenario() -> None:
 def test_bad_input_is_named(kwargs: dict[str, object], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         source_agreement(**kwargs)  # type: ignore[arg-type]
+
+
+def test_the_cli_prints_a_table_and_writes_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    parser = argparse.ArgumentParser(prog="mldenv")
+    add_perception_parsers(parser.add_subparsers(dest="command", required=True))
+    out = tmp_path / "agreement.json"
+    argv = ["perception", "agreement", "--scenarios", "in_the_way", "--episodes", "1"]
+    args = parser.parse_args([*argv, "--output", str(out)])
+    assert args.func(args) == 0
+    assert "| in_the_way |" in capsys.readouterr().out
+    result = json.loads(out.read_text())
+    assert result["camera_backend"] == "rust" and result["tolerance"] == 0.03
+    assert result["scenarios"]["in_the_way"]["steps"] == result["all"]["steps"] >= 1
+    bad = parser.parse_args([*argv, "--tolerance", "-1"])
+    with pytest.raises(SystemExit, match="tolerance"):
+        bad.func(bad)

@@ -241,4 +241,27 @@ def test_cli_train_resume_and_eval(dataset: Path, tmp_path: Path) -> None:
     )
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["iou"]) == set(CLASSES) and metrics["clouds"] == 16
+    assert metrics["inputs"] == "cell" and metrics["self_filter"] == 0.02
+
+    # Several models on several datasets in one table: the same model with its own filter,
+    # none, and another margin (an @ inside a path stays part of the path).
+    model = str(run / "model.pt")
+    odd = tmp_path / "a@b"
+    odd.mkdir()
+    (odd / "model.pt").write_bytes((run / "model.pt").read_bytes())
+    compared = tmp_path / "compare"
+    specs = [f"own={model}", f"none={model}@none", f"wide={model}@0.5", f"odd={odd}/model.pt"]
+    argv = [a for s in specs for a in ("--model", s)]
+    assert cli("compare", *argv, "--dataset", f"d={dataset}", "--output", str(compared)) == 0
+    table = json.loads((compared / "comparison.json").read_text())
+    assert table["own"]["d"] == {**metrics, "confusion": table["own"]["d"]["confusion"]}
+    assert table["none"]["d"]["self_filter"] is None and table["wide"]["d"]["self_filter"] == 0.5
+    assert table["odd"]["d"]["accuracy"] == metrics["accuracy"]
+    assert (compared / "comparison.md").read_text().count("| d |") == 4
+    with pytest.raises(SystemExit, match="names must differ"):
+        cli(
+            "compare", "--model", f"a={model}", "--model", f"a={model}", "--dataset", f"d={dataset}"
+        )
+    with pytest.raises(SystemExit):
+        cli("compare", "--model", model, "--dataset", f"d={dataset}")
     assert (out / "accuracy.png").is_file()

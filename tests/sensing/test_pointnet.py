@@ -160,3 +160,26 @@ def test_bad_arguments_name_themselves() -> None:
         PointNetSeg(head_widths=())
     with pytest.raises(ValueError, match="dropout"):
         PointNetSeg(dropout=1.0)
+
+
+def test_further_inputs_pass_the_input_transform_untouched() -> None:
+    """With ``in_features`` > 3 the input T-Net turns x, y, z only: a T-Net fixed to swap
+    x and y gives the logits of the plain network on swapped points, the extra channels
+    as they were."""
+    torch.manual_seed(0)
+    model = PointNetSeg(in_features=5, input_transform=True, **SMALL).eval()
+    plain = PointNetSeg(in_features=5, **SMALL).eval()
+    plain.load_state_dict(
+        {k: v for k, v in model.state_dict().items() if not k.startswith("input_tnet")}
+    )
+    swap = torch.tensor([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    assert model.input_tnet is not None
+    with torch.no_grad():
+        model.input_tnet.out.bias.copy_(swap.flatten())
+        points = torch.randn(2, 40, 5)
+        swapped = torch.cat([points[..., [1, 0, 2]], points[..., 3:]], dim=2)
+        torch.testing.assert_close(model(points), plain(swapped))
+    with pytest.raises(ValueError, match=r"\(B, N, 5\)"):
+        model(torch.zeros(1, 4, 3))
+    with pytest.raises(ValueError, match="in_features"):
+        PointNetSeg(in_features=2)

@@ -303,7 +303,8 @@ def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentPars
         dest="self_filter",
         type=_margin,
         metavar="METRES",
-        help="the self filter saved with the model: points this close to an arm are robot "
+        help="the self filter saved with the model: points labelled human this close to an arm "
+        "or a stand are robot "
         "(0.02; 'none': no filter)",
     )
     p.add_argument("--threads", type=int, help="torch CPU threads (1)")

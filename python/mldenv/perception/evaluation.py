@@ -62,8 +62,9 @@ def evaluate(
     )
     if segmenter.reads_arms and data.joints is None:
         raise ValueError(
-            f"{dataset_dir} carries no joint angles (a format-1 dataset): {model_path} reads "
-            "the arms; write the dataset again with `mldenv dataset`"
+            f"{dataset_dir} carries no joint angles (a format-1 dataset): {model_path} needs "
+            f"them (inputs {segmenter.inputs!r}, self filter {segmenter.self_filter}); write "
+            "the dataset again with `mldenv dataset`"
         )
     cm = np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
     for i in range(0, len(data.points), batch_size):

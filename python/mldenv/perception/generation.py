@@ -50,6 +50,7 @@ from mldenv.sensing.backends import make_camera
 from mldenv.sensing.camera import CameraConfig, check_camera_backend
 from mldenv.sensing.labels import ITEM
 from mldenv.sensing.pointcloud import CloudConfig, PointCloudSensor, SensorNoise, downsample
+from mldenv.sim.cell import AGENTS
 from mldenv.sim.people import Person
 from mldenv.world.cellfield import cell_field
 from mldenv.world.config import WorkspaceConfig
@@ -200,8 +201,8 @@ class SceneGenerator:
         self.footprint = self._footprint()
 
     def _footprint(self) -> tuple[float, float, float, float]:
-        """(x0, x1, y0, y1) of where a person may stand and be seen, if only in part: the
-        floor the camera sees, grown by a body's reach. Why: people walk in from outside
+        """(x0, x1, y0, y1) of where a person may stand: the floor the camera sees, grown
+        by a body's reach (a superset of where part of a person is in view). Why: people walk in from outside
         the view, and a segmenter that only ever saw whole bodies (placed where the camera
         sees their heads) took the legs of one entering at the image's edge for a box or
         a stand, in 4 of 249 steps of the ``crossing`` scenario."""
@@ -276,7 +277,8 @@ class SceneGenerator:
 
     def _joints(self) -> npt.NDArray[np.float64]:
         """(A, D) the arms' joint angles now, in :data:`~mldenv.sim.cell.AGENTS` order."""
-        return np.stack([arm.joint_positions() for arm in self.world.cell.robots.values()])
+        robots = self.world.cell.robots
+        return np.stack([robots[a].joint_positions() for a in AGENTS])
 
     def _capture(
         self, rng: np.random.Generator

@@ -16,7 +16,7 @@ A run directory holds:
   :class:`~mldenv.sensing.segmenter.Segmenter` read.
 
 What the network reads of each point (``inputs``: the coordinates, or also their
-distances to the arms at each cloud's joint angles) is computed once per cloud before the
+distances to the arms at each cloud's joint angles and to the fixed bodies) is computed once per cloud before the
 first epoch (:func:`~mldenv.sensing.segmenter.point_features`); the self filter the model
 is saved with is applied by its users (:class:`~mldenv.sensing.segmenter.Segmenter`), not
 in the per-epoch validation, which scores the network alone.
@@ -133,7 +133,7 @@ class SegTrainConfig(Options):
     coordinates alone, the paper's PointNet)."""
     self_filter: float | None = 0.02
     """The self filter the model is saved with: points labelled human within this many
-    metres of an arm's surface are robot (None: no filter). Needs the arms' joint angles where the
+    metres of an arm's or a stand's surface are robot (None: no filter). Needs the arms' joint angles where the
     model runs."""
     model: dict[str, Any] = field(default_factory=dict)
     """Further :class:`~mldenv.pointnet.PointNetSeg` arguments (layer widths)."""

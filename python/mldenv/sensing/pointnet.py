@@ -2,8 +2,8 @@
 for 3D Classification and Segmentation"): one class label per point of a cloud.
 
 The network, as in the paper's Fig. 2 (on ``in_features`` channels per point: the
-coordinates, then any further per-point inputs, such as the distances to the arms of
-:func:`mldenv.sensing.segmenter.point_features`):
+coordinates, then any further per-point inputs, such as the distances to the cell's
+bodies of :func:`mldenv.sensing.segmenter.point_features`):
 
 - optional input transform: a T-Net predicts a 3 x 3 matrix from the cloud, and every
   point is multiplied by it;

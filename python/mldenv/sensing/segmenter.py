@@ -25,6 +25,7 @@ item) lies inside the gripper's capsule and the table is touched by arms reachin
 
 from __future__ import annotations
 
+import operator
 import os
 from collections.abc import Sequence
 from importlib.resources import files
@@ -174,6 +175,21 @@ def shipped_segmenter() -> Path:
     return path
 
 
+def _robot_channels(channels: Sequence[int] | None, field: CellField | None) -> list[int]:
+    """The self filter's channels of ``field``, checked: a non-empty list of integers in
+    range (None: the arms')."""
+    if field is None:
+        return []
+    if channels is None:
+        return list(range(field.arms))
+    out = [operator.index(c) for c in channels]
+    if not out or not all(0 <= c < field.channels for c in out):
+        raise ValueError(
+            f"robot_channels must be a non-empty list in [0, {field.channels}), got {out}"
+        )
+    return out
+
+
 #: ``self_filter``'s default: the margin the model was saved with.
 FROM_MODEL = "model"
 
@@ -191,7 +207,9 @@ class Segmenter:
         self_filter: the self filter's margin, metres; None: no filter; ``"model"``: the
             one the model was saved with.
         robot_channels: which of ``field``'s distances are to the robot's bodies (what
-            the self filter measures); None: the arms'.
+            the self filter measures); None: the arms'. The cell's arms and stands are
+            :data:`mldenv.world.cellfield.ROBOT_CHANNELS`, what the environments, the
+            evaluation and the shipped figures use.
     """
 
     def __init__(
@@ -218,8 +236,8 @@ class Segmenter:
         self.self_filter: float | None = self_filter
         if field is None and (self.inputs != "xyz" or self_filter is not None):
             raise ValueError(
-                f"{model_path} reads the cell's bodies (inputs {self.inputs!r}, self filter "
-                f"{self_filter}): give field, the cell's CellField"
+                f"{model_path} needs the distances to the cell's bodies (inputs "
+                f"{self.inputs!r}, self filter {self_filter}): give field, the cell's CellField"
             )
         self.channels = 0 if field is None else input_channels(self.inputs, field)
         if 3 + self.channels != saved.model.in_features:
@@ -228,12 +246,7 @@ class Segmenter:
                 f"{model_path} was trained on {saved.model.in_features - 3}"
             )
         self.field = field
-        arms = 0 if field is None else field.arms
-        self.robot_channels = list(range(arms)) if robot_channels is None else list(robot_channels)
-        if field is not None and not all(0 <= c < field.channels for c in self.robot_channels):
-            raise ValueError(
-                f"robot_channels must lie in [0, {field.channels}), got {self.robot_channels}"
-            )
+        self.robot_channels = _robot_channels(robot_channels, field)
         self.model = fold_batchnorm(saved.model)
 
     @property
@@ -262,7 +275,10 @@ class Segmenter:
         distances = None
         if self.reads_arms:
             if joints is None or self.field is None:
-                raise ValueError("joints must be given: this segmenter reads the arms")
+                raise ValueError(
+                    f"joints must be given: this segmenter needs the arms' joint angles "
+                    f"(inputs {self.inputs!r}, self filter {self.self_filter})"
+                )
             distances = self.field.distances(joints, points)
         labels = self.model.predict(point_features(points, distances, self.channels))
         if self.self_filter is not None and distances is not None:
