@@ -72,6 +72,7 @@ def test_the_cli_prints_a_table_and_writes_json(
     add_perception_parsers(parser.add_subparsers(dest="command", required=True))
     out = tmp_path / "agreement.json"
     argv = ["perception", "agreement", "--scenarios", "in_the_way", "--episodes", "1"]
+    argv += ["--self-filter", "none"]
     args = parser.parse_args([*argv, "--output", str(out)])
     assert args.func(args) == 0
     assert "| in_the_way |" in capsys.readouterr().out

@@ -190,6 +190,7 @@ def cmd_perception_agreement(args: argparse.Namespace) -> int:
             args.episodes,
             tolerance=args.tolerance,
             camera_backend=args.camera_backend,
+            self_filter="model" if args.self_filter is None else _self_filter(args.self_filter),
             dynamics=args.dynamics,
         )
     except (ValueError, FileNotFoundError) as e:
@@ -358,5 +359,12 @@ def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentPars
         "--camera-backend", dest="camera_backend", choices=["rust", "pybullet"], default="rust"
     )
     p.add_argument("--dynamics", choices=["kinematic", "physics"], default="kinematic")
+    p.add_argument(
+        "--self-filter",
+        dest="self_filter",
+        type=_margin,
+        metavar="METRES",
+        help="run this self filter instead of the model's own ('none': no filter)",
+    )
     p.add_argument("--output", help="write the result as JSON to this file")
     p.set_defaults(func=cmd_perception_agreement)

@@ -202,10 +202,10 @@ class SceneGenerator:
 
     def _footprint(self) -> tuple[float, float, float, float]:
         """(x0, x1, y0, y1) of where a person may stand: the floor the camera sees, grown
-        by a body's reach (a superset of where part of a person is in view). Why: people walk in from outside
-        the view, and a segmenter that only ever saw whole bodies (placed where the camera
-        sees their heads) took the legs of one entering at the image's edge for a box or
-        a stand, in 4 of 249 steps of the ``crossing`` scenario."""
+        by a body's reach (a superset of where part of a person is in view). Why: people
+        walk in from outside the view, and a segmenter that only ever saw whole bodies
+        (placed where the camera sees their heads) took the legs of one entering at the
+        image's edge for a box or a stand, in 4 of 249 steps of the ``crossing`` scenario."""
         cam = self.world.config.camera
         half_y = cam.position[2] * math.tan(math.radians(cam.fov_y_deg) / 2) + BODY_REACH
         half_x = (half_y - BODY_REACH) * cam.width / cam.height + BODY_REACH

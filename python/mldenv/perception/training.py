@@ -16,10 +16,11 @@ A run directory holds:
   :class:`~mldenv.sensing.segmenter.Segmenter` read.
 
 What the network reads of each point (``inputs``: the coordinates, or also their
-distances to the arms at each cloud's joint angles and to the fixed bodies) is computed once per cloud before the
-first epoch (:func:`~mldenv.sensing.segmenter.point_features`); the self filter the model
-is saved with is applied by its users (:class:`~mldenv.sensing.segmenter.Segmenter`), not
-in the per-epoch validation, which scores the network alone.
+distances to the arms at each cloud's joint angles and to the fixed bodies) is computed
+once per cloud before the first epoch (:func:`~mldenv.sensing.segmenter.point_features`);
+the self filter the model is saved with is applied by its users
+(:class:`~mldenv.sensing.segmenter.Segmenter`), not in the per-epoch validation, which
+scores the network alone.
 
 A seeded run is deterministic on the CPU for a fixed ``torch_threads``; an interrupted and
 resumed run ends with the same weights as one that ran through.
@@ -133,8 +134,8 @@ class SegTrainConfig(Options):
     coordinates alone, the paper's PointNet)."""
     self_filter: float | None = 0.02
     """The self filter the model is saved with: points labelled human within this many
-    metres of an arm's or a stand's surface are robot (None: no filter). Needs the arms' joint angles where the
-    model runs."""
+    metres of an arm's or a stand's surface are robot (None: no filter). Needs the arms'
+    joint angles where the model runs."""
     model: dict[str, Any] = field(default_factory=dict)
     """Further :class:`~mldenv.pointnet.PointNetSeg` arguments (layer widths)."""
 
