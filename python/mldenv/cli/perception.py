@@ -36,6 +36,22 @@ def _self_filter(value: float | str | None) -> float | str | None:
     return None if value == NO_FILTER else value
 
 
+def _add_run_filter(p: argparse.ArgumentParser) -> None:
+    """``--self-filter`` of the commands that run a segmenter (read by :func:`_run_filter`)."""
+    p.add_argument(
+        "--self-filter",
+        dest="self_filter",
+        type=_margin,
+        metavar="METRES",
+        help="run this self filter instead of the model's own ('none': no filter)",
+    )
+
+
+def _run_filter(args: argparse.Namespace) -> float | str | None:
+    """The self filter a command runs: the model's own unless ``--self-filter`` says."""
+    return "model" if args.self_filter is None else _self_filter(args.self_filter)
+
+
 def cmd_dataset(args: argparse.Namespace) -> int:
     from mldenv.perception.generation import DatasetConfig, generate
 
@@ -119,9 +135,8 @@ def cmd_perception_eval(args: argparse.Namespace) -> int:
 
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    self_filter = "model" if args.self_filter is None else _self_filter(args.self_filter)
     try:
-        result = evaluate(args.model, args.dataset, args.batch_size, self_filter)
+        result = evaluate(args.model, args.dataset, args.batch_size, _run_filter(args))
     except (ValueError, FileNotFoundError) as e:
         raise SystemExit(str(e)) from e
     print(f"accuracy {result['accuracy']:.4f}  mIoU {result['miou']:.4f}")
@@ -190,7 +205,7 @@ def cmd_perception_agreement(args: argparse.Namespace) -> int:
             args.episodes,
             tolerance=args.tolerance,
             camera_backend=args.camera_backend,
-            self_filter="model" if args.self_filter is None else _self_filter(args.self_filter),
+            self_filter=_run_filter(args),
             dynamics=args.dynamics,
         )
     except (ValueError, FileNotFoundError) as e:
@@ -318,13 +333,7 @@ def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentPars
     p.add_argument("--log", help="the run's log.csv for accuracy.png (default: beside --model)")
     p.add_argument("--batch-size", dest="batch_size", type=int, default=8)
     p.add_argument("--threads", type=int, help="torch CPU threads (as set)")
-    p.add_argument(
-        "--self-filter",
-        dest="self_filter",
-        type=_margin,
-        metavar="METRES",
-        help="run this self filter instead of the model's own ('none': no filter)",
-    )
+    _add_run_filter(p)
     p.set_defaults(func=cmd_perception_eval)
 
     p = psub.add_parser(
@@ -359,12 +368,6 @@ def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentPars
         "--camera-backend", dest="camera_backend", choices=["rust", "pybullet"], default="rust"
     )
     p.add_argument("--dynamics", choices=["kinematic", "physics"], default="kinematic")
-    p.add_argument(
-        "--self-filter",
-        dest="self_filter",
-        type=_margin,
-        metavar="METRES",
-        help="run this self filter instead of the model's own ('none': no filter)",
-    )
+    _add_run_filter(p)
     p.add_argument("--output", help="write the result as JSON to this file")
     p.set_defaults(func=cmd_perception_agreement)

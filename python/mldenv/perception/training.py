@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import csv
 import inspect
-import math
 import os
 import time
 from collections.abc import Sequence
@@ -52,6 +51,7 @@ from mldenv.sensing.labels import HUMAN, NUM_CLASSES
 from mldenv.sensing.pointnet import PointNetSeg
 from mldenv.sensing.segmenter import (
     check_inputs,
+    check_self_filter,
     input_channels,
     load_checkpoint,
     point_features,
@@ -160,10 +160,7 @@ class SegTrainConfig(Options):
                 f"(the T-Nets' BatchNorm needs two clouds), got {self.batch_size}"
             )
         check_inputs(self.inputs)
-        if self.self_filter is not None and not (
-            math.isfinite(self.self_filter) and self.self_filter >= 0
-        ):
-            raise ValueError(f"self_filter must be finite and >= 0 or None, got {self.self_filter}")
+        check_self_filter(self.self_filter)
         known = _model_parameters() - set(_OWN_MODEL_FIELDS)
         bad = sorted(set(self.model) - known)
         if bad:

@@ -74,7 +74,8 @@ def input_channels(inputs: str, field: CellField) -> int:
     return {"xyz": 0, "arms": field.arms, "cell": field.channels}[check_inputs(inputs)]
 
 
-def _check_self_filter(self_filter: float | None) -> None:
+def check_self_filter(self_filter: float | None) -> None:
+    """Raises ``ValueError`` unless ``self_filter`` is None or a finite margin >= 0."""
     if self_filter is not None and not (np.isfinite(self_filter) and self_filter >= 0):
         raise ValueError(f"self_filter must be finite and >= 0 or None, got {self_filter}")
 
@@ -142,7 +143,7 @@ def save_segmenter(
     reads of each point and the self filter it runs with."""
     if (check_inputs(inputs) == "xyz") != (model.in_features == 3):
         raise ValueError(f"inputs {inputs!r} do not fit a network of {model.in_features} inputs")
-    _check_self_filter(self_filter)
+    check_self_filter(self_filter)
     save_atomic(
         {
             "format": MODEL_FORMAT,
@@ -232,7 +233,7 @@ class Segmenter:
                     f"self_filter must be a margin, None or 'model', got {self_filter!r}"
                 )
             self_filter = saved.self_filter
-        _check_self_filter(self_filter)
+        check_self_filter(self_filter)
         self.self_filter: float | None = self_filter
         if field is None and (self.inputs != "xyz" or self_filter is not None):
             raise ValueError(
