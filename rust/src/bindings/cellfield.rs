@@ -33,10 +33,7 @@ impl CellField {
         {
             let name = format!("fixtures[{i}]");
             let layout = "(group, pose, kind, params, vertices, margin)";
-            let (group, pose, solid) = placed_solid(py, &item?, &name, layout, "pose")?;
-            let group: i64 = group
-                .extract()
-                .map_err(|_| value_error(format!("{name} must be {layout}")))?;
+            let (group, pose, solid) = placed_solid::<i64>(py, &item?, &name, layout, "pose")?;
             let group = usize::try_from(group)
                 .map_err(|_| value_error(format!("{name} group must be >= 0, got {group}")))?;
             fixed.push((group, pose, solid));

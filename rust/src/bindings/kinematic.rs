@@ -55,16 +55,19 @@ fn solid_arg(
 }
 
 /// A placed solid's tuple `(key, pose, kind, params, vertices, margin)`: its key (what it
-/// belongs to: a link, a group, whether it is the table; read by the caller), its pose
-/// and the solid. Errors name the item `name` (`parts[0]`) with the tuple's `layout`, and
-/// the pose `pose`.
-pub(super) fn placed_solid<'py>(
+/// belongs to: a link, a group, whether it is the table; of type `K`), its pose and the
+/// solid. Errors name the item `name` (`parts[0]`) with the tuple's `layout`, and the pose
+/// `pose`.
+pub(super) fn placed_solid<'py, K>(
     py: Python<'py>,
     item: &Bound<'py, PyAny>,
     name: &str,
     layout: &str,
     pose: &'static str,
-) -> PyResult<(Bound<'py, PyAny>, Isometry3<f64>, Solid)> {
+) -> PyResult<(K, Isometry3<f64>, Solid)>
+where
+    K: for<'a> FromPyObject<'a, 'py>,
+{
     type Tuple<'py> = (
         Bound<'py, PyAny>,
         Bound<'py, PyAny>,
@@ -73,9 +76,10 @@ pub(super) fn placed_solid<'py>(
         Bound<'py, PyAny>,
         f64,
     );
-    let (key, at, kind, params, vertices, margin): Tuple = item
-        .extract()
-        .map_err(|_| value_error(format!("{name} must be {layout}")))?;
+    let layout_error = || value_error(format!("{name} must be {layout}"));
+    let (key, at, kind, params, vertices, margin): Tuple =
+        item.extract().map_err(|_| layout_error())?;
+    let key: K = key.extract().map_err(|_| layout_error())?;
     within(py, name, || {
         Ok((
             key,
@@ -165,10 +169,7 @@ pub(super) fn arm_arg(py: Python<'_>, name: &str, obj: &Bound<'_, PyAny>) -> PyR
         for (i, item) in parts.try_iter()?.enumerate() {
             let name = format!("parts[{i}]");
             let layout = "(link, local, kind, params, vertices, margin)";
-            let (link, local, solid) = placed_solid(py, &item?, &name, layout, "local")?;
-            let link: i64 = link
-                .extract()
-                .map_err(|_| value_error(format!("{name} must be {layout}")))?;
+            let (link, local, solid) = placed_solid::<i64>(py, &item?, &name, layout, "local")?;
             out.push(Part {
                 link: usize::try_from(link).ok(),
                 local,
@@ -270,10 +271,7 @@ impl KinematicCells {
         for (i, item) in fixtures.try_iter()?.enumerate() {
             let name = format!("fixtures[{i}]");
             let layout = "(table, pose, kind, params, vertices, margin)";
-            let (table, pose, solid) = placed_solid(py, &item?, &name, layout, "pose")?;
-            let table: bool = table
-                .extract()
-                .map_err(|_| value_error(format!("{name} must be {layout}")))?;
+            let (table, pose, solid) = placed_solid::<bool>(py, &item?, &name, layout, "pose")?;
             fx.push(Fixture::new(table, pose, solid));
         }
         let mut parts = Vec::new();
