@@ -22,6 +22,8 @@ batch_size = 32
 n_epochs = 1
 episode_steps = 10
 tensorboard = false
+warm_start = 4
+warm_epochs = 1
 """
 
 
@@ -181,7 +183,7 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     args = ["reproduce", "--config", str(tmp_path / "tiny.toml"), "--output", str(out)]
     args += ["--seeds", "1", "--timesteps", "32", "--workers", "1", "--eval-episodes", "1"]
     args += ["--scenarios", "in_the_way,crossing", "--scenario-episodes", "2"]
-    assert main([*args, "--conditions", "person"]) == 0
+    assert main([*args, "--conditions", "person", "person_paper"]) == 0
     report = (out / "report.md").read_text()
     assert "robot-2" in report and "Held-out evaluation" in report
     assert "### Physics mode" in report and "### Kinematic mode" in report
@@ -190,9 +192,15 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "## Safety where it is tested" in report and (out / "scenarios.png").is_file()
     table = (out / "scenarios.md").read_text()
     for scenario in ("in_the_way", "crossing"):
-        for controller in ("learned", "scripted", "idle"):
+        for controller in ("learned", "learned, Eq. 1", "scripted", "idle"):
             assert table.count(f"| {scenario} | {controller} |") == 2
+    # The targets of both rewards, and every seed of both conditions.
+    assert "## The targets" in report and "| learned, Eq. 1 | in_the_way |" in report
+    assert "| person paper | 0 | robot_2 |" in report and "| person | 0 | robot_1 |" in report
+    paper = json.loads((out / "runs" / "person_paper" / "seed0" / "config.json").read_text())
+    assert paper["reward"] == "paper"
     run = out / "runs" / "person" / "seed0"
+    assert json.loads((run / "config.json").read_text())["reward"] == "wait"
     result = json.loads((run / "evaluation.json").read_text())
     assert set(result["evaluations"]) == {"physics", "kinematic"}
     assert set(result["scenarios"]) == {"in_the_way", "crossing"}

@@ -108,11 +108,15 @@ def test_episode_is_truncated_at_40_steps(env: gym.Env) -> None:
     assert set(info["collisions"]) == {"arm_person", "arm_arm", "arm_table", "arm_fixture"}
 
 
-def test_reward_is_the_papers_on_the_step_distances(env: gym.Env) -> None:
+def test_reward_is_the_papers_on_the_step_distances() -> None:
     from mldenv import geometry
 
-    env.reset(seed=5)
-    _, reward, _, _, info = env.step(np.zeros(6, np.float32))
+    env = gym.make(ID, reward="paper")
+    try:
+        env.reset(seed=5)
+        _, reward, _, _, info = env.step(np.zeros(6, np.float32))
+    finally:
+        env.close()
     joint = np.minimum(info["person_distances"], info["mate_distances"])
     assert reward == pytest.approx(geometry.piecewise_reward(info["distance_to_goal"], joint))
 

@@ -28,6 +28,8 @@ TINY: dict[str, Any] = {
     "episode_steps": 10,
     "checkpoint_every": 0,
     "tensorboard": False,
+    "warm_start": 4,
+    "warm_epochs": 1,
 }
 
 
@@ -98,7 +100,8 @@ def test_agent_view_speaks_sb3(dynamics: str, cells: int) -> None:
 
 @pytest.mark.parametrize("policy", ["lstm", "mlp", "recurrent"])
 def test_short_run_end_to_end_and_save_load(tmp_path: Path, policy: str) -> None:
-    t = _trainer(tmp_path, policy=policy)
+    # RecurrentPPO's LSTM over time is not imitated: its default is no warm start.
+    t = _trainer(tmp_path, policy=policy, warm_start=None if policy == "recurrent" else 4)
     try:
         t.train()
         assert {a: m.num_timesteps for a, m in t.models.items()} == {
@@ -256,6 +259,7 @@ def test_lstm_policy_improves_its_return(tmp_path: Path) -> None:
             timesteps=6144,
             robot_2="idle",
             human=False,
+            warm_start=0,
             checkpoint_every=0,
             tensorboard=False,
             seed=0,

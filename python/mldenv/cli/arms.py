@@ -10,6 +10,10 @@ from typing import Any
 from mldenv.cli.cluster import add_ray_flags, cpus_per_run, ray_executor, run_sweep
 from mldenv.cli.common import config_file, overrides
 
+#: ``mldenv reproduce``'s conditions (:data:`mldenv.learning.experiment.CONDITIONS`; named
+#: here so that the parser does not import the learning stack).
+CONDITION_NAMES = ("person", "person_paper", "no_person")
+
 __all__ = ["add_arm_parsers"]
 
 ARM_HELP = (
@@ -114,6 +118,8 @@ def _train_options(args: argparse.Namespace) -> dict[str, Any]:
                 "dynamics",
                 "cells",
                 "shield",
+                "reward",
+                "warm_start",
             ],
         )
     )
@@ -245,11 +251,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         base["physics_hz"] = args.physics_hz
     exp = ExperimentConfig(
         output=Path(args.output),
-        seeds=args.seeds,
-        timesteps=args.budget or args.timesteps,
+        seeds=ExperimentConfig.seeds if args.seeds is None else args.seeds,
+        timesteps=next(
+            t for t in (args.budget, args.timesteps, ExperimentConfig.timesteps) if t is not None
+        ),
         workers=args.workers,
         eval_episodes=args.eval_episodes,
-        conditions=tuple(args.conditions),
+        conditions=tuple(args.conditions or ExperimentConfig.conditions),
         obstacle_source=args.obstacle_source,
         dynamics=args.dynamics or base.pop("dynamics", "kinematic"),
         eval_dynamics=tuple(args.eval_dynamics),
@@ -316,7 +324,19 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--scenario",
         help="what the people do while the arms learn: a scenario or a comma-separated mix "
-        "(default)",
+        "(default: default,in_the_way,crossing,lingering)",
+    )
+    p.add_argument(
+        "--reward",
+        choices=["wait", "paper"],
+        help="what a step is worth: wait (default; holding back near a person pays) or "
+        "paper (Eq. 1 exactly)",
+    )
+    p.add_argument(
+        "--warm-start",
+        dest="warm_start",
+        type=int,
+        help="world steps of scripted episodes each arm imitates before PPO (512; 0: none)",
     )
     p.add_argument(
         "--sweep",
@@ -355,8 +375,12 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p = sub.add_parser("reproduce", help="the paper's experiment: seeds x (person, no person)")
     p.add_argument("--config", help="TOML file of training options for every run")
     p.add_argument("--output", default="results", help="where runs, curves and the report go")
-    p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--timesteps", type=int, default=56_000, help="steps per arm (the paper's)")
+    p.add_argument("--seeds", type=int, help="seeds per condition (5)")
+    p.add_argument(
+        "--timesteps",
+        type=int,
+        help="steps per arm after its warm start (100000; the paper's: 56000)",
+    )
     p.add_argument("--budget", type=int, help="a longer run: steps per arm, overrides --timesteps")
     p.add_argument("--workers", type=int, default=2, help="runs trained at once (processes)")
     p.add_argument("--eval-episodes", dest="eval_episodes", type=int, default=50)
@@ -391,7 +415,11 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--quiet", action="store_true", help="no progress line (it goes to stderr otherwise)"
     )
     p.add_argument(
-        "--conditions", nargs="+", default=["person", "no_person"], choices=["person", "no_person"]
+        "--conditions",
+        nargs="+",
+        choices=CONDITION_NAMES,
+        help="what the runs train under (default: all three): the person with the default "
+        "reward, the person with the paper's Eq. 1, no person",
     )
     p.add_argument(
         "--physics-hz",

@@ -20,6 +20,11 @@ Episodes end (``terminated``) when the tool is within ``goal_tolerance`` of its 
 paying +2 from 0.15 m, and a prototype policy learned to hover in that band (higher return,
 lower success); pass ``goal_tolerance=0.10`` to reproduce it. The registered id truncates
 at 40 steps.
+
+Reward (:mod:`mldenv.world.rewards`): by default ``"wait"``, Eq. 1's distance term with
+the goal bonus withheld while a person is inside a safety sphere, and costs for a person's
+nearness, for moving near them and for contacts; ``reward="paper"`` is the paper's Eq. 1
+exactly.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.controllers import scripted_action
 from mldenv.world.observation import Obs
+from mldenv.world.rewards import WaitTerms
 from mldenv.world.separation import SsmConfig
 from mldenv.world.workspace import Workspace
 
@@ -71,7 +77,12 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             action.
         render_mode: ``"rgb_array"`` or ``"human"`` (the PyBullet GUI).
         max_obstacles: obstacle slots K of the observation.
-        weights, safety_radius, l1, l2: the reward's parameters (paper defaults).
+        reward: ``"wait"`` (the default: no goal bonus with a person inside a sphere,
+            moving near a person and contacts cost) or ``"paper"`` (Eq. 1 exactly);
+            :mod:`mldenv.world.rewards`.
+        wait_terms: the ``"wait"`` reward's weights
+            (:class:`~mldenv.world.rewards.WaitTerms`).
+        weights, safety_radius, l1, l2: Eq. 1's parameters (paper defaults).
         goal_tolerance: distance to the goal that ends an episode; default ``l2``.
         control_period: seconds an action is held.
         physics_hz: physics steps per second.
@@ -110,6 +121,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
         mate_policy: str | Callable[[Obs], npt.ArrayLike] = "idle",
         render_mode: str | None = None,
         max_obstacles: int = 8,
+        reward: str = "wait",
+        wait_terms: WaitTerms | None = None,
         weights: Sequence[float] = geometry.DEFAULT_REWARD_WEIGHTS,
         safety_radius: float = 0.4,
         l1: float = 5.0,
@@ -145,6 +158,8 @@ class SharedWorkspaceEnv(gym.Env[Obs, npt.NDArray[np.float32]]):
             fixed_path=fixed_path,
             obstacle_source=obstacle_source,
             max_obstacles=max_obstacles,
+            reward=reward,
+            wait_terms=wait_terms or WaitTerms(),
             weights=weights,
             safety_radius=safety_radius,
             l1=l1,

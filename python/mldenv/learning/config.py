@@ -16,7 +16,14 @@ from mldenv.world.config import WorkspaceConfig
 from mldenv.world.controllers import FIXED_CONTROLLERS
 from mldenv.world.scenarios import PASSER, scenario_names
 
-__all__ = ["CONTROLLERS", "POLICIES", "TRAINING_JOINT_LIMITS", "WORLD_KEYS", "TrainConfig"]
+__all__ = [
+    "CONTROLLERS",
+    "POLICIES",
+    "TRAINING_JOINT_LIMITS",
+    "TRAINING_SCENARIOS",
+    "WORLD_KEYS",
+    "TrainConfig",
+]
 
 #: The cell's joint limits for training: the URDF's, with the shoulder lift kept in
 #: [-pi, 0.5] (upper arm in front of the base; the start pose and both boxes lie inside).
@@ -28,6 +35,8 @@ TRAINING_JOINT_LIMITS = (
     (-2 * math.pi, 2 * math.pi),
     (-2 * math.pi, 2 * math.pi),
 )
+#: What the people do while the arms learn, by default (one drawn per walk).
+TRAINING_SCENARIOS = ("default", "in_the_way", "crossing", "lingering")
 #: Training options an arm's evaluation must share.
 WORLD_KEYS = ("action_scale", "physics_hz", "joint_limits", "obstacle_source")
 #: Controllers that do not learn (besides a path to a trained arm).
@@ -75,9 +84,15 @@ class TrainConfig(Options):
     cells 632, 32 cells 665."""
     human: bool = True
     people: int = 1
-    scenario: str | tuple[str, ...] = "default"
+    scenario: str | tuple[str, ...] | None = None
     """What the people do while the arms learn (:mod:`mldenv.world.scenarios`): a name, or
-    several (a mix, one drawn per walk)."""
+    several (a mix, one drawn per walk). None: :data:`TRAINING_SCENARIOS` (``"default"``
+    with ``fixed_path``), the default walks mixed with people in an arm's way, crossing it
+    and lingering in its reach: an arm that only ever meets the default walks never learns
+    what to do when a person stops by its box."""
+    reward: str = "wait"
+    """What a step is worth (:mod:`mldenv.world.rewards`): ``"wait"`` (the default) or
+    ``"paper"`` (Eq. 1 exactly)."""
     fixed_path: bool = False
     shield: str | None = None
     """``"ssm"``: the arms learn under speed and separation monitoring, which scales
@@ -91,6 +106,15 @@ class TrainConfig(Options):
     elbow +-pi). The default narrows the shoulder lift to [-pi, 0.5], so the upper arm
     cannot swing over the back: with the URDF's limits robot-2 got trapped there, in a
     mirrored pose with its elbow at the limit, in one seed of three."""
+    warm_start: int | None = None
+    """World steps of scripted episodes each learning arm imitates before PPO
+    (:mod:`~mldenv.learning.warmstart`; times ``cells`` demonstrations); 0: PPO from a
+    random policy, as the paper; None: 512 for ``lstm`` and ``mlp``, 0 for ``recurrent``
+    (its LSTM over time is not imitated)."""
+    warm_epochs: int = 20
+    warm_std: float = 0.3
+    """The policy's action noise (standard deviation, in actions of [-1, 1]) after the
+    warm start; PPO's own start is 1.0, which buries an imitated reach in noise."""
     obstacle_source: str = "privileged"
     """Where the arms' obstacle state comes from: ``privileged`` (the fastest faithful
     source), ``camera_labels`` or ``pointnet`` (the paper's full pipeline)."""
@@ -125,6 +149,8 @@ class TrainConfig(Options):
     def __post_init__(self) -> None:
         self.speed_range = (float(self.speed_range[0]), float(self.speed_range[1]))
         self.pi, self.vf = tuple(self.pi), tuple(self.vf)
+        if self.scenario is None:
+            self.scenario = "default" if self.fixed_path else TRAINING_SCENARIOS
         if not isinstance(self.scenario, str):
             self.scenario = tuple(self.scenario)
         if "mate_passing" in scenario_names(self.scenario) and getattr(self, PASSER) == "learn":
@@ -171,6 +197,17 @@ class TrainConfig(Options):
                 f"n_steps must be a multiple of cells ({self.n_cells}): each cell fills an "
                 f"equal share of a rollout, got {self.n_steps}"
             )
+        if self.warm_start is not None and self.warm_start < 0:
+            raise ValueError(f"warm_start must be >= 0 or None, got {self.warm_start}")
+        if self.warm_start and self.policy == "recurrent":
+            raise ValueError(
+                "warm_start must be 0 or None with policy='recurrent': its LSTM over time is "
+                f"not imitated, got {self.warm_start}"
+            )
+        if self.warm_epochs < 1:
+            raise ValueError(f"warm_epochs must be >= 1, got {self.warm_epochs}")
+        if not (math.isfinite(self.warm_std) and self.warm_std > 0):
+            raise ValueError(f"warm_std must be a finite number > 0, got {self.warm_std}")
         if self.checkpoint_every < 0:
             raise ValueError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
         self.world_config()
@@ -189,15 +226,24 @@ class TrainConfig(Options):
         return 16 if batched else 1
 
     @property
+    def warm_steps(self) -> int:
+        """The warm start's world steps: :attr:`warm_start`, or its default for the policy."""
+        if self.warm_start is not None:
+            return self.warm_start
+        return 0 if self.policy == "recurrent" else 512
+
+    @property
     def learners(self) -> list[str]:
         return [a for a in AGENTS if getattr(self, a) == "learn"]
 
     def world_config(self) -> WorkspaceConfig:
+        assert self.scenario is not None  # set in __post_init__
         return WorkspaceConfig(
             dynamics=self.dynamics,
             human=self.human,
             people=self.people,
             scenario=self.scenario,
+            reward=self.reward,
             fixed_path=self.fixed_path,
             shield=self.shield,
             speed_range=self.speed_range,

@@ -1,5 +1,8 @@
-"""The paper's experiment (``mldenv reproduce``): both arms learning at once, with the
-person in the cell and without (the original's ablation), over several seeds.
+"""The paper's experiment (``mldenv reproduce``): both arms learning at once, over several
+seeds, in three conditions: with the person under the default reward (``person``), with
+the person under the paper's Eq. 1 (``person_paper``: the same training otherwise, so the
+rewards are compared in one run), and without the person (``no_person``, the original's
+ablation).
 
 Writes into the output directory:
 
@@ -14,10 +17,12 @@ Writes into the output directory:
   including whether robot-2 (far from the person) learns faster than robot-1, and each
   seed's success in the kinematic mode against the physics;
 - ``baselines/``: the baselines' episodes in every scenario;
-- ``scenarios.md``, ``scenarios.png``: the arms trained with the person in every scenario
+- ``scenarios.md``, ``scenarios.png``: the arms of both person conditions in every scenario
   of :mod:`mldenv.world.scenarios` against the person-blind ``scripted`` and the ``idle``
   baselines on the same episodes (:mod:`~mldenv.learning.safety`), the safety figures
-  from the simulation's truth, and the true person distance over the episode.
+  from the simulation's truth, and the true person distance over the episode; in the
+  report also the safety targets per person condition (:mod:`~mldenv.learning.targets`)
+  and every seed's figures.
 
 While it runs, one line shows the steps of all runs with the time left and each run's
 steps and recent success (:class:`~mldenv.learning.progress.Monitor`): redrawn in place on
@@ -30,6 +35,11 @@ The runs go to a local process pool by default; :func:`reproduce` takes any
 :class:`concurrent.futures.Executor` instead (:class:`mldenv.cluster.RayExecutor`: each run
 a Ray task). A run reads and writes only its directory under the output, so the output
 must be storage every worker sees.
+
+Why this module is long: the report is written here from every run's results (the learning
+speed, the held-out tables, the transfer between the modes), beside the experiment that
+makes them; the targets and the per-seed table have their own module
+(:mod:`~mldenv.learning.targets`).
 """
 
 from __future__ import annotations
@@ -53,8 +63,10 @@ from mldenv.learning.curves import (
     steps_to_learn,
     write_curves_csv,
 )
+from mldenv.learning.evaluation import Evaluation
 from mldenv.learning.progress import Monitor, write_progress
 from mldenv.learning.safety import scenario_baselines, scenario_tag, seeds_table
+from mldenv.learning.targets import seeds_section, targets_section
 from mldenv.records import json_ready, write_text_atomic
 from mldenv.sim.cell import AGENTS
 from mldenv.world.scenarios import SCENARIOS
@@ -62,18 +74,30 @@ from mldenv.world.separation import check_shield
 
 __all__ = ["ExperimentConfig", "evaluation_table", "reproduce"]
 
-CONDITIONS = {"person": {"human": True}, "no_person": {"human": False}}
+CONDITIONS: dict[str, dict[str, Any]] = {
+    "person": {"human": True},
+    "person_paper": {"human": True, "reward": "paper"},
+    "no_person": {"human": False},
+}
+#: The conditions trained with the person (evaluated in the scenarios), and their label in
+#: the scenario tables: the default reward's, and the paper's Eq. 1 in the same experiment.
+PERSON_CONDITIONS = {"person": "learned", "person_paper": "learned, Eq. 1"}
 DYNAMICS = ("physics", "kinematic")
 
 
 @dataclass
 class ExperimentConfig:
     output: Path = Path("results")
-    seeds: int = 3
-    timesteps: int = 56_000
+    seeds: int = 5
+    """Seeds per condition: a result holds only if it holds over seeds (three did not
+    tell the rewards apart in the twelfth session's measurements)."""
+    timesteps: int = 100_000
+    """Steps per learning arm, after its warm start (the paper: 56,000)."""
     workers: int = 2
     eval_episodes: int = 50
-    conditions: tuple[str, ...] = ("person", "no_person")
+    conditions: tuple[str, ...] = ("person", "person_paper", "no_person")
+    """``person`` (the default reward, :mod:`mldenv.world.rewards`), ``person_paper`` (the
+    same training under the paper's Eq. 1), ``no_person`` (the original's ablation)."""
     dynamics: str = "kinematic"
     """How the cell steps while the arms learn (:attr:`TrainConfig.dynamics
     <mldenv.learning.config.TrainConfig.dynamics>`)."""
@@ -142,7 +166,7 @@ def _run(
     ``scenario_runs``. ``evaluation.json`` is written after each part, so a run started
     again skips what is done."""
     from mldenv.learning.arms import trained_world
-    from mldenv.learning.evaluation import Evaluation, evaluate
+    from mldenv.learning.evaluation import evaluate
     from mldenv.learning.trainer import train_run
 
     run = Path(run_dir)
@@ -232,11 +256,12 @@ def reproduce(
         runner = str(executor)
     with executor as pool:
         tables_job = None
-        if config.scenarios and "person" in config.conditions:
+        learned = _person_conditions(config)
+        if config.scenarios and learned:
             tables_job = pool.submit(
                 scenario_baselines,
                 str(out / "baselines"),
-                jobs[("person", 0)][1],
+                jobs[(learned[0], 0)][1],
                 config.scenario_runs,
             )
         futures = {
@@ -284,20 +309,21 @@ def reproduce(
         "\n\n".join(f"## {d.capitalize()} mode\n\n{t}" for d, t in tables.items()) + "\n"
     )
     scenario_table = ""
-    if config.scenarios and "person" in config.conditions:
-        scenario_table = seeds_table(
-            config.output, [Path(d) for d in _person_runs(jobs, config)], config.scenario_runs
-        )
+    if config.scenarios and learned:
+        groups = {
+            PERSON_CONDITIONS[c]: [Path(jobs[(c, s)][0]) for s in range(config.seeds)]
+            for c in learned
+        }
+        scenario_table = seeds_table(config.output, groups, config.scenario_runs)
         (out / "scenarios.md").write_text(scenario_table + "\n")
     report = out / "report.md"
     report.write_text(_report(config, curves, results, tables, wall, runner, scenario_table))
     return report
 
 
-def _person_runs(
-    jobs: dict[tuple[str, int], tuple[str, Any]], config: ExperimentConfig
-) -> list[str]:
-    return [jobs[("person", s)][0] for s in range(config.seeds)]
+def _person_conditions(config: ExperimentConfig) -> list[str]:
+    """The config's conditions trained with the person, in the config's order."""
+    return [c for c in config.conditions if c in PERSON_CONDITIONS]
 
 
 def evaluation_table(
@@ -422,7 +448,15 @@ def _report(
             "",
             "![scenarios](scenarios.png)",
             "",
+            *_targets_section(results, config),
         ]
+    lines += seeds_section(
+        {
+            c.replace("_", " "): [results[(c, s)] for s in range(config.seeds)]
+            for c in config.conditions
+        },
+        config.eval_dynamics,
+    )
     lines += [
         "Training seconds per run: "
         + ", ".join(
@@ -433,6 +467,25 @@ def _report(
         "",
     ]
     return "\n".join(lines)
+
+
+def _targets_section(
+    results: dict[tuple[str, int], dict[str, Any]], config: ExperimentConfig
+) -> list[str]:
+    """Per condition trained with the person, the safety targets against the scripted
+    baseline of the same run."""
+    tag = scenario_tag(config.scenario_runs)
+    scripted = {
+        name: Evaluation.from_json(config.output / "baselines" / f"{name}_scripted_{tag}.json")
+        for name in config.scenarios
+    }
+    groups = {
+        PERSON_CONDITIONS[c]: [results[(c, s)] for s in range(config.seeds)]
+        for c in _person_conditions(config)
+    }
+    return targets_section(
+        groups, {n: ev.metrics for n, ev in scripted.items()}, config.eval_dynamics[0]
+    )
 
 
 def _metrics(result: dict[str, Any], dynamics: str) -> dict[str, dict[str, float]]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -230,10 +230,13 @@ def scenario_tag(scenario_runs: dict[str, Any]) -> str:
     return f"{tag}_{shield}" if shield else tag
 
 
-def seeds_table(output: Path, runs: list[Path], scenario_runs: dict[str, Any]) -> str:
-    """The scenario table of the arms of ``runs`` (one per seed; mean over seeds, [min,
-    max]) in ``scenario_runs`` against the baselines that :func:`scenario_baselines` wrote
-    into ``output / "baselines"``, and ``output / "scenarios.png"``."""
+def seeds_table(
+    output: Path, learned: Mapping[str, Sequence[Path]], scenario_runs: dict[str, Any]
+) -> str:
+    """The scenario table of each group of trained arms in ``learned`` (its label: its
+    runs, one per seed; mean over seeds, [min, max]) in ``scenario_runs`` against the
+    baselines that :func:`scenario_baselines` wrote into ``output / "baselines"``, and
+    ``output / "scenarios.png"``."""
     tag = scenario_tag(scenario_runs)
     scenarios, episodes = scenario_runs["scenarios"], scenario_runs["episodes"]
     baselines = {
@@ -247,26 +250,29 @@ def seeds_table(output: Path, runs: list[Path], scenario_runs: dict[str, Any]) -
     lines = [head + " |", "|---|---|---|---|" + "---|" * len(COLUMNS)]
     pooled: dict[str, dict[str, Evaluation]] = {}
     for name in scenarios:
-        seeds = [Evaluation.from_json(r / f"scenario_{name}_{tag}_episodes.json") for r in runs]
-        # Every seed's episodes in one evaluation, numbered apart, for the plot.
-        every = [
-            {**e, "episode": k * episodes + e["episode"]}
-            for k, ev in enumerate(seeds)
-            for e in ev.episodes
-        ]
-        pooled[name] = {"learned": Evaluation({}, every, seeds[0].period)}
+        pooled[name] = {}
+        for label, runs in learned.items():
+            seeds = [Evaluation.from_json(r / f"scenario_{name}_{tag}_episodes.json") for r in runs]
+            # Every seed's episodes in one evaluation, numbered apart, for the plot.
+            every = [
+                {**e, "episode": k * episodes + e["episode"]}
+                for k, ev in enumerate(seeds)
+                for e in ev.episodes
+            ]
+            pooled[name][label] = Evaluation({}, every, seeds[0].period)
+            for agent in AGENTS:
+                metrics = [ev.metrics[agent] for ev in seeds]
+                cells = [_spread([m["success_rate"] for m in metrics], "{:.0%}")]
+                cells += [_spread([m.get(k) for m in metrics], f) for _, k, f in COLUMNS]
+                lines.append(f"| {name} | {label} | {agent} | " + " | ".join(cells) + " |")
         pooled[name].update(baselines[name])
-        for agent in AGENTS:
-            cells = [_spread([ev.metrics[agent]["success_rate"] for ev in seeds], "{:.0%}")]
-            cells += [_spread([ev.metrics[agent].get(k) for ev in seeds], f) for _, k, f in COLUMNS]
-            lines.append(f"| {name} | learned | {agent} | " + " | ".join(cells) + " |")
         for controller, ev in baselines[name].items():
             for agent in AGENTS:
                 m = ev.metrics[agent]
                 cells = [_spread([m["success_rate"]], "{:.0%}")]
                 cells += [_spread([m.get(k)], f) for _, k, f in COLUMNS]
                 lines.append(f"| {name} | {controller} | {agent} | " + " | ".join(cells) + " |")
-    ScenarioReport(pooled, episodes).plot(output / "scenarios.png", ["learned", "scripted"])
+    ScenarioReport(pooled, episodes).plot(output / "scenarios.png", [*learned, "scripted"])
     return "\n".join(lines)
 
 

@@ -47,7 +47,9 @@ from mldenv.learning.config import TrainConfig
 from mldenv.learning.episodes import EPISODE_FIELDS, EpisodeStats, truncate_log
 from mldenv.learning.lockstep import AgentVecEnv, SharedWorld, Step
 from mldenv.learning.progress import TRAINED, write_progress
+from mldenv.learning.warmstart import demonstrations, imitate
 from mldenv.policies import lstm_policy_kwargs, mlp_policy_kwargs
+from mldenv.records import json_ready
 from mldenv.sim.cell import AGENTS
 
 __all__ = ["Trainer", "train_run"]
@@ -56,6 +58,8 @@ __all__ = ["Trainer", "train_run"]
 NORMALIZED_KEYS = ["joint_positions", "obstacle_points", "obstacle_distances"]
 #: The episodes a learner's success in ``progress.json`` is taken over.
 RECENT = 50
+#: The warm start's minibatch (larger than PPO's: a supervised fit of thousands of steps).
+WARM_BATCH = 256
 
 
 class Trainer:
@@ -99,6 +103,8 @@ class Trainer:
             for a in AGENTS
             if a not in self.models
         }
+        if checkpoint is None and cfg.warm_steps:
+            self._warm_start()
         self._loggers(None)
         self._started = False
         self.episodes = dict.fromkeys(AGENTS, 0)
@@ -137,6 +143,38 @@ class Trainer:
             "lstm_hidden_size": cfg.lstm_units,
         }
         return RecurrentPPO("MlpLstmPolicy", env, policy_kwargs=kwargs, **common)
+
+    def _warm_start(self) -> None:
+        """Each learner imitates the scripted controller (:mod:`~mldenv.learning.warmstart`),
+        then the world starts afresh; ``warm_start.json`` keeps what the imitation saw and
+        its last losses."""
+        cfg = self.config
+        # The demonstrations are shaken by the noise the policy will act with.
+        rng = np.random.default_rng([cfg.seed, 11])
+        demos = demonstrations(
+            self.shared, cfg.warm_steps, self.fixed, cfg.learners, cfg.warm_std, rng
+        )
+        record: dict[str, Any] = {"world_steps": cfg.warm_steps, "cells": cfg.n_cells}
+        for agent, model in self.models.items():
+            if not isinstance(model, PPO):
+                raise TypeError(f"the warm start imitates with PPO's policy, got {type(model)}")
+            d = demos[agent]
+            losses = imitate(
+                model,
+                self.envs[agent],
+                d,
+                epochs=cfg.warm_epochs,
+                batch_size=WARM_BATCH,
+                std=cfg.warm_std,
+            )
+            record[agent] = {
+                "episodes": int(d.dones.sum()),
+                "script_success": float(d.successes.sum() / max(d.dones.sum(), 1)),
+                "losses": losses,
+            }
+        text = json.dumps(json_ready(record), indent=2)
+        (self.run_dir / "warm_start.json").write_text(text + "\n")
+        self.shared.reset()
 
     # -- the lock-step loop ------------------------------------------------------------
 

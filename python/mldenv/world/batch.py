@@ -5,7 +5,7 @@ observations, rewards and successes come as arrays with a leading axis of cells.
 What one cell's :class:`~mldenv.world.workspace.Workspace` computes per arm and step, this
 computes for all cells and both arms together (the same kernels: the features of
 :func:`mldenv.geometry.obstacle_features_batch`, the reward of
-:func:`mldenv.geometry.piecewise_reward_batch`); the episodes (resets, walks) stay the
+:func:`mldenv.world.rewards.step_rewards`); the episodes (resets, walks) stay the
 workspace's, cell by cell.
 """
 
@@ -25,6 +25,7 @@ from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
 from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND
 from mldenv.world.obstacles import PrivilegedObstacles
+from mldenv.world.rewards import step_rewards
 from mldenv.world.truth import contact_speed, frame_speeds, in_spheres, moving
 from mldenv.world.workspace import Workspace
 
@@ -216,14 +217,6 @@ class CellBatch:
         )
         tools = frames[arms, :, 3]
         d_goal = np.linalg.norm(tools - self._goals[arms][:, None], axis=2).reshape(-1)
-        rewards, cases = geometry.piecewise_reward_batch(
-            d_goal,
-            feats.joint_min_distances,
-            cfg.weights,
-            cfg.safety_radius,
-            cfg.l1,
-            cfg.l2,
-        )
         angles = kernel.angles()
         gaps = kernel.person_gaps()
         poses, present = kernel.people_poses()
@@ -262,12 +255,33 @@ class CellBatch:
                         w.links_before[c, a], links[c], people, cfg.control_period
                     )
             arm_moving = moving(w.driven[:, a], at_contact)
+            rewards, cases = step_rewards(
+                cfg.reward,
+                cfg.wait_terms,
+                d_goal[rows],
+                feats.joint_min_distances[rows],
+                feats.person_min_distances[rows],
+                speed,
+                np.stack(
+                    [
+                        np.where(arm_moving, person, 0),
+                        touched[:, CONTACT_KINDS.index("arm_arm")],
+                        touched[:, CONTACT_KINDS.index("arm_table")],
+                        touched[:, CONTACT_KINDS.index("arm_fixture")],
+                    ],
+                    axis=1,
+                ),
+                cfg.weights,
+                cfg.safety_radius,
+                cfg.l1,
+                cfg.l2,
+            )
             columns = {
                 "distance_to_goal": d_goal[rows],
                 "person_distances": feats.person_min_distances[rows],
                 "mate_distances": feats.mate_min_distances[rows],
                 "collisions": {k: touched[:, j] for j, k in enumerate(CONTACT_KINDS)},
-                "reward_case": _CASE_NAMES[cases[rows].astype(np.int64)],
+                "reward_case": _CASE_NAMES[cases.astype(np.int64)],
                 "is_success": success,
                 "true_person_distance": gaps[:, a].min(axis=1, initial=np.inf),
                 "true_person_gaps": gaps[:, a],
@@ -282,7 +296,7 @@ class CellBatch:
                     np.zeros(n, bool) if shield is None else shield.intervened[:, a].copy()
                 ),
             }
-            out[agent] = BatchStep(obs, rewards[rows].copy(), success, columns)
+            out[agent] = BatchStep(obs, rewards, success, columns)
         return out
 
     def close(self) -> None:

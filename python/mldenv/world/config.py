@@ -3,7 +3,7 @@ trainer and the evaluation expose as keyword arguments, checked once, here."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,6 +13,7 @@ from mldenv.sensing.camera import CameraConfig, check_camera_backend
 from mldenv.sensing.pointcloud import CloudConfig, SensorNoise
 from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.obstacles import check_dbscan_parameters
+from mldenv.world.rewards import REWARDS, WaitTerms
 from mldenv.world.scenarios import scenario_names, scenario_people
 from mldenv.world.separation import SsmConfig, check_shield
 
@@ -58,6 +59,13 @@ class WorkspaceConfig:
     segmenter: str | None = None
     """The PointNet (a ``model.pt``) of the ``pointnet`` source; None: the shipped one."""
     max_obstacles: int = 8
+    reward: str = "wait"
+    """What a step is worth (:mod:`~mldenv.world.rewards`): ``"wait"`` (the default: no
+    goal bonus with a person inside a sphere, moving near a person and contacts cost) or
+    ``"paper"`` (Eq. 1 exactly)."""
+    wait_terms: WaitTerms = field(default_factory=WaitTerms)
+    """The ``"wait"`` reward's weights (:class:`~mldenv.world.rewards.WaitTerms`, or a
+    mapping of its fields)."""
     weights: Sequence[float] = geometry.DEFAULT_REWARD_WEIGHTS
     safety_radius: float = 0.4
     l1: float = 5.0
@@ -140,6 +148,15 @@ class WorkspaceConfig:
             raise ValueError("control_period * physics_hz must be at least one physics step")
         if len(self.weights) != 4:
             raise ValueError(f"weights must hold 4 values, got {self.weights}")
+        if self.reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {self.reward!r}")
+        if isinstance(self.wait_terms, Mapping):
+            # As TOML and JSON give it.
+            object.__setattr__(self, "wait_terms", WaitTerms(**self.wait_terms))
+        if not isinstance(self.wait_terms, WaitTerms):
+            raise ValueError(
+                f"wait_terms must be a WaitTerms, got {type(self.wait_terms).__name__}"
+            )
         # The kernel validates the reward parameters; fail here rather than at a step.
         geometry.piecewise_reward(
             1.0, [np.inf] * 4, self.weights, self.safety_radius, self.l1, self.l2

@@ -1,7 +1,8 @@
 """The task each arm is given: bring the item it holds to its own box. It owns the goal
 (the centre of the box's opening), the joint-space pose above the box that a scripted
-controller pursues, and what a step is worth: the paper's piecewise reward (Eq. 1, a Rust
-kernel) on the step's per-joint obstacle distances, success, and the step's ``info``.
+controller pursues, and what a step is worth (:mod:`~mldenv.world.rewards`: the default
+``"wait"`` reward or the paper's Eq. 1, a Rust kernel, on the step's per-joint obstacle
+distances), success, and the step's ``info``.
 
 A new reward or success criterion touches this module only; the world that steps
 (:mod:`~mldenv.world.workspace`) hands it each arm's state after a step.
@@ -21,12 +22,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mldenv import geometry
+from mldenv.geometry import RewardCase
 from mldenv.sim.cell import AGENTS, Cell
 from mldenv.sim.robot import UR10
 from mldenv.sim.simulation import Simulation
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.observation import ArmState
+from mldenv.world.rewards import step_rewards
 
 __all__ = ["PlaceTask", "pose_above_box", "reaching_pose"]
 
@@ -82,22 +84,33 @@ class PlaceTask:
         return self._targets[(agent, cell)]
 
     def reward_and_info(self, agent: str, state: ArmState) -> tuple[float, dict[str, Any]]:
-        """The paper's reward on ``state``'s distances, and the step's info."""
+        """The step's reward (the config's :attr:`~mldenv.world.config.WorkspaceConfig.reward`)
+        on ``state``, and the step's info."""
         if agent not in AGENTS:
             raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")
         d_goal = float(np.linalg.norm(state.joints[3] - self.cell.goal(agent)))
         cfg = self.config
-        reward, case = geometry.piecewise_reward_case(
-            d_goal,
-            state.features.joint_min_distances,
+        truth = state.truth
+        touched = state.collisions["arm_person"]
+        moving = truth.moving
+        hits = state.collisions
+        contacts = [
+            [touched if moving else 0, hits["arm_arm"], hits["arm_table"], hits["arm_fixture"]]
+        ]
+        rewards, cases = step_rewards(
+            cfg.reward,
+            cfg.wait_terms,
+            [d_goal],
+            [state.features.joint_min_distances],
+            [state.features.person_min_distances],
+            [truth.speed],
+            contacts,
             cfg.weights,
             cfg.safety_radius,
             cfg.l1,
             cfg.l2,
         )
-        truth = state.truth
-        touched = state.collisions["arm_person"]
-        moving = truth.moving
+        reward, case = float(rewards[0]), RewardCase(int(cases[0]))
         return reward, {
             "distance_to_goal": d_goal,
             "person_distances": state.features.person_min_distances,
