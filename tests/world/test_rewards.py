@@ -51,11 +51,13 @@ def test_hand_worked_steps() -> None:
     # At the goal with nobody inside a sphere: the bonus.
     assert wait(0.1, [0.5] * 4, [0.5] * 4, 0.3, [0, 0, 0, 0]) == pytest.approx(2.0)
     # At the goal with the person 0.2 m from the tool (closeness 0.5), the arm at
-    # 0.5 m/s: no bonus; -0.05 - 1 * 0.5 - 4 * 0.5 * 0.5.
+    # 0.5 m/s: no bonus; -0.05 - 1 (inside) - 1 * 0.5 - 4 * 0.5 * 0.5.
     person = [1.0, 0.9, 0.6, 0.2]
-    assert wait(0.1, person, person, 0.5, [0, 0, 0, 0]) == pytest.approx(-0.05 - 0.5 - 1.0)
-    # The same arm standing still pays the proximity alone.
-    assert wait(0.1, person, person, 0.0, [0, 0, 0, 0]) == pytest.approx(-0.55)
+    assert wait(0.1, person, person, 0.5, [0, 0, 0, 0]) == pytest.approx(-0.05 - 1 - 0.5 - 1.0)
+    # The same arm standing still pays the person's presence and nearness alone.
+    assert wait(0.1, person, person, 0.0, [0, 0, 0, 0]) == pytest.approx(-1.55)
+    # Just outside every sphere: nothing for the person.
+    assert wait(0.6, [0.4] * 4, [0.4] * 4, 1.0, [0, 0, 0, 0]) == pytest.approx(-0.3)
     # The mate inside a sphere is Eq. 1's business, not this reward's person terms.
     assert wait(0.6, [0.1] * 4, INF4, 1.0, [0, 0, 0, 0]) == pytest.approx(-0.3)
     # A moving person contact, a mate contact, a table contact (counts count once).
@@ -64,7 +66,7 @@ def test_hand_worked_steps() -> None:
     assert wait(0.6, INF4, INF4, 0.0, [0, 0, 2, 0]) == pytest.approx(-0.3 - 0.5)
     assert wait(0.6, INF4, INF4, 0.0, [0, 0, 0, 1]) == pytest.approx(-0.3 - 0.5)
     assert wait(0.6, INF4, INF4, 0.0, [1, 1, 1, 1]) == pytest.approx(-0.3 - 11.0)
-    terms = WaitTerms(proximity=0.0, speed=0.0, contact=0.0, table=0.0, fixture=0.0)
+    terms = WaitTerms(proximity=0.0, inside=0.0, speed=0.0, contact=0.0, table=0.0, fixture=0.0)
     assert wait(0.1, person, person, 2.0, [1, 1, 1, 1], terms) == pytest.approx(-0.05)
 
 
@@ -78,13 +80,13 @@ def test_against_a_numpy_transcription() -> None:
     joints = np.minimum(person, mate)
     speed = rng.uniform(0, 2, n)
     contacts = rng.integers(0, 2, (n, 4))
-    terms = WaitTerms(proximity=1.5, speed=3.0, contact=7.0, table=0.25, fixture=0.75)
+    terms = WaitTerms(proximity=1.5, inside=0.5, speed=3.0, contact=7.0, table=0.25, fixture=0.75)
     got, _ = step_rewards("wait", terms, d, joints, person, speed, contacts, W, 0.4, 5.0, 0.15)
     for i in range(n):
         near = max(0.0, 1.0 - min(person[i]) / 0.4)
         inside = min(person[i]) < 0.4
         r = 2.0 if (d[i] <= 0.15 and not inside) else -d[i] / 2
-        r -= 1.5 * near + 3.0 * near * speed[i]
+        r -= 1.5 * near + 0.5 * inside + 3.0 * near * speed[i]
         r -= 7.0 * (contacts[i, 0] or contacts[i, 1]) + 0.25 * contacts[i, 2]
         r -= 0.75 * contacts[i, 3]
         assert got[i] == pytest.approx(r), i

@@ -54,7 +54,7 @@ def test_the_default_reward_prices_the_person_and_the_arms_speed() -> None:
                 d = info["distance_to_goal"]
                 near = max(0.0, 1.0 - float(np.min(info["person_distances"])) / 0.4)
                 want = 2.0 if d <= 0.15 and near == 0 else -d / 2
-                want -= near * (1.0 + 4.0 * info["arm_speed"])
+                want -= near * (1.0 + 4.0 * info["arm_speed"]) + (near > 0)
                 touched = info["collisions"]
                 want -= 10.0 * bool(info["person_contacts_moving"] or touched["arm_arm"])
                 want -= 0.5 * bool(touched["arm_table"]) + 0.5 * bool(touched["arm_fixture"])

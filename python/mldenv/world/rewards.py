@@ -9,10 +9,10 @@ changes what the person costs:
 
 - the goal bonus (+2) only while no person is perceived inside a sphere (the episode
   still ends on reaching the goal: success is the task's, not the reward's);
-- a proximity term instead of Eq. 1's jump at the sphere: ``proximity * c`` with the
-  closeness ``c = max_i max(0, 1 - p_i / r)`` of the perceived person to the nearest of
-  the four joints (0 outside every sphere, 1 at contact), so the cost rises as the arm
-  nears the person rather than at once, and a person by any one joint counts in full;
+- a proximity term ``proximity * c`` with the closeness ``c = max_i max(0, 1 - p_i / r)``
+  of the perceived person to the nearest of the four joints (0 outside every sphere, 1 at
+  contact), so the cost rises as the arm nears the person, and ``inside`` a step while a
+  person is inside a sphere at all (Eq. 1's ``l1 - 2 D_min``, about 4.5, is both at once);
 - a speed term ``speed * c * v``, ``v`` the arm's own fastest distance frame (m/s): moving
   near a person costs, standing still does not, so waiting is cheaper than dashing past;
 - per step, ``contact`` for touching a person with the arm moving or touching the mate,
@@ -46,11 +46,13 @@ class WaitTerms:
 
     Chosen so that a dash past a person costs more than the goal bonus it would bring: at
     1 m/s with the person half a radius from the joints (closeness 0.5) a step costs
-    ``speed * 0.5 = 2``, so three such steps outweigh the +2, while a still arm there
-    pays the proximity term alone (0.5)."""
+    ``inside + proximity * 0.5 + speed * 0.5 = 3.5``, while a still arm there pays 1.5 and
+    one outside every sphere nothing. Without ``inside`` (0) the arms spent 0.46 and
+    0.51 s an episode with the person in their spheres in ``in_the_way`` (one seed; with
+    it 0.19 and 0.03 s, and 0.16 and 0.11 in a second seed)."""
 
     proximity: float = 1.0
-    inside: float = 0.0
+    inside: float = 1.0
     speed: float = 4.0
     contact: float = 10.0
     table: float = 0.5
