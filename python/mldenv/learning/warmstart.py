@@ -69,13 +69,11 @@ def demonstrations(
     With ``noise``, each learner executes the script's action plus Gaussian noise of that
     standard deviation (drawn from ``rng``) while the script's own action is recorded: the
     demonstrations then also show how the script recovers from where an imperfect
-    imitation drifts to (near a box's rim, off the straight path), which imitating the
-    noiseless script alone does not (its imitation of robot-2 stalled at the box's rim in
-    59% of held-out episodes; 512 steps of 16 cells)."""
+    imitation drifts to (near a box's rim, off the straight path), which the noiseless
+    script's do not: imitating those, robot-2 reached its box in 44% of held-out episodes
+    (2 seeds, 512 steps of 16 cells) and touched its box in 46%."""
     if noise and rng is None:
         raise ValueError("noise needs a generator (rng)")
-    if not noise:
-        rng = None
     n = shared.cells
     record: dict[str, dict[str, list[Any]]] = {
         a: {"obs": [], "actions": [], "rewards": [], "dones": [], "successes": []} for a in learners
@@ -88,7 +86,10 @@ def demonstrations(
                 script[agent] = np.stack(
                     [scripted_action(shared.world, agent, c) for c in range(n)]
                 )
-                shaken = script[agent] + (rng.normal(0.0, noise, (n, 6)) if rng else 0.0)
+                shaken = script[agent]
+                if noise:
+                    assert rng is not None  # checked above
+                    shaken = shaken + rng.normal(0.0, noise, (n, 6))
                 actions[agent] = np.clip(shaken, -1.0, 1.0)
             else:
                 actions[agent] = others[agent](agent, shared.obs[agent])
