@@ -192,11 +192,11 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "## Safety where it is tested" in report and (out / "scenarios.png").is_file()
     table = (out / "scenarios.md").read_text()
     for scenario in ("in_the_way", "crossing"):
-        for controller in ("learned", "learned, Eq. 1", "scripted", "idle"):
+        for controller in ("learned, wait reward", "learned, Eq. 1", "scripted", "idle"):
             assert table.count(f"| {scenario} | {controller} |") == 2
     # The targets of both rewards, and every seed of both conditions.
     assert "## The targets" in report and "| learned, Eq. 1 | in_the_way |" in report
-    assert "| person paper | 0 | robot_2 |" in report and "| person | 0 | robot_1 |" in report
+    assert "| person_paper | 0 | robot_2 |" in report and "| person | 0 | robot_1 |" in report
     paper = json.loads((out / "runs" / "person_paper" / "seed0" / "config.json").read_text())
     assert paper["reward"] == "paper"
     run = out / "runs" / "person" / "seed0"

@@ -20,7 +20,7 @@ from mldenv.learning.arms import trained_world
 from mldenv.learning.config import TrainConfig
 from mldenv.learning.evaluation import evaluate
 from mldenv.learning.trainer import Trainer
-from mldenv.learning.warmstart import demonstrations
+from mldenv.learning.warmstart import demonstrations, discounted_returns
 from mldenv.world.controllers import scripted_action
 
 OPTIONS: dict[str, Any] = {
@@ -65,8 +65,8 @@ def test_the_normaliser_took_the_demonstrations(imitated: Any) -> None:
     assert record["world_steps"] == 96 and record["cells"] == 4
     for agent in t.models:
         rms = t.envs[agent].obs_rms["joint_positions"]
-        # 96 steps of 4 cells, and the reset's observation.
-        assert rms.count >= 96 * 4
+        # 96 steps of 4 cells (the running statistics start from a count of 1e-4).
+        assert rms.count == pytest.approx(96 * 4)
         assert record[agent]["episodes"] > 0 and 0 <= record[agent]["script_success"] <= 1
         assert record[agent]["losses"]["action"] < 0.05
 
@@ -135,3 +135,15 @@ def test_defaults() -> None:
     assert TrainConfig().reward == "wait" and TrainConfig(reward="paper").reward == "paper"
     assert TrainConfig().scenario == ("default", "in_the_way", "crossing", "lingering")
     assert TrainConfig(fixed_path=True).scenario == "default"
+
+
+def test_discounted_returns_by_hand() -> None:
+    # Two cells, gamma 0.5. Cell 0: an episode ending in success at step 1, then one cut by
+    # the time limit at step 3. Cell 1: one still running at the end.
+    rewards = np.array([[1.0, 1.0], [2.0, 1.0], [4.0, 1.0], [8.0, 1.0]])
+    dones = np.array([[False, False], [True, False], [False, False], [True, False]])
+    successes = np.array([[False, False], [True, False], [False, False], [False, False]])
+    returns, known = discounted_returns(rewards, dones, successes, 0.5)
+    assert returns[:, 0] == pytest.approx([1 + 0.5 * 2, 2, 4 + 0.5 * 8, 8])
+    assert known[:, 0].tolist() == [True, True, False, False]
+    assert not known[:, 1].any()

@@ -28,6 +28,8 @@ def _train_once(
         timesteps=steps,
         policy=policy,
         dynamics=dynamics,
+        # PPO's steps per second: the warm start is a one-off before them.
+        warm_start=0,
         checkpoint_every=0,
         tensorboard=False,
     )

@@ -43,6 +43,8 @@ def world_defaults() -> dict[str, Any]:
     train = TrainConfig()
     return {
         "dynamics": train.dynamics,
+        "scenario": train.scenario,
+        "reward": train.reward,
         "joint_limits": train.joint_limits,
         "action_scale": train.action_scale,
         "max_episode_steps": train.episode_steps,

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from mldenv.cluster.runtime import check_cpus, check_reservation, ray_session
-from mldenv.learning.config import TrainConfig
+from mldenv.learning.config import TrainConfig, check_kept
 from mldenv.learning.progress import TRAINED, read_progress
 from mldenv.records import json_ready, write_text_atomic
 
@@ -103,20 +103,6 @@ def _absolute(options: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _check_kept(run: Path, options: Mapping[str, Any]) -> None:
-    """A run directory that holds a run must hold this one: the same options."""
-    saved = run / "config.json"
-    if not saved.is_file():
-        return
-    want = json.loads(json.dumps(json_ready(TrainConfig.from_dict(options).to_dict())))
-    have = json.loads(saved.read_text())
-    differ = sorted(k for k in want.keys() | have.keys() if want.get(k) != have.get(k))
-    if differ:
-        raise ValueError(
-            f"{run} holds a run with other {differ}: start the sweep in another run_dir"
-        )
-
-
 def sweep(
     grid: Mapping[str, Sequence[Any]],
     base: Mapping[str, Any],
@@ -157,7 +143,7 @@ def sweep(
     for point in points:
         options = _absolute({**base, **point, "progress": False})
         TrainConfig.from_dict(options)
-        _check_kept(root / run_name(point), options)
+        check_kept(root / run_name(point), options, "start the sweep in another run_dir")
         runs.append({**options, "run_dir": str(root / run_name(point))})
     with ray_session(address, num_cpus) as ray:
         check_reservation(ray, address, cpus_per_trial, "cpus_per_trial")

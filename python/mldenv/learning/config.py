@@ -4,13 +4,14 @@ controls each arm, and PPO's settings, with the values the experiment found to w
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mldenv.records import Options
+from mldenv.records import Options, json_ready
 from mldenv.sim.cell import AGENTS
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.controllers import FIXED_CONTROLLERS
@@ -18,11 +19,14 @@ from mldenv.world.scenarios import PASSER, scenario_names
 
 __all__ = [
     "CONTROLLERS",
+    "LEGACY_OPTIONS",
     "POLICIES",
     "TRAINING_JOINT_LIMITS",
     "TRAINING_SCENARIOS",
     "WORLD_KEYS",
     "TrainConfig",
+    "check_kept",
+    "saved_options",
 ]
 
 #: The cell's joint limits for training: the URDF's, with the shoulder lift kept in
@@ -35,6 +39,8 @@ TRAINING_JOINT_LIMITS = (
     (-2 * math.pi, 2 * math.pi),
     (-2 * math.pi, 2 * math.pi),
 )
+#: What a run saved before these options existed was trained with.
+LEGACY_OPTIONS = {"reward": "paper", "warm_start": 0}
 #: What the people do while the arms learn, by default (one drawn per walk).
 TRAINING_SCENARIOS = ("default", "in_the_way", "crossing", "lingering")
 #: Training options an arm's evaluation must share.
@@ -260,3 +266,23 @@ class TrainConfig(Options):
 def _check_sequence(name: str, values: Sequence[int]) -> None:
     if not values or any(v < 1 for v in values):
         raise ValueError(f"{name} must hold positive layer sizes, got {values}")
+
+
+def saved_options(path: str | Path) -> dict[str, Any]:
+    """The training options a run saved (its ``config.json``), with those it predates
+    filled in as it was trained (:data:`LEGACY_OPTIONS`)."""
+    saved: dict[str, Any] = json.loads(Path(path).read_text())
+    return {**LEGACY_OPTIONS, **saved}
+
+
+def check_kept(run: Path, options: Mapping[str, Any], advice: str) -> None:
+    """A run directory that holds a run must hold this one: the same options, else
+    ``ValueError`` naming those that differ and ``advice``."""
+    saved = run / "config.json"
+    if not saved.is_file():
+        return
+    want = json.loads(json.dumps(json_ready(TrainConfig.from_dict(options).to_dict())))
+    have = saved_options(saved)
+    differ = sorted(k for k in want.keys() | have.keys() if want.get(k) != have.get(k))
+    if differ:
+        raise ValueError(f"{run} holds a run with other {differ}: {advice}")

@@ -55,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from mldenv.learning.config import TrainConfig
+from mldenv.learning.config import TrainConfig, check_kept
 from mldenv.learning.curves import (
     LEARNED,
     learning_curves,
@@ -75,13 +75,13 @@ from mldenv.world.separation import check_shield
 __all__ = ["ExperimentConfig", "evaluation_table", "reproduce"]
 
 CONDITIONS: dict[str, dict[str, Any]] = {
-    "person": {"human": True},
+    "person": {"human": True, "reward": "wait"},
     "person_paper": {"human": True, "reward": "paper"},
     "no_person": {"human": False},
 }
 #: The conditions trained with the person (evaluated in the scenarios), and their label in
 #: the scenario tables: the default reward's, and the paper's Eq. 1 in the same experiment.
-PERSON_CONDITIONS = {"person": "learned", "person_paper": "learned, Eq. 1"}
+PERSON_CONDITIONS = {"person": "learned, wait reward", "person_paper": "learned, Eq. 1"}
 DYNAMICS = ("physics", "kinematic")
 
 
@@ -173,6 +173,7 @@ def _run(
     done = run / "evaluation.json"
     result: dict[str, Any] = json.loads(done.read_text()) if done.is_file() else {}
     total = options["timesteps"]
+    check_kept(run, options, "give reproduce another output")
     if "train_seconds" not in result:
         start = time.perf_counter()
         train_run(TrainConfig.from_dict(options), run)
@@ -333,7 +334,7 @@ def evaluation_table(
     to max in brackets)."""
     keys = [
         ("success rate", "success_rate", "{:.0%}"),
-        ("return", "return_mean", "{:.1f}"),
+        ("return (default reward)", "return_mean", "{:.1f}"),
         ("time to goal, s", "time_to_goal", "{:.2f}"),
         ("min person distance, m", "min_person_distance", "{:.2f}"),
         ("arm-person contact episodes", "arm_person_episodes", "{:.0f}"),
@@ -370,6 +371,7 @@ def _report(
     runner: str,
     scenario_table: str = "",
 ) -> str:
+    warm = TrainConfig.from_dict(config.train).warm_steps
     lines = [
         "# mldenv reproduce: both arms learning in the shared cell",
         "",
@@ -386,7 +388,15 @@ def _report(
         f"Learning speed: training steps until the success rate of an arm's training "
         f"episodes (per {config.bin:,}-step bin) first reaches {LEARNED:.0%}, per seed, "
         "compared seed by seed (the two arms of a seed learn in the same world); and the mean "
-        "training success rate over the whole run (higher is faster).",
+        "training success rate over the whole run (higher is faster)."
+        + (
+            f" The arms were warm-started (each imitated the scripted controller for "
+            f"{warm:,} world steps before PPO, mldenv.learning.warmstart), so both may reach "
+            "it in the first bin: the paper's comparison is of arms learning from scratch "
+            "(`warm_start = 0`)."
+            if warm
+            else ""
+        ),
         "",
     ]
     for cond in config.conditions:
@@ -452,7 +462,7 @@ def _report(
         ]
     lines += seeds_section(
         {
-            c.replace("_", " "): [results[(c, s)] for s in range(config.seeds)]
+            c: [_current(results[(c, s)], config) for s in range(config.seeds)]
             for c in config.conditions
         },
         config.eval_dynamics,
@@ -480,12 +490,23 @@ def _targets_section(
         for name in config.scenarios
     }
     groups = {
-        PERSON_CONDITIONS[c]: [results[(c, s)] for s in range(config.seeds)]
+        PERSON_CONDITIONS[c]: [_current(results[(c, s)], config) for s in range(config.seeds)]
         for c in _person_conditions(config)
     }
-    return targets_section(
-        groups, {n: ev.metrics for n, ev in scripted.items()}, config.eval_dynamics[0]
+    # The mode the arms learned in, where evaluated: the held-out target is about learning.
+    held_out = (
+        config.dynamics if config.dynamics in config.eval_dynamics else config.eval_dynamics[0]
     )
+    return targets_section(groups, {n: ev.metrics for n, ev in scripted.items()}, held_out)
+
+
+def _current(result: dict[str, Any], config: ExperimentConfig) -> dict[str, Any]:
+    """A run's results with only this invocation's scenario evaluations (an output
+    started again with other scenario options keeps the earlier ones beside them)."""
+    tag = scenario_tag(config.scenario_runs)
+    scenarios = result.get("scenarios", {})
+    now = {n: scenarios[n] for n in config.scenarios if scenarios.get(n, {}).get("tag") == tag}
+    return {**result, "scenarios": now}
 
 
 def _metrics(result: dict[str, Any], dynamics: str) -> dict[str, dict[str, float]]:

@@ -70,7 +70,9 @@ def targets(
     baseline's metrics); held-out success is ``dynamics``'s evaluation. Scenarios not
     evaluated have no targets."""
     out: list[Target] = []
-    names = [n for n in seeds[0].get("scenarios", {}) if all(n in s["scenarios"] for s in seeds)]
+    names = [
+        n for n in seeds[0].get("scenarios", {}) if all(n in s.get("scenarios", {}) for s in seeds)
+    ]
     for agent in AGENTS:
         for name in names:
             ms = [_scenario(s, name, agent) for s in seeds]

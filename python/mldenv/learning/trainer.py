@@ -43,7 +43,7 @@ from stable_baselines3.common.utils import obs_as_tensor, set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from mldenv.learning.arms import batch_controller, load_model
-from mldenv.learning.config import TrainConfig
+from mldenv.learning.config import TrainConfig, saved_options
 from mldenv.learning.episodes import EPISODE_FIELDS, EpisodeStats, truncate_log
 from mldenv.learning.lockstep import AgentVecEnv, SharedWorld, Step
 from mldenv.learning.progress import TRAINED, write_progress
@@ -372,7 +372,7 @@ class Trainer:
         ckpt = run / "checkpoint"
         if not (ckpt / "state.pkl").is_file():
             raise FileNotFoundError(f"no checkpoint to resume in {run}")
-        d = json.loads((run / "config.json").read_text())
+        d = saved_options(run / "config.json")
         if timesteps is not None:
             d["timesteps"] = timesteps
         self = cls(TrainConfig.from_dict(d), run, checkpoint=ckpt)

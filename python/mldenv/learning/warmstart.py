@@ -18,7 +18,7 @@ set to ``std`` (PPO's initial 1.0 would bury the imitated reach in noise).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,14 +28,14 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from mldenv.learning.arms import BatchController
 from mldenv.learning.lockstep import SharedWorld
 from mldenv.sim.cell import AGENTS
 from mldenv.world.controllers import scripted_action
 
-__all__ = ["Demonstrations", "demonstrations", "imitate"]
+__all__ = ["Demonstrations", "demonstrations", "discounted_returns", "imitate"]
 
 FloatArray = npt.NDArray[np.float64]
-BatchController = Callable[[str, Any], npt.ArrayLike]
 
 
 @dataclass
@@ -72,6 +72,10 @@ def demonstrations(
     imitation drifts to (near a box's rim, off the straight path), which the noiseless
     script's do not: imitating those, robot-2 reached its box in 44% of held-out episodes
     (2 seeds, 512 steps of 16 cells) and touched its box in 46%."""
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    if not (math.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise must be a finite number >= 0, got {noise}")
     if noise and rng is None:
         raise ValueError("noise needs a generator (rng)")
     n = shared.cells
@@ -104,14 +108,9 @@ def demonstrations(
             rec["successes"].append(s.terminated)
     out = {}
     for agent, rec in record.items():
-        first = rec["obs"][0]
-        obs = (
-            {k: np.stack([o[k] for o in rec["obs"]]) for k in first}
-            if isinstance(first, dict)
-            else np.stack(rec["obs"])
-        )
         out[agent] = Demonstrations(
-            obs, *(np.stack(rec[k]) for k in ("actions", "rewards", "dones", "successes"))
+            _stacked(rec["obs"]),
+            *(np.stack(rec[k]) for k in ("actions", "rewards", "dones", "successes")),
         )
     return out
 
@@ -127,8 +126,8 @@ def imitate(
     learning_rate: float = 1e-3,
 ) -> dict[str, float]:
     """Fits ``model``'s policy mean to ``demos``' actions and its critic to their
-    discounted returns (the model's ``gamma``; the steps of episodes still running at the
-    end have no return and train the policy only), the observations and rewards
+    discounted returns (:func:`discounted_returns`, the model's ``gamma``; steps without
+    a known return train the policy only), the observations and rewards
     normalised as ``env`` (a ``VecNormalize``, whose statistics take the demonstrations
     first) will give them; then sets the action noise to ``std``. Minibatches are drawn
     with torch's generator (seeded by the run). Returns the last epoch's mean action and
@@ -137,14 +136,11 @@ def imitate(
     obs, rewards = demos.obs, demos.rewards
     if isinstance(env, VecNormalize):
         obs, rewards = _normalised(env, demos)
-    returns = np.zeros((t, n))
-    valid = np.zeros((t, n), dtype=bool)
-    running, seen_end = np.zeros(n), np.zeros(n, dtype=bool)
-    for i in range(t - 1, -1, -1):
-        done = demos.dones[i]
-        running = np.where(done, 0.0, running * model.gamma) + rewards[i]
-        seen_end |= done
-        returns[i], valid[i] = running, seen_end
+    if epochs < 1 or batch_size < 1:
+        raise ValueError(f"epochs and batch_size must be >= 1, got {epochs} and {batch_size}")
+    if not (math.isfinite(std) and std > 0):
+        raise ValueError(f"std must be a finite number > 0, got {std}")
+    returns, valid = discounted_returns(rewards, demos.dones, demos.successes, model.gamma)
     flat_obs = _flat(obs, t * n)
     actions = torch.as_tensor(demos.actions.reshape(t * n, 6))
     targets = torch.as_tensor(returns.reshape(-1), dtype=torch.float32)
@@ -180,6 +176,30 @@ def imitate(
     return losses
 
 
+def discounted_returns(
+    rewards: npt.ArrayLike,
+    dones: npt.ArrayLike,
+    successes: npt.ArrayLike,
+    gamma: float,
+) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """Each step's discounted return to its episode's end, (T, N) step-major, and whether
+    it is known: only in episodes that ended in success (terminated). One cut by the time
+    limit goes on past the cut in PPO's view (it bootstraps with the value of the last
+    observation), and one still running at the end has no end here: their steps' returns
+    are unknown."""
+    r = np.asarray(rewards, dtype=float)
+    done, success = np.asarray(dones, dtype=bool), np.asarray(successes, dtype=bool)
+    returns = np.zeros_like(r)
+    known = np.zeros(r.shape, dtype=bool)
+    running = np.zeros(r.shape[1:])
+    ends_in_success = np.zeros(r.shape[1:], dtype=bool)
+    for i in range(len(r) - 1, -1, -1):
+        running = np.where(done[i], 0.0, running * gamma) + r[i]
+        ends_in_success = np.where(done[i], success[i], ends_in_success)
+        returns[i], known[i] = running, ends_in_success
+    return returns, known
+
+
 def _normalised(env: VecNormalize, demos: Demonstrations) -> tuple[Any, FloatArray]:
     """The demonstrations' observations and rewards as ``env`` normalises them, after its
     running statistics have taken them in step order (as if it had stepped them)."""
@@ -197,14 +217,16 @@ def _normalised(env: VecNormalize, demos: Demonstrations) -> tuple[Any, FloatArr
         env.returns[demos.dones[i]] = 0.0
     # Training starts new episodes: no return is running into them.
     env.returns = np.zeros(env.num_envs)
-    obs: list[Any] = [env.normalize_obs(_step(demos.obs, i)) for i in range(t)]
-    stacked = (
-        {k: np.stack([o[k] for o in obs]) for k in obs[0]}
-        if isinstance(obs[0], dict)
-        else np.stack(obs)
-    )
+    obs = _stacked([env.normalize_obs(_step(demos.obs, i)) for i in range(t)])
     rewards = np.stack([env.normalize_reward(demos.rewards[i]) for i in range(t)]).astype(float)
-    return stacked, rewards
+    return obs, rewards
+
+
+def _stacked(steps: list[Any]) -> Any:
+    """Per-step observations (dicts of arrays, or arrays) stacked on a new leading axis."""
+    if isinstance(steps[0], dict):
+        return {k: np.stack([o[k] for o in steps]) for k in steps[0]}
+    return np.stack(steps)
 
 
 def _step(obs: Any, i: int) -> Any:
