@@ -227,3 +227,10 @@ def test_bad_config_key_is_named(tmp_path: Path) -> None:
     (tmp_path / "bad.toml").write_text("learning_rat = 0.1\n")
     with pytest.raises(ValueError, match="learning_rat"):
         main(["train", "--config", str(tmp_path / "bad.toml"), "--run-dir", str(tmp_path / "r")])
+
+
+def test_the_parsers_conditions_are_the_experiments() -> None:
+    from mldenv.cli.arms import CONDITION_NAMES
+    from mldenv.learning.experiment import CONDITIONS, ExperimentConfig
+
+    assert CONDITION_NAMES == tuple(CONDITIONS) == ExperimentConfig.conditions

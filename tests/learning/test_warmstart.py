@@ -117,7 +117,9 @@ def test_a_resumed_run_does_not_imitate_again(
 @pytest.mark.parametrize(
     ("options", "match"),
     [
-        ({"warm_start": -1}, "warm_start must be >= 0 or None, got -1"),
+        ({"warm_start": -1}, "warm_start must be an integer >= 0 or None, got -1"),
+        ({"warm_start": 8.5}, "warm_start must be an integer"),
+        ({"warm_start": True}, "warm_start must be an integer"),
         ({"warm_start": 8, "policy": "recurrent"}, "warm_start must be 0 or None"),
         ({"warm_epochs": 0}, "warm_epochs must be >= 1"),
         ({"warm_std": 0.0}, "warm_std must be a finite number > 0"),

@@ -99,8 +99,24 @@ def test_bad_reward_options_are_named() -> None:
         WaitTerms(speed=-1)
     with pytest.raises(ValueError, match=r"wait_terms\.table must be finite"):
         WorkspaceConfig(wait_terms={"table": float("nan")})
-    with pytest.raises(TypeError, match="proxmity"):
+    with pytest.raises(ValueError, match=r"wait_terms has no \['proxmity'\]"):
         WorkspaceConfig(wait_terms={"proxmity": 1.0})
+    with pytest.raises(ValueError, match=r"wait_terms\.inside must be a number, got 'x'"):
+        WaitTerms(inside="x")  # type: ignore[arg-type]
+    one = ([0.5], [INF4], [INF4], [0.0], [[0, 0, 0, 0]])
+    bad = [
+        (2, [[0.1, 0.2, 0.3]], r"person_distances must have shape \(1, 4\), got \(1, 3\)"),
+        (2, [[np.nan] * 4], "person_distances must be non-NaN"),
+        (3, [0.0, 1.0], r"arm_speed must have shape \(1,\), got \(2,\)"),
+        (3, [np.inf], "arm_speed must be finite"),
+        (4, [[0, 0, 0]], r"contacts must have shape \(1, 4\)"),
+        (4, [[0, -1, 0, 0]], "contacts must be >= 0"),
+    ]
+    for slot, value, match in bad:
+        args = list(one)
+        args[slot] = value
+        with pytest.raises(ValueError, match=match):
+            step_rewards("wait", WaitTerms(), *args, W, 0.4, 5.0, 0.15)
     with pytest.raises(ValueError, match="wait_terms must be a WaitTerms"):
         WorkspaceConfig(wait_terms=3)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="reward must be one of"):

@@ -372,7 +372,9 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--bin", type=int, default=2000, help="steps per curve point")
     p.set_defaults(func=cmd_plot)
 
-    p = sub.add_parser("reproduce", help="the paper's experiment: seeds x (person, no person)")
+    p = sub.add_parser(
+        "reproduce", help="the paper's experiment: seeds x (person, person under Eq. 1, no person)"
+    )
     p.add_argument("--config", help="TOML file of training options for every run")
     p.add_argument("--output", default="results", help="where runs, curves and the report go")
     p.add_argument("--seeds", type=int, help="seeds per condition (5)")

@@ -118,9 +118,11 @@ class TrainConfig(Options):
     random policy, as the paper; None: 512 for ``lstm`` and ``mlp``, 0 for ``recurrent``
     (its LSTM over time is not imitated)."""
     warm_epochs: int = 20
+    """Passes of the warm start's fit over its demonstrations."""
     warm_std: float = 0.3
-    """The policy's action noise (standard deviation, in actions of [-1, 1]) after the
-    warm start; PPO's own start is 1.0, which buries an imitated reach in noise."""
+    """The noise (standard deviation, in actions of [-1, 1]) the scripted demonstrations
+    are shaken by, and the policy's action noise after the warm start; PPO's own start is
+    1.0, which buries an imitated reach in noise."""
     obstacle_source: str = "privileged"
     """Where the arms' obstacle state comes from: ``privileged`` (the fastest faithful
     source), ``camera_labels`` or ``pointnet`` (the paper's full pipeline)."""
@@ -203,8 +205,12 @@ class TrainConfig(Options):
                 f"n_steps must be a multiple of cells ({self.n_cells}): each cell fills an "
                 f"equal share of a rollout, got {self.n_steps}"
             )
-        if self.warm_start is not None and self.warm_start < 0:
-            raise ValueError(f"warm_start must be >= 0 or None, got {self.warm_start}")
+        if self.warm_start is not None and (
+            isinstance(self.warm_start, bool)
+            or not isinstance(self.warm_start, int)
+            or self.warm_start < 0
+        ):
+            raise ValueError(f"warm_start must be an integer >= 0 or None, got {self.warm_start!r}")
         if self.warm_start and self.policy == "recurrent":
             raise ValueError(
                 "warm_start must be 0 or None with policy='recurrent': its LSTM over time is "

@@ -4,7 +4,7 @@ trainer and the evaluation expose as keyword arguments, checked once, here."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -152,6 +152,10 @@ class WorkspaceConfig:
             raise ValueError(f"reward must be one of {REWARDS}, got {self.reward!r}")
         if isinstance(self.wait_terms, Mapping):
             # As TOML and JSON give it.
+            terms = {f.name for f in fields(WaitTerms)}
+            unknown = sorted(set(self.wait_terms) - terms)
+            if unknown:
+                raise ValueError(f"wait_terms has no {unknown}; its terms: {sorted(terms)}")
             object.__setattr__(self, "wait_terms", WaitTerms(**self.wait_terms))
         if not isinstance(self.wait_terms, WaitTerms):
             raise ValueError(

@@ -1,11 +1,12 @@
 """What a step is worth: the paper's Eq. 1 (``reward="paper"``) or the default, ``"wait"``,
-a reward under which holding back while a person is near pays.
+a reward under which holding back while a person is near pays, step by step.
 
 Under Eq. 1 dashing in wins: the goal case (+2, and the episode ends) fires even with a
 person inside a sphere, and a step with someone inside costs ``l1 - 2 D_min`` (about 4.5)
 whatever the arm does, so finishing fast is the cheapest way out and a still arm is priced
 like a moving one. ``"wait"`` keeps Eq. 1's distance term (``-d_goal / 2`` a step) and
-changes what the person costs:
+changes what the person costs (the mate's nearness costs nothing here, only touching it;
+Eq. 1 prices the mate inside a sphere as a person):
 
 - the goal bonus (+2) only while no person is perceived inside a sphere (the episode
   still ends on reaching the goal: success is the task's, not the reward's);
@@ -14,7 +15,9 @@ changes what the person costs:
   contact), so the cost rises as the arm nears the person, and ``inside`` a step while a
   person is inside a sphere at all (Eq. 1's ``l1 - 2 D_min``, about 4.5, is both at once);
 - a speed term ``speed * c * v``, ``v`` the arm's own fastest distance frame (m/s): moving
-  near a person costs, standing still does not, so waiting is cheaper than dashing past;
+  near a person costs, standing still does not, so a step of waiting costs less than a
+  step of dashing past (over an episode, finishing still ends the costs: the weights
+  decide which pays, see :class:`WaitTerms`);
 - per step, ``contact`` for touching a person with the arm moving or touching the mate,
   ``table`` for touching the table and ``fixture`` for touching a box or a stand (the
   learned arms cut over their box's rim, the script does not).
@@ -61,6 +64,8 @@ class WaitTerms:
     def __post_init__(self) -> None:
         for name in ("proximity", "inside", "speed", "contact", "table", "fixture"):
             value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"wait_terms.{name} must be a number, got {value!r}")
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"wait_terms.{name} must be finite and >= 0, got {value}")
 
@@ -98,19 +103,36 @@ def step_rewards(
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
     d = np.asarray(d_goal, dtype=float)
+    n = len(d)
+    person = _checked("person_distances", person_distances, (n, 4), allow_inf=True)
+    speed = _checked("arm_speed", arm_speed, (n,), allow_inf=False)
+    touched = _checked("contacts", contacts, (n, 4), allow_inf=False) > 0
     paper, cases = geometry.piecewise_reward_batch(
         d, joint_distances, weights, safety_radius, l1, l2
     )
     if reward == "paper":
         return paper, cases
-    person = np.asarray(person_distances, dtype=float)
     closeness = np.clip(1.0 - person.min(axis=1) / safety_radius, 0.0, 1.0)
     person_inside = (person < safety_radius).any(axis=1)
     goal = (d <= l2) & ~person_inside
-    touched = np.asarray(contacts) > 0
     out = np.where(goal, 2.0, -d / 2.0)
-    out -= closeness * (terms.proximity + terms.speed * np.asarray(arm_speed, dtype=float))
+    out -= closeness * (terms.proximity + terms.speed * speed)
     out -= terms.inside * person_inside
     out -= terms.contact * (touched[:, 0] | touched[:, 1])
     out -= terms.table * touched[:, 2] + terms.fixture * touched[:, 3]
     return out, cases
+
+
+def _checked(
+    name: str, value: npt.ArrayLike, shape: tuple[int, ...], allow_inf: bool
+) -> FloatArray:
+    """``value`` as a float array of ``shape``, without NaN (or inf unless allowed) and
+    without negative entries, or ``ValueError`` naming ``name``."""
+    a = np.asarray(value, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    if np.isnan(a).any() or (not allow_inf and np.isinf(a).any()):
+        raise ValueError(f"{name} must be {'non-NaN' if allow_inf else 'finite'}, got {a}")
+    if (a < 0).any():
+        raise ValueError(f"{name} must be >= 0, got {a}")
+    return a
