@@ -220,7 +220,7 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert json.loads((run / "progress.json").read_text())["phase"] == "done"
     # Not a terminal: the progress goes to stderr as plain lines, the last one at 100%.
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("reproduce:")]
-    assert lines and "100% 32/32 steps" in lines[-1] and "person/0 done" in lines[-1]
+    assert lines and "100% 64/64 steps" in lines[-1] and "person_paper/0 done" in lines[-1]
 
 
 def test_bad_config_key_is_named(tmp_path: Path) -> None:

@@ -262,7 +262,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         dynamics=args.dynamics or base.pop("dynamics", "kinematic"),
         eval_dynamics=tuple(args.eval_dynamics),
         scenarios=_scenario_table_names(args.scenarios),
-        scenario_episodes=args.scenario_episodes,
+        scenario_episodes=(
+            ExperimentConfig.scenario_episodes
+            if args.scenario_episodes is None
+            else args.scenario_episodes
+        ),
         shield=args.shield,
         train=base,
     )
@@ -410,8 +414,7 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--scenario-episodes",
         dest="scenario_episodes",
         type=int,
-        default=30,
-        help="episodes per seed and scenario",
+        help="held-out episodes per seed and scenario (100)",
     )
     p.add_argument(
         "--quiet", action="store_true", help="no progress line (it goes to stderr otherwise)"

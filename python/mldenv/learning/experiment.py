@@ -106,7 +106,11 @@ class ExperimentConfig:
     obstacle_source: str = "privileged"
     scenarios: tuple[str, ...] = SCENARIOS
     """The scenarios the arms trained with the person are evaluated in (none: no table)."""
-    scenario_episodes: int = 30
+    scenario_episodes: int = 100
+    """Held-out episodes per seed and scenario (the same episodes for every seed and the
+    baselines): the targets ask for 100; at 30 a baseline's 0 of 30 contacts made a bound
+    of 0 that 100 episodes did not hold (the script's robot-2 on ``in_the_way``: 6 of
+    100)."""
     scenario_dynamics: str = "kinematic"
     """The mode the scenario episodes run in."""
     shield: str | None = None
