@@ -249,26 +249,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     base = {k: v for k, v in d.items() if k != "experiment"}
     if args.physics_hz is not None:
         base["physics_hz"] = args.physics_hz
+    # Flags not given keep the experiment's defaults.
+    given = overrides(args, ["seeds", "timesteps", "scenario_episodes"])
+    if args.budget is not None:
+        given["timesteps"] = args.budget
+    if args.conditions:
+        given["conditions"] = tuple(args.conditions)
     exp = ExperimentConfig(
         output=Path(args.output),
-        seeds=ExperimentConfig.seeds if args.seeds is None else args.seeds,
-        timesteps=next(
-            t for t in (args.budget, args.timesteps, ExperimentConfig.timesteps) if t is not None
-        ),
         workers=args.workers,
         eval_episodes=args.eval_episodes,
-        conditions=tuple(args.conditions or ExperimentConfig.conditions),
         obstacle_source=args.obstacle_source,
         dynamics=args.dynamics or base.pop("dynamics", "kinematic"),
         eval_dynamics=tuple(args.eval_dynamics),
         scenarios=_scenario_table_names(args.scenarios),
-        scenario_episodes=(
-            ExperimentConfig.scenario_episodes
-            if args.scenario_episodes is None
-            else args.scenario_episodes
-        ),
         shield=args.shield,
         train=base,
+        **given,
     )
     if args.ray is None:
         cpus_per_run(args, on_ray=False)

@@ -376,6 +376,7 @@ def _report(
     scenario_table: str = "",
 ) -> str:
     warm = TrainConfig.from_dict(config.train).warm_steps
+    current = {key: _current(result, config) for key, result in results.items()}
     lines = [
         "# mldenv reproduce: both arms learning in the shared cell",
         "",
@@ -462,13 +463,10 @@ def _report(
             "",
             "![scenarios](scenarios.png)",
             "",
-            *_targets_section(results, config),
+            *_targets_section(current, config),
         ]
     lines += seeds_section(
-        {
-            c: [_current(results[(c, s)], config) for s in range(config.seeds)]
-            for c in config.conditions
-        },
+        {c: [current[(c, s)] for s in range(config.seeds)] for c in config.conditions},
         config.eval_dynamics,
     )
     lines += [
@@ -487,14 +485,14 @@ def _targets_section(
     results: dict[tuple[str, int], dict[str, Any]], config: ExperimentConfig
 ) -> list[str]:
     """Per condition trained with the person, the safety targets against the scripted
-    baseline of the same run."""
+    baseline of the same run (``results``: this invocation's, :func:`_current`)."""
     tag = scenario_tag(config.scenario_runs)
     scripted = {
         name: Evaluation.from_json(config.output / "baselines" / f"{name}_scripted_{tag}.json")
         for name in config.scenarios
     }
     groups = {
-        PERSON_CONDITIONS[c]: [_current(results[(c, s)], config) for s in range(config.seeds)]
+        PERSON_CONDITIONS[c]: [results[(c, s)] for s in range(config.seeds)]
         for c in _person_conditions(config)
     }
     # The mode the arms learned in, where evaluated: the held-out target is about learning.

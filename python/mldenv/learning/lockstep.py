@@ -47,8 +47,9 @@ class Step:
     infos: list[dict[str, Any]]
 
 
-def row(obs: Any, i: int) -> Any:
-    """Cell ``i``'s observation out of a batch."""
+def row(obs: Any, i: int | npt.NDArray[np.int64]) -> Any:
+    """Cell ``i``'s observation out of a batch (or the cells of an index array ``i``: a
+    smaller batch)."""
     if isinstance(obs, dict):
         return {k: v[i] for k, v in obs.items()}
     return obs[i]

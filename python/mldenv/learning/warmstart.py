@@ -28,10 +28,9 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from mldenv.learning.arms import BatchController
-from mldenv.learning.lockstep import SharedWorld
+from mldenv.learning.arms import BatchController, batch_controller
+from mldenv.learning.lockstep import SharedWorld, row
 from mldenv.sim.cell import AGENTS
-from mldenv.world.controllers import scripted_action
 
 __all__ = ["Demonstrations", "demonstrations", "discounted_returns", "imitate"]
 
@@ -79,6 +78,8 @@ def demonstrations(
     if noise and rng is None:
         raise ValueError("noise needs a generator (rng)")
     n = shared.cells
+    # The script draws nothing: its seed is unused.
+    scripted = batch_controller("scripted", shared.world, n, 0)
     record: dict[str, dict[str, list[Any]]] = {
         a: {"obs": [], "actions": [], "rewards": [], "dones": [], "successes": []} for a in learners
     }
@@ -87,9 +88,7 @@ def demonstrations(
         script: dict[str, FloatArray] = {}
         for agent in AGENTS:
             if agent in record:
-                script[agent] = np.stack(
-                    [scripted_action(shared.world, agent, c) for c in range(n)]
-                )
+                script[agent] = np.asarray(scripted(agent, shared.obs[agent]))
                 shaken = script[agent]
                 if noise:
                     assert rng is not None  # checked above
@@ -154,7 +153,7 @@ def imitate(
         sums = np.zeros(3)
         for start in range(0, len(order), batch_size):
             batch = order[start : start + batch_size]
-            tensors = policy.obs_to_tensor(_rows(flat_obs, batch))[0]
+            tensors = policy.obs_to_tensor(row(flat_obs, batch))[0]
             gaussian: Any = policy.get_distribution(tensors).distribution
             action_loss = torch.nn.functional.mse_loss(gaussian.mean, actions[batch])
             with_return = known[batch]
@@ -203,9 +202,8 @@ def discounted_returns(
 def _normalised(env: VecNormalize, demos: Demonstrations) -> tuple[Any, FloatArray]:
     """The demonstrations' observations and rewards as ``env`` normalises them, after its
     running statistics have taken them in step order (as if it had stepped them)."""
-    t = demos.rewards.shape[0]
-    for i in range(t):
-        step_obs = _step(demos.obs, i)
+    for i in range(demos.rewards.shape[0]):
+        step_obs = row(demos.obs, i)
         if env.norm_obs:
             if isinstance(env.obs_rms, dict):
                 for key, rms in env.obs_rms.items():
@@ -217,9 +215,8 @@ def _normalised(env: VecNormalize, demos: Demonstrations) -> tuple[Any, FloatArr
         env.returns[demos.dones[i]] = 0.0
     # Training starts new episodes: no return is running into them.
     env.returns = np.zeros(env.num_envs)
-    obs = _stacked([env.normalize_obs(_step(demos.obs, i)) for i in range(t)])
-    rewards = np.stack([env.normalize_reward(demos.rewards[i]) for i in range(t)]).astype(float)
-    return obs, rewards
+    # Both are elementwise over the leading (step, cell) axes.
+    return env.normalize_obs(demos.obs), env.normalize_reward(demos.rewards).astype(float)
 
 
 def _stacked(steps: list[Any]) -> Any:
@@ -229,15 +226,7 @@ def _stacked(steps: list[Any]) -> Any:
     return np.stack(steps)
 
 
-def _step(obs: Any, i: int) -> Any:
-    return {k: v[i] for k, v in obs.items()} if isinstance(obs, dict) else obs[i]
-
-
 def _flat(obs: Any, rows: int) -> Any:
     if isinstance(obs, dict):
         return {k: v.reshape(rows, *v.shape[2:]) for k, v in obs.items()}
     return obs.reshape(rows, *obs.shape[2:])
-
-
-def _rows(obs: Any, index: npt.NDArray[np.int64]) -> Any:
-    return {k: v[index] for k, v in obs.items()} if isinstance(obs, dict) else obs[index]

@@ -30,7 +30,7 @@ sensing).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import numpy.typing as npt
@@ -62,8 +62,8 @@ class WaitTerms:
     fixture: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("proximity", "inside", "speed", "contact", "table", "fixture"):
-            value = getattr(self, name)
+        for term in fields(self):
+            name, value = term.name, getattr(self, term.name)
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"wait_terms.{name} must be a number, got {value!r}")
             if not (np.isfinite(value) and value >= 0):
