@@ -142,7 +142,9 @@ def test_the_checks_catch_what_they_must() -> None:
 def test_geometry_alone_imports_the_native_core() -> None:
     importers = sorted(m for m, t in GRAPH.items() if "mldenv._core" in t)
     # The package's top reads the version string from it, nothing more.
-    assert importers == ["mldenv", "mldenv.geometry"]
+    assert importers[0] == "mldenv"
+    outside = [m for m in importers[1:] if not m.startswith("mldenv.geometry.")]
+    assert not outside, f"only mldenv.geometry's modules may import the native core: {outside}"
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))

@@ -19,9 +19,7 @@ __all__ = [
     "invert_transform",
     "matrix_to_pose",
     "nearest_points",
-    "nearest_points_per_cluster",
     "obstacle_features",
-    "obstacle_features_batch",
     "piecewise_reward",
     "piecewise_reward_batch",
     "point_capsule_distance",
@@ -169,9 +167,8 @@ class RayScene:
 
 def sample_link(start: npt.ArrayLike, end: npt.ArrayLike, n: int = 100) -> _F: ...
 def sample_links(starts: npt.ArrayLike, ends: npt.ArrayLike, n: int = 100) -> _F: ...
-def nearest_points(cloud: npt.ArrayLike, queries: npt.ArrayLike) -> tuple[_F, _F, _I]: ...
-def nearest_points_per_cluster(
-    cloud: npt.ArrayLike, labels: npt.ArrayLike, queries: npt.ArrayLike
+def nearest_points(
+    cloud: npt.ArrayLike, queries: npt.ArrayLike, labels: npt.ArrayLike | None = None
 ) -> tuple[_F, _F, _I]: ...
 def point_segment_distance(points: npt.ArrayLike, a: npt.ArrayLike, b: npt.ArrayLike) -> _F: ...
 def point_capsule_distance(
@@ -204,20 +201,10 @@ def piecewise_reward_batch(
 ) -> tuple[_F, npt.NDArray[np.uint8]]: ...
 def obstacle_features(
     joints: npt.ArrayLike,
-    base_transform: npt.ArrayLike,
-    cloud: npt.ArrayLike,
-    labels: npt.ArrayLike,
-    mate_links: npt.ArrayLike,
-    k_max: int,
-    weights: Sequence[float],
-    pad_value: float,
-) -> dict[str, Any]: ...
-def obstacle_features_batch(
-    joints: npt.ArrayLike,
     base_transforms: npt.ArrayLike,
     cloud: npt.ArrayLike,
     labels: npt.ArrayLike,
-    offsets: npt.ArrayLike,
+    offsets: npt.ArrayLike | None,
     mate_links: npt.ArrayLike,
     k_max: int,
     weights: Sequence[float],

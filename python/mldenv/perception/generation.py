@@ -317,19 +317,20 @@ class SceneGenerator:
         cell = self.world.cell
         parts: list[tuple[Any, Any]] = []
 
-        def alone(*bodies_and_poses: tuple[int, Sequence[float], Sequence[float]]) -> None:
+        def alone(*bodies: int) -> None:
+            """Captures ``bodies`` at their nominal poses, everything else parked."""
             self._park_all()
-            for body, pos, orn in bodies_and_poses:
-                c.resetBasePositionAndOrientation(body, pos, orn)
+            for body in bodies:
+                c.resetBasePositionAndOrientation(body, *self._home[body])
             parts.append(self._capture(rng))
 
         # The static objects where the cell has them (the camera is fixed to the cell),
         # each captured alone.
         for body in [cell.table, *cell.boxes.values()]:
-            alone((body, *self._home[body]))
+            alone(body)
         for stand, arm in zip(cell.stands, cell.robots.values(), strict=True):
             arm.reset(rng.uniform(arm.lower, arm.upper))
-            alone((stand, *self._home[stand]), (arm.body, *self._home[arm.body]))
+            alone(stand, arm.body)
         for person in self.world.people[: int(rng.integers(1, 3))]:
             self._park_all()
             person.place(self._floor_xy(rng), float(rng.uniform(0, 2 * math.pi)))

@@ -2,8 +2,8 @@
 //! signed distances of one cloud or a batch of clouds to every arm and group of fixed
 //! solids, the GIL released.
 
+use super::args::{check_shape, float_array, to_numpy, value_error};
 use super::kinematic::{arm_arg, placed_solid};
-use super::{check_shape, float_array, to_numpy, value_error};
 use crate::cellfield::CellField as Field;
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;

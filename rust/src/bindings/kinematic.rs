@@ -1,7 +1,7 @@
 //! The kinematic cell's binding: N cells of one model, built once from arrays, stepped
 //! together on rayon's threads with the GIL released.
 
-use super::{check_shape, floats_shaped, int_array, isometry_arg, to_numpy, value_error};
+use super::args::{check_shape, floats_shaped, int_array, isometry_arg, to_numpy, value_error};
 use crate::cell::{self, Arm, Cell, Fixture, Part, State};
 use crate::collide::Solid;
 use crate::kinematics::{unit_axis, Chain, Joint};

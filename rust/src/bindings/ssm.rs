@@ -2,8 +2,8 @@
 //! for N commands of every arm at a time (the cells of a batch), on rayon's threads with
 //! the GIL released.
 
+use super::args::{check_shape, floats_shaped, int_array, rigid_matrices, to_numpy, value_error};
 use super::kinematic::arm_arg;
-use super::{check_shape, floats_shaped, int_array, rigid_matrices, to_numpy, value_error};
 use crate::ssm::{Element, Monitor, Params, Verdict};
 use numpy::PyArray2;
 use pyo3::prelude::*;
