@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from importlib.metadata import version
 
 from mldenv.cli.arms import add_arm_parsers
 from mldenv.cli.perception import add_perception_parsers
@@ -22,6 +23,8 @@ __all__ = ["build_parser", "main"]
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mldenv", description=(__doc__ or "").splitlines()[0])
+    # The installed distribution's version, read without importing the package's layers.
+    parser.add_argument("--version", action="version", version=f"mldenv {version('mldenv')}")
     sub = parser.add_subparsers(dest="command", required=True)
     add_arm_parsers(sub)
     add_perception_parsers(sub)

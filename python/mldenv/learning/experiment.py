@@ -90,7 +90,7 @@ class ExperimentConfig:
     output: Path = Path("results")
     seeds: int = 5
     """Seeds per condition: a result holds only if it holds over seeds (three did not
-    tell the rewards apart in the twelfth session's measurements)."""
+    tell the rewards apart in the measurements of version 0.12.0)."""
     timesteps: int = 100_000
     """Steps per learning arm, after its warm start (the paper: 56,000)."""
     workers: int = 2
