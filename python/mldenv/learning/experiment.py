@@ -104,8 +104,10 @@ class ExperimentConfig:
     eval_dynamics: tuple[str, ...] = DYNAMICS
     """The modes every run's arms are evaluated in (the same held-out episodes in each)."""
     obstacle_source: str = "privileged"
-    scenarios: tuple[str, ...] = SCENARIOS
-    """The scenarios the arms trained with the person are evaluated in (none: no table)."""
+    scenarios: tuple[str, ...] = tuple(s for s in SCENARIOS if s != "operator")
+    """The scenarios the arms trained with the person are evaluated in (none: no table).
+    Not ``operator`` by default: the shift's visitor, whose figures belong to the shift
+    (``mldenv shift``); the targets are of the others."""
     scenario_episodes: int = 100
     """Held-out episodes per seed and scenario (the same episodes for every seed and the
     baselines): the targets ask for 100; at 30 a baseline's 0 of 30 contacts made a bound

@@ -21,7 +21,16 @@ import numpy.typing as npt
 from mldenv.sim.robot import UR10
 from mldenv.sim.simulation import Simulation
 
-__all__ = ["AGENTS", "Cell", "CellLayout"]
+__all__ = [
+    "AGENTS",
+    "BOX_HEIGHT",
+    "BOX_INNER_HALF",
+    "SHARED_ACCESS",
+    "TABLE_HALF",
+    "TABLE_TOP",
+    "Cell",
+    "CellLayout",
+]
 
 #: The two arms, by the names every env, log and model directory uses.
 AGENTS = ("robot_1", "robot_2")
@@ -61,16 +70,38 @@ class CellLayout:
             raise ValueError(f"start_spread must be in [0, 1] rad, got {self.start_spread}")
 
 
+#: The layout where both boxes stand within reach of both arms (the paper's "shared access
+#: to each"): by the table's long sides, half way between the arms (the grey one, robot-1's,
+#: on the side the people come from). Measured: each arm's tool reaches 0.35 m over either
+#: box's centre, pointing down, within a millimetre by PyBullet's inverse kinematics
+#: (``tests/sim/test_items.py``).
+SHARED_ACCESS = CellLayout(grey_box_xy=(0.0, -0.62), white_box_xy=(0.0, 0.62))
+
 #: Height of the goal boxes' walls (assets/cell/box_*.urdf).
 BOX_HEIGHT = 0.25
+#: Half the inside of a box (x, y): 0.4 x 0.3 m outside, walls 1 cm thick.
+BOX_INNER_HALF = (0.19, 0.14)
+#: The table's top: its height and half its extent (x, y) about the origin (cell/table.urdf).
+TABLE_TOP = 0.75
+TABLE_HALF = (0.6, 0.4)
 #: Half the side of the floor slab, metres.
 FLOOR_HALF_WIDTH = 25.0
 
 
 class Cell:
-    """The static cell and its two arms, loaded into one :class:`Simulation`."""
+    """The static cell and its two arms, loaded into one :class:`Simulation`.
 
-    def __init__(self, sim: Simulation, layout: CellLayout | None = None) -> None:
+    Args:
+        sim: the simulation to load into.
+        layout: where everything stands (None: :class:`CellLayout`'s defaults).
+        held_items: each arm holds its item from the start (robot-1 a bolt, robot-2 a
+            nut), as the paper's place task has it; False for a shift, where the arms
+            pick their items (:mod:`mldenv.sim.items`).
+    """
+
+    def __init__(
+        self, sim: Simulation, layout: CellLayout | None = None, held_items: bool = True
+    ) -> None:
         self.sim = sim
         self.layout = layout = layout or CellLayout()
         c = sim.client
@@ -92,12 +123,12 @@ class Cell:
             for x in (-half, half)
         ]
         facing_minus_x = [0.0, 0.0, 1.0, 0.0]
-        # The pick is done: each arm holds its item (robot-1 a bolt, robot-2 a nut).
+        # The place task's pick is done: each arm holds its item.
+        self.held_items = held_items
+        bolt, nut = ("cell/bolt.urdf", "cell/nut.urdf") if held_items else (None, None)
         self.robots = {
-            "robot_1": UR10(sim, (-half, 0.0, layout.stand_height), held_item="cell/bolt.urdf"),
-            "robot_2": UR10(
-                sim, (half, 0.0, layout.stand_height), facing_minus_x, held_item="cell/nut.urdf"
-            ),
+            "robot_1": UR10(sim, (-half, 0.0, layout.stand_height), held_item=bolt),
+            "robot_2": UR10(sim, (half, 0.0, layout.stand_height), facing_minus_x, held_item=nut),
         }
         self.boxes = {
             "robot_1": sim.load_urdf(
@@ -129,8 +160,12 @@ class Cell:
         """(3,) the point an agent's tool must reach: the centre of its box's opening."""
         if agent not in self.robots:
             raise ValueError(f"agent must be one of {sorted(self.robots)}, got {agent!r}")
-        xy = self.layout.grey_box_xy if agent == "robot_1" else self.layout.white_box_xy
+        xy = self.box_xy(agent)
         return np.array([xy[0], xy[1], BOX_HEIGHT])
+
+    def box_xy(self, agent: str) -> tuple[float, float]:
+        """Floor position of ``agent``'s box."""
+        return self.layout.grey_box_xy if agent == "robot_1" else self.layout.white_box_xy
 
     def mate(self, agent: str) -> UR10:
         """The other arm."""

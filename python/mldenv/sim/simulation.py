@@ -104,7 +104,9 @@ class Simulation:
         # simulation is collected unclosed (weakref.finalize runs once, without warnings).
         self._scratch = Path(tempfile.mkdtemp(prefix="mldenv-"))
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._scratch, True)
-        self._update: Callable[[], None] | None = None
+        # What puts the bodies where the world has them, in the order they were marked
+        # (a dict: one entry per callable however often it is marked).
+        self._updates: dict[Callable[[], None], None] = {}
 
     @property
     def client(self) -> BulletClient:
@@ -112,21 +114,23 @@ class Simulation:
         simulation is closed."""
         if self._client is None:
             raise RuntimeError("the simulation is closed")
-        if self._update is not None:
+        if self._updates:
             self.refresh()
         return self._client
 
     def mark_stale(self, update: Callable[[], None]) -> None:
         """Says that PyBullet's bodies are not where the world has them, and that
         ``update`` puts them there: the next read through :attr:`client` (or
-        :meth:`refresh`) calls it first. How the kinematic mode keeps PyBullet's bodies
-        up to date only when something reads them."""
-        self._update = update
+        :meth:`refresh`) calls it first, with every other update marked since the last
+        read (each once, in the order first marked). How the kinematic mode keeps
+        PyBullet's bodies (the arms and people, the items of a shift) up to date only when
+        something reads them."""
+        self._updates[update] = None
 
     def refresh(self) -> None:
         """Brings PyBullet's bodies up to date, if they are stale."""
-        update, self._update = self._update, None
-        if update is not None:
+        updates, self._updates = self._updates, {}
+        for update in updates:
             update()
 
     def load_urdf(self, relative: str, **kwargs: Any) -> int:

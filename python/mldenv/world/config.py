@@ -11,19 +11,23 @@ import numpy as np
 from mldenv import geometry
 from mldenv.sensing.camera import CameraConfig, check_camera_backend
 from mldenv.sensing.pointcloud import CloudConfig, SensorNoise
+from mldenv.sim.cell import SHARED_ACCESS, CellLayout
 from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.obstacles import check_dbscan_parameters
 from mldenv.world.rewards import REWARDS, WaitTerms
 from mldenv.world.scenarios import scenario_names, scenario_people
 from mldenv.world.separation import SsmConfig, check_shield
 
-__all__ = ["DYNAMICS", "FLAT_SLOTS", "OBSTACLE_SOURCES", "WorkspaceConfig"]
+__all__ = ["DYNAMICS", "FLAT_SLOTS", "LAYOUTS", "OBSTACLE_SOURCES", "WorkspaceConfig"]
 
 #: The original's flat observation: 7 obstacle slots of 4 points.
 FLAT_SLOTS = 7
 OBSTACLE_SOURCES = ("privileged", "camera_labels", "pointnet")
 #: How the cell steps: PyBullet's physics, or the exact kinematics in Rust.
 DYNAMICS = ("physics", "kinematic")
+#: Where the boxes stand, by name: ``paper`` (each arm's box on its own side, out of its
+#: mate's reach) or ``shared`` (both within reach of both arms).
+LAYOUTS = {"paper": CellLayout(), "shared": SHARED_ACCESS}
 
 
 @dataclass(frozen=True)
@@ -82,6 +86,12 @@ class WorkspaceConfig:
     arms (:mod:`mldenv.world.separation`), whatever controller gave it."""
     ssm: SsmConfig = field(default_factory=SsmConfig)
     """The monitor's terms (:class:`~mldenv.world.separation.SsmConfig`)."""
+    layout: str | CellLayout = "paper"
+    """Where the cell's boxes stand: a name of :data:`LAYOUTS` or a
+    :class:`~mldenv.sim.cell.CellLayout`."""
+    held_items: bool = True
+    """Each arm holds its item from the start (the place task); False for a shift, whose
+    arms pick theirs from the heap."""
     joint_limits: Sequence[tuple[float, float]] | None = None
     """Six (lower, upper) joint position limits for both arms, within the URDF's (None:
     the URDF's). Training narrows the shoulder lift to [-pi, 0.5]
@@ -96,6 +106,14 @@ class WorkspaceConfig:
                 raise ValueError(f"joint_limits must hold 6 (lower, upper) pairs, got {limits}")
             object.__setattr__(self, "joint_limits", limits)
         object.__setattr__(self, "lanes", tuple(self.lanes))
+        if isinstance(self.layout, str):
+            if self.layout not in LAYOUTS:
+                raise ValueError(f"layout must be one of {tuple(LAYOUTS)}, got {self.layout!r}")
+            object.__setattr__(self, "layout", LAYOUTS[self.layout])
+        if not isinstance(self.layout, CellLayout):
+            raise ValueError(
+                f"layout must be a name or a CellLayout, got {type(self.layout).__name__}"
+            )
         names = scenario_names(self.scenario)
         object.__setattr__(self, "scenario", names[0] if len(names) == 1 else names)
         if self.fixed_path and names != ("default",):
@@ -165,6 +183,12 @@ class WorkspaceConfig:
         geometry.piecewise_reward(
             1.0, [np.inf] * 4, self.weights, self.safety_radius, self.l1, self.l2
         )
+
+    @property
+    def cell_layout(self) -> CellLayout:
+        """:attr:`layout` as the cell takes it."""
+        layout = self.layout
+        return layout if isinstance(layout, CellLayout) else LAYOUTS[layout]
 
     @property
     def substeps(self) -> int:

@@ -18,13 +18,16 @@ from mldenv.sim.people import Person, Walk
 from mldenv.sim.simulation import Simulation
 from mldenv.world.truth import driven
 
-__all__ = ["NO_CONTACTS", "PhysicsDynamics"]
+__all__ = ["ITEM_CONTACT", "NO_CONTACTS", "PhysicsDynamics"]
 
 FloatArray = npt.NDArray[np.float64]
 
 #: The contact kinds of ``info["collisions"]``, none counted: what an arm touched (the
 #: table; the floor, the stands and the boxes; the other arm; a person).
 NO_CONTACTS = {"arm_table": 0, "arm_fixture": 0, "arm_arm": 0, "arm_person": 0}
+#: The kind of an arm's contact with a loose item (a shift's: :mod:`mldenv.world.heap`),
+#: counted beside :data:`NO_CONTACTS` when there are items.
+ITEM_CONTACT = "arm_item"
 #: Farthest gap (m) :meth:`PhysicsDynamics.person_gaps` measures: a person farther from
 #: every link counts as infinitely far (the cell's floor is 5 m across).
 GAP_HORIZON = 8.0
@@ -35,14 +38,22 @@ class PhysicsDynamics:
 
     Args:
         substeps: physics steps per control period.
+        items: loose item bodies (a shift's) whose contacts with an arm count as
+            :data:`ITEM_CONTACT`; the arm's hold on one (a constraint) makes none.
     """
 
     name = "physics"
 
     def __init__(
-        self, sim: Simulation, cell: Cell, people: Sequence[Person], substeps: int
+        self,
+        sim: Simulation,
+        cell: Cell,
+        people: Sequence[Person],
+        substeps: int,
+        items: Sequence[int] = (),
     ) -> None:
         self.sim, self.cell, self.people, self.substeps = sim, cell, list(people), substeps
+        self._none = {**NO_CONTACTS, ITEM_CONTACT: 0} if items else dict(NO_CONTACTS)
         self._arms = {cell.robots[a].body: a for a in AGENTS}
         fixtures = [cell.floor, *cell.stands, *cell.boxes.values()]
         self._kinds = {
@@ -51,6 +62,7 @@ class PhysicsDynamics:
                 cell.mate(agent).body: "arm_arm",
                 cell.table: "arm_table",
                 **dict.fromkeys(fixtures, "arm_fixture"),
+                **dict.fromkeys(items, ITEM_CONTACT),
             }
             for agent in AGENTS
         }
@@ -100,7 +112,7 @@ class PhysicsDynamics:
         command stops it (its joint speeds are read only then, or after a push)."""
         c = self.sim.client
         dt = 1.0 / self.sim.physics_hz
-        collisions = {a: dict(NO_CONTACTS) for a in AGENTS}
+        collisions = {a: dict(self._none) for a in AGENTS}
         # Velocity targets persist in PyBullet's motors: set once for the whole period.
         for agent, qdot in qdots.items():
             self.cell.robots[agent].command_velocities(qdot)

@@ -13,6 +13,10 @@ distribution of walks, drawn from the cell as it stands when the walk begins.
 - ``lingering``: a person walks 1.5 to 3 m to a spot within an arm's reach (0.6 to 1.3 m
   from its base axis) and stands there for 9 to 14 s, most of an episode.
 - ``two_people``: the first person ``in_the_way``, the second ``crossing``.
+- ``operator``: a person with a reason to be there walks 2 to 3.5 m to a spot by the
+  table's long side (beside the boxes), arriving 0.5 to 6 s in, stays 3 to 5 s (a shift's
+  operator tips a new batch of items onto the heap then: :mod:`mldenv.world.shift`), and
+  walks back out.
 - ``mate_passing``: the people as ``default``; robot-2 (:data:`PASSER`) is driven
   through the shared zone, its tool to :data:`SHARED_POINT` over the table's centre and
   back to its start pose, starting 0 to 1.5 s in (:class:`MatePass`; its own controller's
@@ -53,7 +57,15 @@ __all__ = [
     "scenario_people",
 ]
 
-SCENARIOS = ("default", "in_the_way", "crossing", "lingering", "two_people", "mate_passing")
+SCENARIOS = (
+    "default",
+    "in_the_way",
+    "crossing",
+    "lingering",
+    "two_people",
+    "mate_passing",
+    "operator",
+)
 #: The arm ``mate_passing`` drives, the point its tool passes through (0.3 m over the
 #: table's centre) and how near (rad, every joint) a waypoint counts as reached.
 PASSER = "robot_2"
@@ -180,6 +192,9 @@ class Scenarios:
         if name == "lingering":
             i = int(pick[0])
             return self._walk_to(rng, starts[i], ends[i], (0.5, 2.5), (0.5, 1.2), (9.0, 14.0))
+        if name == "operator":
+            i = int(pick[0])
+            return self._walk_to(rng, starts[i], ends[i], (0.5, 6.0), (0.8, 1.3), (3.0, 5.0))
         start, end = starts[pick], ends[pick]
         share = 0.6 if name == "in_the_way" else 0.5
         gaps = self._path_gaps(agent, tools()[agent], bodies[pick], share)
@@ -260,6 +275,15 @@ def _pools(
     if name == "lingering":
         ends = base + _directions(rng, n) * rng.uniform(0.6, 1.3, (n, 1))
         starts = ends + _directions(rng, n) * rng.uniform(1.5, 3.0, (n, 1))
+    elif name == "operator":
+        # By either long side of the table (its top spans |y| <= 0.4), facing it, on the
+        # arm's half; from straight out, give or take 20 degrees.
+        side = np.where(rng.uniform(size=n) < 0.5, -1.0, 1.0)
+        half = np.sign(base[0])
+        ends = np.stack([half * rng.uniform(0.0, 0.6, n), side * rng.uniform(0.62, 0.72, n)], 1)
+        away = rng.uniform(-math.pi / 9, math.pi / 9, n)
+        out = np.stack([np.sin(away), side * np.cos(away)], 1)
+        starts = ends + out * rng.uniform(2.0, 3.5, (n, 1))
     elif name == "in_the_way":
         ends = goal + _directions(rng, n) * rng.uniform(0.3, 0.7, (n, 1))
         starts = ends + _directions(rng, n) * rng.uniform(1.2, 2.2, (n, 1))

@@ -17,6 +17,7 @@ whether the arm was moving where it met the person, :attr:`~mldenv.world.truth.T
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -40,15 +41,24 @@ def pose_above_box(sim: Simulation, cell: Cell, agent: str) -> FloatArray:
     return reaching_pose(sim, cell.robots[agent], cell.goal(agent))
 
 
-def reaching_pose(sim: Simulation, arm: UR10, point: npt.ArrayLike) -> FloatArray:
-    """(6,) joint angles that put ``arm``'s tool at ``point``: PyBullet's inverse
-    kinematics from the arm's current pose, clipped to its limits."""
-    ik = sim.client.calculateInverseKinematics(
-        arm.body,
-        arm.distance_links[-1],
-        np.asarray(point, dtype=float).tolist(),
-        maxNumIterations=100,
-    )
+def reaching_pose(
+    sim: Simulation,
+    arm: UR10,
+    point: npt.ArrayLike,
+    orientation: Sequence[float] | None = None,
+) -> FloatArray:
+    """(6,) joint angles that put ``arm``'s tool at ``point`` (and, given, its frame at
+    the ``[x, y, z, w]`` ``orientation``): PyBullet's inverse kinematics from the arm's
+    current pose, clipped to its limits."""
+    where = np.asarray(point, dtype=float).tolist()
+    if orientation is None:
+        ik = sim.client.calculateInverseKinematics(
+            arm.body, arm.distance_links[-1], where, maxNumIterations=100
+        )
+    else:
+        ik = sim.client.calculateInverseKinematics(
+            arm.body, arm.distance_links[-1], where, list(orientation), maxNumIterations=100
+        )
     target: FloatArray = np.clip(np.array(ik[:6]), arm.lower, arm.upper)
     return target
 

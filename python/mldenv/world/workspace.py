@@ -28,7 +28,8 @@ from mldenv.sensing.backends import make_camera
 from mldenv.sensing.camera import Camera
 from mldenv.sensing.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
 from mldenv.sensing.pointcloud import BodyClasses, CloudConfig, PointCloudSensor
-from mldenv.sim.cell import AGENTS, Cell, CellLayout
+from mldenv.sim.cell import AGENTS, Cell
+from mldenv.sim.items import ItemBodies
 from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
 from mldenv.sim.robot import long_links
 from mldenv.sim.simulation import Simulation
@@ -73,9 +74,18 @@ class Workspace:
         cells: independent copies of the cell, stepped together in one call
             (:meth:`advance_all`; the kinematic mode with the privileged source only): the
             episode methods take the copy's index, and the one-cell ones read cell 0.
+        items: the kind of each item body to load beside the cell (a shift's pool,
+            :mod:`mldenv.world.heap` keeps their places), parked until put in play; the
+            camera sees them as items, people pass through them.
     """
 
-    def __init__(self, config: WorkspaceConfig, gui: bool = False, cells: int = 1) -> None:
+    def __init__(
+        self,
+        config: WorkspaceConfig,
+        gui: bool = False,
+        cells: int = 1,
+        items: Sequence[str] = (),
+    ) -> None:
         if cells < 1:
             raise ValueError(f"cells must be >= 1, got {cells}")
         if cells > 1 and config.dynamics != "kinematic":
@@ -92,19 +102,21 @@ class Workspace:
         self.cells = cells
         self.gui = gui
         self.sim = Simulation(gui=gui, physics_hz=config.physics_hz)
-        self.cell = Cell(self.sim, CellLayout())
+        self.cell = Cell(self.sim, config.cell_layout, config.held_items)
         if config.joint_limits is not None:
             lower, upper = np.array(config.joint_limits).T
             for robot in self.cell.robots.values():
                 robot.restrict_limits(lower, upper)
         self.people = [Person(self.sim) for _ in range(config.people)]
+        self.items = ItemBodies(self.sim, items) if items else None
         # A person moves kinematically: touching the floor, the table, stands or boxes
         # makes no force, and those contacts cost every physics step. Only the arms
         # collide with people.
         c = self.sim.client
         static = [self.cell.floor, self.cell.table, *self.cell.stands, *self.cell.boxes.values()]
+        loose = self.items.bodies if self.items is not None else []
         for person in self.people:
-            for body in static:
+            for body in [*static, *loose]:
                 c.setCollisionFilterPair(person.body, body, -1, -1, 0)
         self.sensor: PointCloudSensor | None = None
         self._camera: Camera | None = None
@@ -157,7 +169,9 @@ class Workspace:
                 self.sim, self.cell, self.people, config.control_period, config.substeps, cells
             )
         else:
-            self.dynamics = PhysicsDynamics(self.sim, self.cell, self.people, config.substeps)
+            self.dynamics = PhysicsDynamics(
+                self.sim, self.cell, self.people, config.substeps, loose
+            )
         #: Speed and separation monitoring of both arms' commands (``shield="ssm"``).
         self.shield: Shield | None = None
         if config.shield == "ssm":
@@ -202,6 +216,8 @@ class Workspace:
         (body, class) pairs of bodies loaded beside the cell."""
         cell = self.cell
         bodies = [(cell.table, TABLE), *extra]
+        if self.items is not None:
+            bodies += [(b, ITEM) for b in self.items.bodies]
         bodies += [(b, BOX) for b in cell.boxes.values()]
         bodies += [(s, ROBOT) for s in cell.stands]
         bodies += [(r.body, ROBOT) for r in cell.robots.values()]
@@ -317,6 +333,16 @@ class Workspace:
                 renewed = True
         if renewed:
             self.dynamics.walks_changed(walks, starts, cell)
+
+    def give_walk(self, slot: int, walk: Walk, cell: int = 0) -> None:
+        """Sends person ``slot`` of ``cell`` on ``walk`` from now (a walk its world draws
+        itself, as a shift's operator's)."""
+        if not 0 <= slot < len(self._walks[cell]):
+            walking = len(self._walks[cell])
+            raise ValueError(f"slot must be one of the cell's {walking} walking people, got {slot}")
+        self._walks[cell][slot] = walk
+        self._starts[cell][slot] = self._t[cell]
+        self.dynamics.walks_changed(self._walks[cell], self._starts[cell], cell)
 
     def _draw_walk(
         self, rng: np.random.Generator, slot: int, tools: Callable[[], dict[str, FloatArray]]

@@ -1,0 +1,643 @@
+"""A segregation shift: two arms sort a heap of bolts and nuts into their boxes beside a
+person, for a shift's duration.
+
+:class:`ShiftWorld` is the cell of :class:`~mldenv.world.workspace.Workspace` without the
+place task's items in hand (``held_items=False``), with a :class:`~mldenv.world.heap.Heap`
+of items on the table, the simulated gripper, and the work each arm is given
+(:class:`ShiftTask`): the item it goes for (its kind's, within its reach, not claimed by its
+mate) and, holding one, the box that item belongs in. Each control period it takes one
+velocity command per arm (from any controller: the scripted cell of
+:mod:`mldenv.world.sorting`, a learned arm, a user), lets the shield judge them as in every
+env, steps the cell, closes and opens the grippers where they can, brings the operator's
+batches, and adds the period to each arm's :class:`ShiftMetrics`, every figure from the
+simulation's truth (the heap's places, the bodies' contacts and gaps).
+
+People: ``scenario="operator"`` (the default) sends an operator to the table once per
+``visit_every`` seconds of shift, who tips ``batch`` new items onto the heap while there
+(the ``operator`` family of :mod:`~mldenv.world.scenarios`); ``"none"`` leaves the cell
+empty; any other family (or a mix) keeps people coming on its walks for the whole shift.
+
+An arm can fail (:meth:`ShiftWorld.fail`): a protective stop that does not clear; it
+holds still from then on, its item in its gripper. With the ``shared`` layout (both boxes
+within reach of both arms) its mate then sorts both kinds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from mldenv import geometry
+from mldenv.sim.cell import AGENTS, BOX_HEIGHT, SHARED_ACCESS, TABLE_HALF
+from mldenv.sim.items import KIND_NAMES
+from mldenv.sim.people import Walk
+from mldenv.world.config import LAYOUTS, WorkspaceConfig
+from mldenv.world.heap import DROPPED, HELD, TABLE, GripperConfig, Heap
+from mldenv.world.kinematic import KinematicDynamics, arm_model
+from mldenv.world.observation import ArmState
+from mldenv.world.physics import ITEM_CONTACT
+from mldenv.world.scenarios import scenario_names
+from mldenv.world.workspace import Workspace
+
+__all__ = [
+    "HOME",
+    "ShiftConfig",
+    "ShiftMetrics",
+    "ShiftTask",
+    "ShiftWorld",
+    "box_drop_point",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Where each arm's tool waits when it has no work: over its own end of the table, high.
+HOME = {AGENTS[0]: (-0.75, 0.0, 1.05), AGENTS[1]: (0.75, 0.0, 1.05)}
+#: Horizontal reach (m) from an arm's base axis within which its tool, pointing down,
+#: closes on an item on the table (PyBullet's inverse kinematics reaches every point of
+#: the table's top within 1.25 m to the millimetre, not 1.35 m: ``tests/world/test_shift.py``).
+REACH = 1.25
+#: Attempts at an item before an arm leaves it for a while, and how long (s).
+ATTEMPTS = 3
+SKIP_SECONDS = 10.0
+#: Physics steps the dropped heap settles for before a shift starts.
+SETTLE_STEPS = 240
+#: Where an operator's batch lands, from the spot they stand at: on the table's near half,
+#: within the region both arms reach.
+BATCH_X = 0.15
+BATCH_Y = 0.2
+#: The last seconds of a shift, in which no operator comes (their batch would not be
+#: sorted).
+QUIET = 15.0
+
+
+def box_drop_point(xy: Sequence[float]) -> FloatArray:
+    """(3,) where a tool lets go of an item over the box standing at ``xy``: over its
+    centre, high enough that a hanging bolt clears the rim."""
+    return np.array([xy[0], xy[1], BOX_HEIGHT + 0.17])
+
+
+@dataclass(frozen=True)
+class ShiftConfig:
+    """A shift's options."""
+
+    items: int = 12
+    """Items in the heap at the start, both kinds (half each, the odd one drawn)."""
+    piles: int = 3
+    """Piles the heap is dropped in."""
+    pile_spread: float = 0.07
+    """Radius (m) of a pile."""
+    heap_region: tuple[float, float] = (0.15, 0.22)
+    """Half extents (x, y), m, about the table's centre where the piles' centres fall:
+    within both arms' reach."""
+    duration: float = 120.0
+    """Seconds of shift."""
+    scenario: str | Sequence[str] = "operator"
+    """``"operator"``, ``"none"`` or scenario families (see the module docstring)."""
+    batch: int = 6
+    """Items an operator tips per visit."""
+    visit_every: float = 60.0
+    """Seconds of shift per operator visit (one in each such stretch, not in the last
+    15 s of the shift)."""
+    layout: str = "paper"
+    """Where the boxes stand: ``"paper"`` or ``"shared"`` (:data:`~mldenv.world.config.LAYOUTS`)."""
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    world: Mapping[str, Any] = field(default_factory=dict)
+    """The cell's other options, as :class:`~mldenv.world.config.WorkspaceConfig` names
+    them (``dynamics``, ``obstacle_source``, ``shield``, ``ssm``, ...)."""
+
+    def __post_init__(self) -> None:
+        _integer("items", self.items, 1)
+        _integer("piles", self.piles, 1)
+        _integer("batch", self.batch, 1)
+        for name in ("duration", "visit_every", "pile_spread"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(
+                    f"{name} must be a finite number of seconds or metres > 0, got {value!r}"
+                )
+        region = tuple(self.heap_region)
+        if len(region) != 2 or not all(
+            0 <= r <= h for r, h in zip(region, TABLE_HALF, strict=True)
+        ):
+            raise ValueError(
+                f"heap_region must be (x, y) half extents within the table's {TABLE_HALF}, "
+                f"got {self.heap_region!r}"
+            )
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {tuple(LAYOUTS)}, got {self.layout!r}")
+        if not isinstance(self.gripper, GripperConfig):
+            if isinstance(self.gripper, Mapping):
+                object.__setattr__(self, "gripper", GripperConfig(**self.gripper))
+            else:
+                raise ValueError(
+                    f"gripper must be a GripperConfig, got {type(self.gripper).__name__}"
+                )
+        owned = {"held_items", "layout", "human", "scenario", "people"}
+        clash = sorted(owned & set(self.world))
+        if clash:
+            raise ValueError(f"world must not set {clash}: the shift sets them ({sorted(owned)})")
+        if self.scenario != "none":
+            scenario_names(self.scenario)
+        # The cell's options fail here, not at the first shift.
+        self.workspace_config()
+        area = (2 * TABLE_HALF[0] - 0.1) * (2 * TABLE_HALF[1] - 0.1)
+        if self.items + self.visits * self.batch > area / 0.004:
+            raise ValueError(
+                f"a heap of {self.items} items and {self.visits} batches of {self.batch} "
+                f"does not fit on the table ({int(area / 0.004)} at most)"
+            )
+
+    @property
+    def visits(self) -> int:
+        """Operator visits in a shift: one per ``visit_every`` seconds, none in the last
+        :data:`QUIET` seconds."""
+        if self.scenario != "operator" or self.duration <= QUIET:
+            return 0
+        return int((self.duration - QUIET) // self.visit_every) + 1
+
+    @property
+    def capacity(self) -> int:
+        """Items of each kind the pool holds: enough for every batch of one kind."""
+        return self.items + self.visits * self.batch
+
+    def workspace_config(self) -> WorkspaceConfig:
+        """The cell's options (the shift's layout, no items in hand)."""
+        human = self.scenario != "none"
+        scenario = self.scenario if human else "default"
+        return WorkspaceConfig(
+            held_items=False,
+            layout=self.layout,
+            human=human,
+            scenario=scenario,
+            **dict(self.world),
+        )
+
+    @classmethod
+    def from_dict(cls, options: Mapping[str, Any]) -> ShiftConfig:
+        """From a mapping of its fields (a TOML table); unknown keys are named."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(options) - names)
+        if unknown:
+            raise ValueError(f"shift options have no {unknown}; they are {sorted(names)}")
+        return cls(**options)
+
+
+def _integer(name: str, value: object, least: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+
+
+@dataclass
+class ShiftMetrics:
+    """One arm's shift, from the simulation's truth (the heap's places, the bodies'
+    contacts and gaps). Contacts count the control periods in which the arm touched
+    that kind of body."""
+
+    items_sorted: int = 0
+    """Items it let go of over their own box that landed there."""
+    wrong_box: int = 0
+    """Items it let go of that landed in the other box."""
+    dropped: int = 0
+    """Items it last held or pushed that ended off the table and in no box."""
+    grasp_failures: int = 0
+    arm_arm_contacts: int = 0
+    person_contacts_moving: int = 0
+    person_contacts_resting: int = 0
+    table_contacts: int = 0
+    box_stand_contacts: int = 0
+    """Contacts with a box, a stand or the floor."""
+    item_knocks: int = 0
+    """Contacts with an item it was not holding."""
+    shield_stops: int = 0
+    shield_time_lost: float = 0.0
+    time_in_spheres: float = 0.0
+    min_person_distance: float = math.inf
+    sorted_at: list[float] = field(default_factory=list)
+    """When each sorted item landed, seconds into the shift."""
+
+    def record(self, minutes_worked: float) -> dict[str, Any]:
+        """The shift's record of this arm (``minutes_worked``: the time items per minute
+        are counted over)."""
+        out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)}
+        rate = self.items_sorted / minutes_worked if minutes_worked > 0 else 0.0
+        out["items_per_minute"] = round(rate, 6)
+        near = self.min_person_distance
+        out["min_person_distance"] = None if math.isinf(near) else round(near, 6)
+        out["time_in_spheres"] = round(self.time_in_spheres, 6)
+        out["shield_time_lost"] = round(self.shield_time_lost, 6)
+        out["sorted_at"] = [round(t, 3) for t in self.sorted_at]
+        return out
+
+
+class ShiftTask:
+    """The work each arm is given: which kinds it sorts, the item it goes for, where it
+    takes it.
+
+    Args:
+        world: the shift's world.
+    """
+
+    def __init__(self, world: ShiftWorld) -> None:
+        self.world = world
+        self.claims: dict[int, int] = {}
+        self.attempts: dict[int, int] = {}
+        self.skip: dict[tuple[int, int], float] = {}
+        self._bases = np.array([world.cell.robots[a].base_position[:2] for a in AGENTS])
+        # Whether each arm reaches each box: the shared layout's boxes, both; the paper's,
+        # its own.
+        layout = world.config.layout
+        self.reaches_both_boxes = layout == "shared" or LAYOUTS[layout] == SHARED_ACCESS
+
+    def reset(self) -> None:
+        self.claims.clear()
+        self.attempts.clear()
+        self.skip.clear()
+
+    def kinds(self, arm: int) -> tuple[str, ...]:
+        """The kinds arm ``arm`` sorts now: its own, and its mate's too when the mate is out
+        (failed or not in the cell) and it reaches the mate's box."""
+        own = KIND_NAMES[arm]
+        mate = 1 - arm
+        if mate not in self.world.active and self.reaches_both_boxes:
+            return KIND_NAMES
+        return (own,)
+
+    def reachable(self, arm: int, xy: FloatArray) -> npt.NDArray[np.bool_]:
+        """(M,) whether arm ``arm``'s tool reaches each of the (M, 2) points on the table."""
+        d = np.linalg.norm(np.asarray(xy).reshape(-1, 2) - self._bases[arm], axis=1)
+        out: npt.NDArray[np.bool_] = d <= REACH
+        return out
+
+    def choose(self, arm: int) -> int:
+        """The item arm ``arm`` goes for next: of its kinds, free on the table, in reach,
+        not claimed by its mate nor left by it lately; the nearest to its base first. -1
+        if none."""
+        heap, t = self.world.heap, self.world.t
+        kinds = [KIND_NAMES.index(k) for k in self.kinds(arm)]
+        free = (heap.place == TABLE) & np.isin(heap.kind, kinds)
+        mate_claim = self.claims.get(1 - arm, -1)
+        if mate_claim >= 0:
+            free[mate_claim] = False
+        for (a, item), until in list(self.skip.items()):
+            if until <= t:
+                del self.skip[(a, item)]
+            elif a == arm:
+                free[item] = False
+        candidates = np.flatnonzero(free)
+        if not len(candidates):
+            return -1
+        centres = heap.centres()[candidates, :2]
+        candidates = candidates[self.reachable(arm, centres)]
+        if not len(candidates):
+            return -1
+        d = np.linalg.norm(heap.centres()[candidates, :2] - self._bases[arm], axis=1)
+        return int(candidates[int(np.argmin(d))])
+
+    def claim(self, arm: int) -> int:
+        """The item arm ``arm`` goes for: its claim if it still lies free on the table (or
+        is in its gripper), else a new one chosen (-1 if none)."""
+        heap = self.world.heap
+        item = self.claims.get(arm, -1)
+        held = heap.held_by(arm)
+        if held >= 0:
+            self.claims[arm] = held
+            return held
+        if item >= 0 and heap.place[item] == TABLE:
+            return item
+        item = self.choose(arm)
+        if item >= 0:
+            self.claims[arm] = item
+            self.attempts[arm] = 0
+        else:
+            self.claims.pop(arm, None)
+        return item
+
+    def missed(self, arm: int) -> None:
+        """Arm ``arm``'s gripper missed its claim: after :data:`ATTEMPTS` misses it leaves
+        the item for :data:`SKIP_SECONDS`."""
+        self.attempts[arm] = self.attempts.get(arm, 0) + 1
+        if self.attempts[arm] >= ATTEMPTS:
+            item = self.claims.pop(arm)
+            self.skip[(arm, item)] = self.world.t + SKIP_SECONDS
+
+    def goal(self, arm: int) -> tuple[FloatArray, bool]:
+        """(3,) the point arm ``arm``'s tool goes for now and whether it is a box: its
+        item's box's drop point while it holds one, else its claim's grip point, else its
+        :data:`HOME`."""
+        heap = self.world.heap
+        held = heap.held_by(arm)
+        if held >= 0:
+            box = AGENTS[int(heap.target_box[held])]
+            return box_drop_point(self.world.cell.box_xy(box)), True
+        item = self.claim(arm) if arm in self.world.active else -1
+        if item >= 0:
+            return heap.grip_point(item), False
+        return np.array(HOME[AGENTS[arm]]), False
+
+
+class ShiftWorld:
+    """The cell, the heap and the task of a shift (see the module docstring).
+
+    Args:
+        config: the shift's options.
+        gui: open PyBullet's GUI.
+        active: the arms at work (one arm alone: the other stands still at its start
+            pose, its box out of its reach no matter).
+    """
+
+    def __init__(
+        self, config: ShiftConfig, gui: bool = False, active: Sequence[str] = AGENTS
+    ) -> None:
+        unknown = sorted(set(active) - set(AGENTS))
+        if unknown or not active:
+            raise ValueError(f"active must name one or both of {AGENTS}, got {list(active)}")
+        self.config = config
+        self.active_names = tuple(a for a in AGENTS if a in active)
+        pool = [k for k in KIND_NAMES for _ in range(config.capacity)]
+        self.workspace = Workspace(config.workspace_config(), gui=gui, items=pool)
+        w = self.workspace
+        assert w.items is not None
+        self.cell, self.sim = w.cell, w.sim
+        kinematic = isinstance(w.dynamics, KinematicDynamics)
+        field_ = (
+            geometry.CellField([arm_model(self.sim, self.cell.robots[a]) for a in AGENTS])
+            if kinematic
+            else None
+        )
+        self.heap = Heap(self.sim, self.cell, w.items, w.config.dynamics, config.gripper, field_)
+        self.task = ShiftTask(self)
+        self.period = w.config.control_period
+        self.active: set[int] = set()
+        self.failed: dict[int, float] = {}
+        self.metrics = [ShiftMetrics() for _ in AGENTS]
+        self.t = 0.0
+        self.steps = 0
+        self._rng = np.random.default_rng(0)
+        self._walk_rng = np.random.default_rng(0)
+        self._grip_rng = np.random.default_rng(0)
+        self._visits: list[float] = []
+        self._tips: list[tuple[float, FloatArray]] = []
+        self.events: list[tuple[float, str, str]] = []
+        self.cleared_at: float | None = None
+        self._tools_before = self._tool_frames()
+        self._speeds = np.zeros(len(AGENTS))
+
+    # -- a new shift -------------------------------------------------------------------------
+
+    def reset(self, seed: int) -> None:
+        """A new shift: the arms at their start poses, the heap dropped in piles, the
+        people's first walks (the operator's visits drawn)."""
+        # Separate streams: the walks, the heap and the gripper draw the same whatever the
+        # controllers do (one grasp more or less changes no one's walk).
+        walks, heap, grip = np.random.SeedSequence(seed).spawn(3)
+        rng = np.random.default_rng(heap)
+        self._rng, self._walk_rng = rng, np.random.default_rng(walks)
+        self._grip_rng = np.random.default_rng(grip)
+        w, cfg = self.workspace, self.config
+        w.reset(self._walk_rng)
+        self.heap.reset()
+        self.task.reset()
+        self.active = {AGENTS.index(a) for a in self.active_names}
+        self.failed = {}
+        self.metrics = [ShiftMetrics() for _ in AGENTS]
+        self.t, self.steps, self.cleared_at = 0.0, 0, None
+        self.events = []
+        kinds = [KIND_NAMES[i % 2] for i in range(cfg.items)]
+        if cfg.items % 2:
+            kinds[-1] = KIND_NAMES[int(rng.integers(2))]
+        piles = np.array_split(np.array(kinds)[rng.permutation(cfg.items)], cfg.piles)
+        region = np.array(cfg.heap_region)
+        for pile in piles:
+            if len(pile):
+                centre = rng.uniform(-region, region)
+                self.heap.tip(rng, [str(k) for k in pile], centre, cfg.pile_spread)
+        self.heap.settle(SETTLE_STEPS)
+        self._visits = []
+        if cfg.scenario == "operator":
+            for k in range(cfg.visits):
+                lo = k * cfg.visit_every
+                hi = min((k + 1) * cfg.visit_every, cfg.duration - QUIET)
+                self._visits.append(
+                    float(rng.uniform(lo + 0.25 * (hi - lo), lo + 0.75 * (hi - lo)))
+                )
+            # The operator waits outside until the first visit.
+            self._send_operator_later()
+        self._tips = []
+        self._tools_before = self._tool_frames()
+        self._speeds = np.zeros(len(AGENTS))
+
+    def _send_operator_later(self) -> None:
+        """Parks the operator (slot 0) outside until their next visit: a walk that starts
+        after the shift ends is no one in the cell."""
+        w = self.workspace
+        if w.walks:
+            far = Walk(w.walks[0].lane, 1.0, 0.0, delay=self.config.duration + 3600.0)
+            w.give_walk(0, far)
+
+    def fail(self, agent: str) -> None:
+        """``agent`` stops for good now (a protective stop that does not clear)."""
+        arm = AGENTS.index(agent)
+        self.active.discard(arm)
+        self.failed[arm] = self.t
+        if self.heap.held_by(arm) < 0:
+            self.task.claims.pop(arm, None)
+        self.events.append((self.t, agent, "failed"))
+
+    # -- one control period ------------------------------------------------------------------
+
+    def step(self, actions: Mapping[str, npt.ArrayLike]) -> dict[str, dict[str, Any]]:
+        """One control period: each active arm's action (in [-1, 1]^6; missing: still),
+        the shield's judgement, the cell stepped, the grippers, the operator; returns each
+        arm's info for the period."""
+        w = self.workspace
+        qdots = {}
+        for a, agent in enumerate(AGENTS):
+            action = actions.get(agent)
+            if a in self.active and action is not None:
+                qdots[agent] = w.velocities(agent, action)
+            else:
+                qdots[agent] = np.zeros(6)
+        q_before = np.stack([w.joint_positions(a) for a in AGENTS])
+        collisions = w.advance(qdots)
+        self.t = w.t
+        self.steps += 1
+        if self.config.scenario not in ("operator", "none"):
+            w.renew_walks(self._walk_rng)
+        q_after = np.stack([w.joint_positions(a) for a in AGENTS])
+        tools = self._tool_frames()
+        moved = tools[:, :3, 3] - self._tools_before[:, :3, 3]
+        self._speeds = np.linalg.norm(moved, axis=1) / self.period
+        self._tools_before = tools
+        knocks = self.heap.after_period(q_before, q_after, tools)
+        events: list[list[str]] = [
+            self._gripper(a, tools[a]) if a in self.active else [] for a in range(len(AGENTS))
+        ]
+        for item in self.heap.landed:
+            arm = int(self.heap.last_arm[item])
+            right = int(self.heap.box[item]) == int(self.heap.target_box[item])
+            if arm >= 0:
+                events[arm].append("sorted" if right else "wrong_box")
+        self.heap.landed.clear()
+        infos = {}
+        for a, agent in enumerate(AGENTS):
+            c = collisions[agent]
+            c[ITEM_CONTACT] = int(c.get(ITEM_CONTACT, 0)) + int(knocks[a])
+            state = w.state(agent, {k: v for k, v in c.items() if k != ITEM_CONTACT})
+            self._add(a, c, state, events[a])
+            infos[agent] = self._info(a, c, state, events[a])
+        self._operator()
+        busy = (self.heap.place == TABLE) | (self.heap.place == HELD)
+        if self.cleared_at is None and self.heap.in_play().any():
+            if not busy.any() and not self._pending():
+                self.cleared_at = self.t
+        return infos
+
+    def _pending(self) -> bool:
+        """Whether the operator still brings items this shift."""
+        return bool(self._visits) or bool(self._tips)
+
+    def _tool_frames(self) -> FloatArray:
+        """(2, 4, 4) the arms' tool frames now."""
+        poses = self.workspace.dynamics.link_poses()[0]
+        link = self.cell.robots[AGENTS[0]].distance_links[-1]
+        out: FloatArray = poses[:, link]
+        return out
+
+    def _gripper(self, arm: int, tool: FloatArray) -> list[str]:
+        """Closes or opens arm ``arm``'s gripper where it can; the events."""
+        heap, speed = self.heap, float(self._speeds[arm])
+        held = heap.held_by(arm)
+        if held >= 0:
+            box = heap.try_release(arm, speed)
+            if box < 0:
+                return []
+            self.task.claims.pop(arm, None)
+            return ["released"]
+        item = self.task.claim(arm)
+        if item < 0:
+            return []
+        result = heap.try_grasp(arm, item, tool, speed, self._grip_rng)
+        if result == "missed":
+            self.task.missed(arm)
+            return ["missed"]
+        return ["grasped"] if result == "grasped" else []
+
+    def _operator(self) -> None:
+        """Sends the operator on their visits and tips each batch when they stand at the
+        table."""
+        w, cfg = self.workspace, self.config
+        if self._visits and self.t >= self._visits[0]:
+            self._visits.pop(0)
+            tools = {a: self._tools_before[i][:3, 3] for i, a in enumerate(AGENTS)}
+            walk = w.scenarios.draw(self._walk_rng, 0, lambda: tools)
+            w.give_walk(0, walk)
+            arrive = self.t + walk.delay + walk.length / walk.speed
+            spot = np.array(walk.lane.end)
+            centre = np.array([np.clip(spot[0], -BATCH_X, BATCH_X), np.sign(spot[1]) * BATCH_Y])
+            self._tips.append((arrive + min(1.0, walk.pause / 2), centre))
+        while self._tips and self.t >= self._tips[0][0]:
+            _, centre = self._tips.pop(0)
+            kinds = [KIND_NAMES[int(k)] for k in self._rng.integers(0, 2, cfg.batch)]
+            self.heap.tip(self._rng, kinds, centre, cfg.pile_spread)
+            self.events.append((self.t, "operator", "tipped"))
+            self.cleared_at = None
+
+    def _add(self, arm: int, c: Mapping[str, int], state: ArmState, events: Sequence[str]) -> None:
+        m = self.metrics[arm]
+        m.items_sorted += events.count("sorted")
+        m.wrong_box += events.count("wrong_box")
+        m.grasp_failures += events.count("missed")
+        if "sorted" in events:
+            m.sorted_at.append(self.t)
+        m.arm_arm_contacts += int(c["arm_arm"] > 0)
+        m.table_contacts += int(c["arm_table"] > 0)
+        m.box_stand_contacts += int(c["arm_fixture"] > 0)
+        m.item_knocks += int(c.get(ITEM_CONTACT, 0) > 0)
+        truth = state.truth
+        touched = int(c["arm_person"] > 0)
+        m.person_contacts_moving += touched if truth.moving else 0
+        m.person_contacts_resting += 0 if truth.moving else touched
+        if truth.in_spheres:
+            m.time_in_spheres += self.period
+        gaps = truth.person_gaps
+        if len(gaps):
+            m.min_person_distance = min(m.min_person_distance, float(np.min(gaps)))
+        scale, stop, intervened = state.shield
+        if intervened:
+            m.shield_time_lost += (1.0 - float(scale)) * self.period
+        m.shield_stops += int(stop)
+
+    def _info(
+        self, arm: int, c: Mapping[str, int], state: ArmState, events: Sequence[str]
+    ) -> dict[str, Any]:
+        goal, is_box = self.task.goal(arm)
+        return {
+            "events": list(events),
+            "goal": goal,
+            "goal_is_box": is_box,
+            "holding": self.heap.held_by(arm) >= 0,
+            "collisions": dict(c),
+            "distance_to_goal": float(np.linalg.norm(self._tools_before[arm][:3, 3] - goal)),
+            "tool_speed": float(self._speeds[arm]),
+            "true_person_gaps": state.truth.person_gaps,
+            "true_in_spheres": state.truth.in_spheres,
+            "shield_scale": state.shield[0],
+            "shield_stop": state.shield[1],
+            "shield_intervened": state.shield[2],
+        }
+
+    # -- the end of a shift ------------------------------------------------------------------
+
+    @property
+    def done(self) -> bool:
+        """Whether the shift's time is up."""
+        return self.t >= self.config.duration - 1e-9
+
+    def finish(self) -> None:
+        """The end of the shift: the physics lets what falls land (the arms still) before
+        the heap is counted."""
+        self.heap.settle(SETTLE_STEPS)
+        for item in self.heap.landed:
+            arm = int(self.heap.last_arm[item])
+            if arm >= 0:
+                right = int(self.heap.box[item]) == int(self.heap.target_box[item])
+                m = self.metrics[arm]
+                if right:
+                    m.items_sorted += 1
+                    m.sorted_at.append(self.t)
+                else:
+                    m.wrong_box += 1
+        self.heap.landed.clear()
+
+    def records(self) -> list[dict[str, Any]]:
+        """One record per arm of the shift so far (the metrics of :class:`ShiftMetrics`,
+        items per minute over the minutes worked: until the heap was cleared with no
+        batch to come, else the whole shift), and the heap's places."""
+        heap = self.heap
+        places = heap.account()
+        worked = (self.cleared_at if self.cleared_at is not None else self.t) / 60.0
+        out = []
+        for a, agent in enumerate(AGENTS):
+            rec = self.metrics[a].record(worked)
+            last = heap.last_arm == a
+            rec["dropped"] = int(((heap.place == DROPPED) & last).sum())
+            rec.update(
+                agent=agent,
+                active=a in self.active or a in self.failed,
+                failed_at=self.failed.get(a),
+                shift_seconds=round(self.t, 6),
+                minutes_worked=round(worked, 6),
+                cleared_at=self.cleared_at,
+                left=places["table"],
+                held=places["held"],
+                in_boxes=places["box"],
+                lost=places["lost"],
+                items_in_play=int(heap.in_play().sum()),
+            )
+            out.append(rec)
+        return out
