@@ -123,15 +123,19 @@ class UR10:
             )
         self.lower, self.upper = lo, hi
 
-    def reset(self, q: npt.ArrayLike) -> None:
-        """Puts the arm at joint angles ``q`` (6,), at rest; raises outside the limits."""
+    def reset(self, q: npt.ArrayLike, qdot: npt.ArrayLike | None = None) -> None:
+        """Puts the arm at joint angles ``q`` (6,), at rest (or moving at joint velocities
+        ``qdot`` (6,)); raises outside the limits."""
         angles = np.asarray(q, dtype=np.float64)
         if angles.shape != (6,) or not np.isfinite(angles).all():
             raise ValueError(f"q must be 6 finite joint angles, got {angles!r}")
         if (angles < self.lower).any() or (angles > self.upper).any():
             raise ValueError(f"q {angles} lies outside the joint limits")
-        for j, v in zip(self.joints, angles, strict=True):
-            self.sim.client.resetJointState(self.body, j, float(v), 0.0)
+        speeds = np.zeros(6) if qdot is None else np.asarray(qdot, dtype=np.float64)
+        if speeds.shape != (6,) or not np.isfinite(speeds).all():
+            raise ValueError(f"qdot must be 6 finite joint velocities, got {speeds!r}")
+        for j, v, w in zip(self.joints, angles, speeds, strict=True):
+            self.sim.client.resetJointState(self.body, j, float(v), float(w))
 
     def joint_positions(self) -> FloatArray:
         """(6,) joint angles, rad."""

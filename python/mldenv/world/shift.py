@@ -25,7 +25,7 @@ within reach of both arms) its mate then sorts both kinds.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -37,7 +37,7 @@ from mldenv.sim.cell import AGENTS, BOX_HEIGHT, SHARED_ACCESS, TABLE_HALF
 from mldenv.sim.items import KIND_NAMES
 from mldenv.sim.people import Walk
 from mldenv.world.config import LAYOUTS, WorkspaceConfig
-from mldenv.world.heap import DROPPED, HELD, TABLE, GripperConfig, Heap
+from mldenv.world.heap import DROPPED, TABLE, GripperConfig, Heap
 from mldenv.world.kinematic import KinematicDynamics, arm_model
 from mldenv.world.observation import ArmState
 from mldenv.world.physics import ITEM_CONTACT
@@ -273,10 +273,9 @@ class ShiftTask:
         out: npt.NDArray[np.bool_] = d <= REACH
         return out
 
-    def choose(self, arm: int) -> int:
-        """The item arm ``arm`` goes for next: of its kinds, free on the table, in reach,
-        not claimed by its mate nor left by it lately; the nearest to its base first. -1
-        if none."""
+    def candidates(self, arm: int) -> npt.NDArray[np.int64]:
+        """The items arm ``arm`` may go for: of its kinds, free on the table, in its reach,
+        not claimed by its mate nor left by it lately; the nearest to its base first."""
         heap, t = self.world.heap, self.world.t
         kinds = [KIND_NAMES.index(k) for k in self.kinds(arm)]
         free = (heap.place == TABLE) & np.isin(heap.kind, kinds)
@@ -288,34 +287,33 @@ class ShiftTask:
                 del self.skip[(a, item)]
             elif a == arm:
                 free[item] = False
-        candidates = np.flatnonzero(free)
-        if not len(candidates):
-            return -1
-        centres = heap.centres()[candidates, :2]
-        candidates = candidates[self.reachable(arm, centres)]
-        if not len(candidates):
-            return -1
-        d = np.linalg.norm(heap.centres()[candidates, :2] - self._bases[arm], axis=1)
-        return int(candidates[int(np.argmin(d))])
+        items = np.flatnonzero(free)
+        centres = heap.centres()[items, :2]
+        keep = self.reachable(arm, centres)
+        items, centres = items[keep], centres[keep]
+        order = np.argsort(np.linalg.norm(centres - self._bases[arm], axis=1), kind="stable")
+        out: npt.NDArray[np.int64] = items[order]
+        return out
 
-    def claim(self, arm: int) -> int:
-        """The item arm ``arm`` goes for: its claim if it still lies free on the table (or
-        is in its gripper), else a new one chosen (-1 if none)."""
+    def claim(self, arm: int, allowed: Callable[[int], bool] | None = None) -> int:
+        """The item arm ``arm`` goes for: the one in its gripper, or its claim if that still
+        lies free on the table, else the first of its :meth:`candidates` that ``allowed``
+        lets it take (-1 if none)."""
         heap = self.world.heap
-        item = self.claims.get(arm, -1)
         held = heap.held_by(arm)
         if held >= 0:
             self.claims[arm] = held
             return held
+        item = self.claims.get(arm, -1)
         if item >= 0 and heap.place[item] == TABLE:
             return item
-        item = self.choose(arm)
-        if item >= 0:
-            self.claims[arm] = item
-            self.attempts[arm] = 0
-        else:
-            self.claims.pop(arm, None)
-        return item
+        self.claims.pop(arm, None)
+        for item in self.candidates(arm):
+            if allowed is None or allowed(int(item)):
+                self.claims[arm] = int(item)
+                self.attempts[arm] = 0
+                return int(item)
+        return -1
 
     def missed(self, arm: int) -> None:
         """Arm ``arm``'s gripper missed its claim: after :data:`ATTEMPTS` misses it leaves
@@ -334,8 +332,8 @@ class ShiftTask:
         if held >= 0:
             box = AGENTS[int(heap.target_box[held])]
             return box_drop_point(self.world.cell.box_xy(box)), True
-        item = self.claim(arm) if arm in self.world.active else -1
-        if item >= 0:
+        item = self.claims.get(arm, -1)
+        if item >= 0 and heap.place[item] == TABLE:
             return heap.grip_point(item), False
         return np.array(HOME[AGENTS[arm]]), False
 
@@ -371,6 +369,10 @@ class ShiftWorld:
         )
         self.heap = Heap(self.sim, self.cell, w.items, w.config.dynamics, config.gripper, field_)
         self.task = ShiftTask(self)
+        #: Whether the world chooses each arm's next item itself (for arms that only move:
+        #: a learned policy, a user's); a controller that chooses them (the scripted cell,
+        #: whose coordination decides which) turns it off.
+        self.auto_claim = True
         self.period = w.config.control_period
         self.active: set[int] = set()
         self.failed: dict[int, float] = {}
@@ -491,15 +493,18 @@ class ShiftWorld:
             self._add(a, c, state, events[a])
             infos[agent] = self._info(a, c, state, events[a])
         self._operator()
-        busy = (self.heap.place == TABLE) | (self.heap.place == HELD)
-        if self.cleared_at is None and self.heap.in_play().any():
-            if not busy.any() and not self._pending():
-                self.cleared_at = self.t
+        if self.cleared_at is None and self.heap.in_play().any() and not self._work_left():
+            self.cleared_at = self.t
         return infos
 
-    def _pending(self) -> bool:
-        """Whether the operator still brings items this shift."""
-        return bool(self._visits) or bool(self._tips)
+    def _work_left(self) -> bool:
+        """Whether an arm at work holds an item or has one to go for (one left for a while
+        counts), or the operator still brings some this shift."""
+        if self._visits or self._tips:
+            return True
+        held = any(self.heap.held_by(a) >= 0 for a in self.active)
+        skipped = {item for (a, item) in self.task.skip if a in self.active}
+        return held or bool(skipped) or any(len(self.task.candidates(a)) for a in self.active)
 
     def _tool_frames(self) -> FloatArray:
         """(2, 4, 4) the arms' tool frames now."""
@@ -518,7 +523,7 @@ class ShiftWorld:
                 return []
             self.task.claims.pop(arm, None)
             return ["released"]
-        item = self.task.claim(arm)
+        item = self.task.claim(arm) if self.auto_claim else self.task.claims.get(arm, -1)
         if item < 0:
             return []
         result = heap.try_grasp(arm, item, tool, speed, self._grip_rng)

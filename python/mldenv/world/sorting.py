@@ -7,36 +7,50 @@ the nearest free one of its kind in its reach that its mate has not claimed), ap
 there and slow), lift, carry to over its box, lower to the drop point (the gripper opens
 over the opening), rise, and choose again; with no item, wait at its home point. Each
 waypoint is a joint target worked out once by PyBullet's inverse kinematics (the tool
-pointing down), pursued at ``gain`` times the joint gap per second.
+pointing down), pursued at ``gain`` times the joint gap per second, the command scaled
+down as a whole where a joint would pass its speed limit (so the arm keeps to the straight
+line in joint space).
 
 Two coordinations (:data:`COORDINATIONS`):
 
 - ``blind``: each arm on its own, blind to its mate and to the people (only the claims keep
   two arms off one item).
-- ``turns``: what a plant would program: the cell is cut into zones, the table into three
-  bands across the arms' line (each arm's own end, and the middle both reach into,
-  :data:`MIDDLE` wide either side of the centre) and each box's surroundings; a cycle
-  takes the zones its trip needs before it starts (its own band for an item on its own
-  end, every band for one in the middle or beyond it; its item's box), waiting at home
-  until the mate has left them, lets the bands go once the item is over its box and the
-  box once it has risen from it. Zones never taken by both arms at once keep the arms
-  apart.
+- ``turns``: what a plant would program: an arm reserves the point it works at (its item
+  while it picks it, its box while it drops into it) and goes only if no point its mate
+  has reserved lies within :data:`SEPARATION` of it across the arms' line (the x axis; its
+  mate's on its own side of it) and :data:`LATERAL` along the table (the y axis): the arms
+  reach over the table from opposite ends, so two tools that far apart in x, each on its
+  own side, keep their arms apart. It chooses, among the items it may take, the first its
+  mate's reservation lets it have; with none it waits at home. Lifted, it gives its item's
+  point up and goes to its box when it may, waiting at home (its own end, high: in no
+  one's way) until then. Waiting arms hold no reservation, so no two wait on each other.
+
+With its mate out (failed: stopped where it stood), an arm takes only the trips whose
+joint-space paths (sampled at :data:`PATH_SAMPLES` poses between waypoints, its solids as
+their holding capsules) keep :data:`CLEARANCE` from the stopped arm's surface, and comes
+back home the same way. An arm that makes no headway for :data:`STUCK` periods (held by a
+protective stop, say) gives its trip up: it backs :data:`RETREAT` straight up, and the item
+is left for a while (:data:`SKIP_SECONDS` of the task), or, holding one, it goes home and
+carries it again.
 
 Neither sees the people: under ``shield="ssm"`` the monitor slows and stops them.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
-from mldenv.sim.cell import AGENTS
-from mldenv.world.shift import HOME, ShiftWorld, box_drop_point
+from mldenv import geometry
+from mldenv.sim.cell import AGENTS, BOX_INNER_HALF, TABLE_HALF, TABLE_TOP
+from mldenv.world.kinematic import arm_model
+from mldenv.world.shift import HOME, SKIP_SECONDS, ShiftWorld, box_drop_point
 from mldenv.world.task import reaching_pose
 
-__all__ = ["APPROACH", "COORDINATIONS", "MIDDLE", "SortingCell"]
+__all__ = ["APPROACH", "COORDINATIONS", "LATERAL", "SEPARATION", "SortingCell"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -47,8 +61,22 @@ APPROACH = 0.10
 #: it: clear of the table's top (0.75 m) by the wrist's length, so that no joint-space path
 #: between the table and a box dips into the table's edge.
 CARRY = 1.0
-#: Half width (m) of the table's middle band, which both arms reach into.
-MIDDLE = 0.12
+#: Least gap (m) across the arms' line between two reserved points of the two arms, each
+#: on its own arm's side, and the greatest along the table at which that gap is asked.
+SEPARATION = 0.25
+LATERAL = 0.8
+#: Least distance (m) between a reserved point off the table (a box) and any of the mate's.
+BESIDE = 0.45
+#: A box whose inside comes closer than this (m) to the table's edge is dropped into from
+#: over the table's height.
+NEAR_TABLE = 0.15
+#: Poses sampled per joint-space leg, and the least gap (m) kept from a stopped mate.
+PATH_SAMPLES = 8
+CLEARANCE = 0.05
+#: How far (m) a stuck arm backs up before it goes on.
+RETREAT = 0.2
+#: Periods without 5 mm of headway after which an arm gives its trip up.
+STUCK = 8
 #: How near (m) a waypoint counts as reached: passing points, and the ones the gripper
 #: works at (it has its own tolerance there: these only end the wait).
 PASSING = 0.04
@@ -56,7 +84,6 @@ PASSING = 0.04
 GRIP_WAIT = 5
 #: The tool pointing down: the ``[x, y, z, w]`` quaternion of a half turn about x.
 DOWN = (1.0, 0.0, 0.0, 0.0)
-BANDS = ("band_1", "middle", "band_2")
 
 
 @dataclass
@@ -69,7 +96,9 @@ class _Arm:
     item: int = -1
     box: int = -1
     waited: int = 0
-    zones: set[str] = field(default_factory=set)
+    stalled: int = 0
+    best: float = np.inf
+    points: list[FloatArray] = field(default_factory=list)
 
 
 class SortingCell:
@@ -88,13 +117,21 @@ class SortingCell:
         if not gain > 0:
             raise ValueError(f"gain must be > 0, got {gain}")
         self.world, self.coordination, self.gain = world, coordination, gain
+        world.auto_claim = False
         self.arms = [_Arm() for _ in AGENTS]
-        self.taken: dict[str, int] = {}
+        self._mates_out: set[int] = set()
+        self._clear_cache: dict[tuple[float, ...], bool] = {}
+        models = [arm_model(world.sim, world.cell.robots[a]) for a in AGENTS]
+        # The monitor's holding capsules at given angles, and the arms' distance field: a
+        # path's clearance from a stopped mate.
+        self._capsules = geometry.SeparationMonitor(models, 0.1, 0.1, 0.0)
+        self._field = geometry.CellField(models)
 
     def reset(self) -> None:
-        """A new shift: every arm chooses afresh, no zone taken."""
+        """A new shift: every arm chooses afresh, nothing reserved."""
         self.arms = [_Arm() for _ in AGENTS]
-        self.taken = {}
+        self._mates_out = set()
+        self._clear_cache = {}
 
     def actions(self) -> dict[str, FloatArray]:
         """Each active arm's action for the next period, in [-1, 1]^6."""
@@ -103,7 +140,11 @@ class SortingCell:
             if a not in self.world.active:
                 self._let_go(a)
                 continue
+            if 1 - a not in self.world.active and a not in self._mates_out:
+                self._mates_out.add(a)
+                self._mate_stopped(a)
             self._advance(a)
+            self._headway(a)
             out[agent] = self._pursue(a)
         return out
 
@@ -127,13 +168,15 @@ class SortingCell:
             self._go(a, "descend", heap.grip_point(arm.item))
         elif arm.phase == "descend":
             self._follow_item(a)
-        elif arm.phase == "lift" and self._reached(a):
-            self._go(a, "carry", self._over_box(arm.box))
+        elif arm.phase in ("lift", "wait") and self._reached(a):
+            self._to_box(a)
+        elif arm.phase == "retreat" and self._reached(a):
+            home = np.array(HOME[AGENTS[a]])
+            self._go(a, "wait" if holding else "home", home)
         elif arm.phase == "carry" and self._reached(a):
-            self._release_zones(a, BANDS)
-            self._go(a, "lower", box_drop_point(self._box_xy(arm.box)))
+            self._go(a, "lower", self._drop_point(arm.box))
         elif arm.phase == "rise" and self._reached(a):
-            self._release_zones(a, tuple(arm.zones))
+            arm.points = []
             self._go(a, "choose", arm.waypoint)
             self._choose(a)
 
@@ -141,14 +184,13 @@ class SortingCell:
         """Arm ``a``'s next item, if there is one and (``turns``) its zones are free; else
         its home point."""
         arm, world = self.arms[a], self.world
-        item = world.task.claim(a)
-        if item >= 0:
-            box = int(world.heap.target_box[item])
-            zones = self._zones(a, float(world.heap.centres()[item][0]), box)
-            if self._take_zones(a, zones):
-                arm.item, arm.box = item, box
-                self._go(a, "approach", _above(world.heap.grip_point(item), APPROACH))
-                return
+        item = world.task.claim(
+            a, lambda i: self._fits(a, [self._item_xy(i)]) and self._clear_trip(a, i)
+        )
+        if item >= 0 and self._reserve(a, [self._item_xy(item)]):
+            arm.item, arm.box = item, int(world.heap.target_box[item])
+            self._go(a, "approach", _above(world.heap.grip_point(item), APPROACH))
+            return
         if arm.phase != "home":
             self._go(a, "home", np.array(HOME[AGENTS[a]]))
 
@@ -172,6 +214,30 @@ class SortingCell:
             None,
             0,
         )
+        arm.stalled, arm.best = 0, np.inf
+
+    def _headway(self, a: int) -> None:
+        """Gives arm ``a``'s trip up after :data:`STUCK` periods without headway to its
+        waypoint (at a waypoint, waiting for the gripper, is not stuck)."""
+        arm = self.arms[a]
+        if arm.phase == "choose" or self._reached(a):
+            arm.stalled = 0
+            return
+        gap = float(np.linalg.norm(self._tool(a) - arm.waypoint))
+        if gap < arm.best - 0.005:
+            arm.best, arm.stalled = gap, 0
+            return
+        arm.stalled += 1
+        if arm.stalled < STUCK:
+            return
+        world = self.world
+        arm.points = []
+        if world.heap.held_by(a) < 0:
+            item = world.task.claims.pop(a, -1)
+            if item >= 0:
+                world.task.skip[(a, item)] = world.t + SKIP_SECONDS
+        # Straight up, then (``retreat`` reached) home, to wait or choose again.
+        self._go(a, "retreat", _above(self._tool(a), RETREAT))
 
     def _reached(self, a: int) -> bool:
         return bool(np.linalg.norm(self._tool(a) - self.arms[a].waypoint) <= PASSING)
@@ -183,8 +249,10 @@ class SortingCell:
         if arm.target is None:
             arm.target = reaching_pose(world.sim, robot, arm.waypoint, DOWN)
         gap = arm.target - world.workspace.joint_positions(AGENTS[a])
-        action: FloatArray = np.clip(self.gain * gap / robot.max_velocity, -1.0, 1.0)
-        return action
+        action: FloatArray = self.gain * gap / robot.max_velocity
+        # Scaled as a whole, not clipped joint by joint: the arm moves along the straight
+        # line in joint space that :meth:`_clear_path` checks.
+        return action / max(1.0, float(np.abs(action).max()))
 
     def _tool(self, a: int) -> FloatArray:
         out: FloatArray = self.world.workspace.distance_frames(AGENTS[a])[3]
@@ -198,44 +266,137 @@ class SortingCell:
     def _box_xy(self, box: int) -> tuple[float, float]:
         return self.world.cell.box_xy(AGENTS[box])
 
-    # -- zones (``turns``) -------------------------------------------------------------------
+    def _mate_stopped(self, a: int) -> None:
+        """Arm ``a``'s mate has just stopped for good: a trip whose way on is not clear of
+        it is given up (the item left for a while), home by a clear way if there is one."""
+        arm, world = self.arms[a], self.world
+        holding = world.heap.held_by(a) >= 0
+        if arm.phase in ("choose", "home") or self._clear_path(a, [arm.waypoint]):
+            return
+        if not holding:
+            item = world.task.claims.pop(a, -1)
+            if item >= 0:
+                world.task.skip[(a, item)] = world.t + SKIP_SECONDS
+        home = np.array(HOME[AGENTS[a]])
+        up = _above(self._tool(a), RETREAT)
+        way = [home] if self._clear_path(a, [home]) else [up, home]
+        self._go(a, "retreat" if len(way) > 1 else ("wait" if holding else "home"), way[0])
 
-    def _zones(self, a: int, x: float, box: int) -> set[str]:
-        """The zones arm ``a``'s trip to an item at ``x`` on the table, bound for box
-        ``box``, needs: its own band if the item lies there, else every band; the box."""
-        own = BANDS[0] if a == 0 else BANDS[2]
-        side = -1.0 if a == 0 else 1.0
-        bands = {own} if side * x > MIDDLE else set(BANDS)
-        return bands | {f"box_{box}"}
+    def _clear_trip(self, a: int, item: int) -> bool:
+        """Whether arm ``a``'s trip for ``item`` (over it, down to it, up, over its box,
+        down to the drop point, up and home) keeps :data:`CLEARANCE` from its mate, if
+        the mate is out; True while both work (the reservations keep them apart)."""
+        world = self.world
+        if 1 - a in world.active:
+            return True
+        grip = world.heap.grip_point(item)
+        q = world.workspace.joint_positions(AGENTS[a])
+        # An arm waiting at home asks again every period: the same answer while neither it
+        # nor the item has moved.
+        key = (a, item, *np.round(grip, 3), *np.round(q, 3))
+        if key not in self._clear_cache:
+            box = int(world.heap.target_box[item])
+            legs = [
+                _above(grip, APPROACH),
+                grip,
+                _above(grip, APPROACH + 0.05),
+                self._over_box(box),
+                self._drop_point(box),
+                self._over_box(box),
+                np.array(HOME[AGENTS[a]]),
+            ]
+            self._clear_cache[key] = self._clear_path(a, legs)
+        return self._clear_cache[key]
 
-    def _take_zones(self, a: int, zones: set[str]) -> bool:
-        """Takes ``zones`` for arm ``a`` if none is the mate's (always, ``blind``)."""
+    def _clear_path(self, a: int, waypoints: list[FloatArray]) -> bool:
+        """Whether arm ``a``'s joint-space path through ``waypoints`` from where it stands
+        keeps :data:`CLEARANCE` from its mate standing where it is."""
+        world = self.world
+        robot = world.cell.robots[AGENTS[a]]
+        q = world.workspace.joint_positions(AGENTS[a])
+        mate = world.workspace.joint_positions(AGENTS[1 - a])
+        poses = [q]
+        for w in waypoints:
+            poses.append(reaching_pose(world.sim, robot, w, DOWN, start=poses[-1]))
+        s = np.linspace(0.0, 1.0, PATH_SAMPLES)
+        legs = itertools.pairwise(poses)
+        path = np.concatenate([p0 + s[:, None] * (p1 - p0) for p0, p1 in legs])
+        both = np.zeros((2, 6))
+        both[1 - a] = mate
+        near = np.inf
+        for qa in path:
+            caps = self._capsules.capsules(a, qa)
+            points = caps[:, None, :3] + np.linspace(0.0, 1.0, 5)[None, :, None] * (
+                caps[:, None, 3:6] - caps[:, None, :3]
+            )
+            d = self._field.distances(both, points.reshape(-1, 3))[:, 1 - a]
+            near = min(near, float((d - np.repeat(caps[:, 6], 5)).min()))
+        return near >= CLEARANCE
+
+    def _drop_point(self, box: int) -> FloatArray:
+        """(3,) where the tool lets go over box ``box``: :func:`box_drop_point`, or over the
+        table's top where the box stands close beside the table (the wrist would touch its
+        edge below it)."""
+        point = box_drop_point(self._box_xy(box))
+        x, y = self._box_xy(box)
+        gap = max(
+            abs(x) - TABLE_HALF[0] - BOX_INNER_HALF[0], abs(y) - TABLE_HALF[1] - BOX_INNER_HALF[1]
+        )
+        if gap < NEAR_TABLE:
+            point[2] = TABLE_TOP + 0.12
+        return point
+
+    # -- reservations (``turns``) ------------------------------------------------------------
+
+    def _item_xy(self, item: int) -> FloatArray:
+        out: FloatArray = self.world.heap.centres()[item][:2]
+        return out
+
+    def _to_box(self, a: int) -> None:
+        """Lifted (or waiting at home with its item): to its box if it may reserve it, else
+        home to wait, reserving nothing."""
+        arm = self.arms[a]
+        arm.points = []
+        if self._reserve(a, [np.array(self._box_xy(arm.box))]):
+            self._go(a, "carry", self._over_box(arm.box))
+        elif arm.phase != "wait":
+            self._go(a, "wait", np.array(HOME[AGENTS[a]]))
+
+    def _fits(self, a: int, points: list[FloatArray]) -> bool:
+        """Whether arm ``a`` may reserve ``points``: none too near one its mate has
+        reserved (always, ``blind``)."""
         if self.coordination == "blind":
             return True
-        if any(self.taken.get(z, a) != a for z in zones):
-            return False
-        for z in zones:
-            self.taken[z] = a
-        self.arms[a].zones |= zones
+        side = -1.0 if a == 0 else 1.0
+        for p in points:
+            for q in self.arms[1 - a].points:
+                if not (_on_table(p) and _on_table(q)):
+                    # A box beside the table: the arms come at it from above.
+                    if np.linalg.norm(p - q) < BESIDE:
+                        return False
+                    continue
+                # How far p lies from q towards a's own end, across the arms' line.
+                clearance = side * (p[0] - q[0])
+                if clearance < SEPARATION and abs(p[1] - q[1]) <= LATERAL:
+                    return False
         return True
 
-    def _release_zones(self, a: int, zones: tuple[str, ...]) -> None:
-        arm = self.arms[a]
-        for z in zones:
-            if self.taken.get(z) == a:
-                del self.taken[z]
-            arm.zones.discard(z)
+    def _reserve(self, a: int, points: list[FloatArray]) -> bool:
+        """Reserves ``points`` (x, y) for arm ``a``'s trip if it :meth:`_fits`."""
+        if not self._fits(a, points):
+            return False
+        self.arms[a].points = [np.asarray(p, dtype=np.float64) for p in points]
+        return True
 
     def _let_go(self, a: int) -> None:
-        """Arm ``a`` is out (failed, or never in): of its zones it keeps only the band its
-        tool stands over, the rest free for its mate."""
-        arm = self.arms[a]
-        if not arm.zones:
-            return
-        x, y = self._tool(a)[:2]
-        here = BANDS[0] if x < -MIDDLE else (BANDS[2] if x > MIDDLE else BANDS[1])
-        keep = here if abs(y) <= 0.45 else ""
-        self._release_zones(a, tuple(z for z in arm.zones if z != keep))
+        """Arm ``a`` is out (failed, or never in): it reserves nothing; its mate's
+        protective stop, and giving up a trip without headway, keep it off the stopped
+        arm."""
+        self.arms[a].points = []
+
+
+def _on_table(xy: FloatArray) -> bool:
+    return bool((np.abs(xy) <= np.array(TABLE_HALF)).all())
 
 
 def _above(point: npt.ArrayLike, height: float) -> FloatArray:

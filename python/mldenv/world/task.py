@@ -46,18 +46,27 @@ def reaching_pose(
     arm: UR10,
     point: npt.ArrayLike,
     orientation: Sequence[float] | None = None,
+    start: npt.ArrayLike | None = None,
 ) -> FloatArray:
     """(6,) joint angles that put ``arm``'s tool at ``point`` (and, given, its frame at
     the ``[x, y, z, w]`` ``orientation``): PyBullet's inverse kinematics from the arm's
-    current pose, clipped to its limits."""
+    current pose, clipped to its limits; or from joint angles ``start`` (6,): the arm is
+    put there for the solve and back where it was, at its speeds, after it (PyBullet's
+    ``currentPositions`` does not start the solve there)."""
+    if start is not None:
+        q, qdot = arm.joint_positions(), arm.joint_velocities()
+        arm.reset(np.clip(np.asarray(start, dtype=np.float64), arm.lower, arm.upper))
+        try:
+            return reaching_pose(sim, arm, point, orientation)
+        finally:
+            arm.reset(q, qdot)
     where = np.asarray(point, dtype=float).tolist()
+    c, link = sim.client, arm.distance_links[-1]
     if orientation is None:
-        ik = sim.client.calculateInverseKinematics(
-            arm.body, arm.distance_links[-1], where, maxNumIterations=100
-        )
+        ik = c.calculateInverseKinematics(arm.body, link, where, maxNumIterations=100)
     else:
-        ik = sim.client.calculateInverseKinematics(
-            arm.body, arm.distance_links[-1], where, list(orientation), maxNumIterations=100
+        ik = c.calculateInverseKinematics(
+            arm.body, link, where, list(orientation), maxNumIterations=100
         )
     target: FloatArray = np.clip(np.array(ik[:6]), arm.lower, arm.upper)
     return target
