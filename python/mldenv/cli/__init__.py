@@ -1,5 +1,5 @@
 """``mldenv``: train, evaluate, plot, reproduce the paper's experiment, record a demo, make
-datasets and train the segmenter.
+datasets and train the segmenter, run sorting shifts.
 
 Every command takes ``--config FILE.toml`` (training options as
 :class:`~mldenv.learning.config.TrainConfig` names them, at the top level or under
@@ -17,6 +17,7 @@ from importlib.metadata import version
 
 from mldenv.cli.arms import add_arm_parsers
 from mldenv.cli.perception import add_perception_parsers
+from mldenv.cli.shift import add_shift_parser
 
 __all__ = ["build_parser", "main"]
 
@@ -28,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     add_arm_parsers(sub)
     add_perception_parsers(sub)
+    add_shift_parser(sub)
     return parser
 
 

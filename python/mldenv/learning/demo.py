@@ -17,6 +17,7 @@ for a protective stop, and beside the arm's distance in the corner.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,7 @@ from mldenv.sim.people import body_distances
 from mldenv.world.physics import PhysicsDynamics
 from mldenv.world.workspace import View, Workspace
 
-__all__ = ["record"]
+__all__ = ["DEMO_VIEW", "FORMATS", "Painter", "perceived", "record"]
 
 FloatArray = npt.NDArray[np.float64]
 #: Each arm's colour for the points it perceives.
@@ -63,7 +64,6 @@ def record(
     controllers) and writes them to ``output`` (``.gif`` or ``.webp``): ``smooth`` frames
     per control step of ``width`` x ``height``, with the overlays of the module
     docstring; ``world`` are the cell's options (``scenario``, ``dynamics``, ...)."""
-    from PIL import Image
 
     out = Path(output)
     if out.suffix.lower() not in FORMATS:
@@ -77,32 +77,27 @@ def record(
     world.setdefault("flat_observation", policies_flat(robot_1, robot_2))
     env = SharedWorkspaceParallelEnv(render_mode="rgb_array", **world)
     w = env.world
-    frames: list[Image.Image] = []
     try:
         controllers = load_controllers(robot_1, robot_2, env, seed)
-        painter = _Painter(w, width, height)
+        painter = Painter(w, width, height)
         for i in range(episodes):
             obs, _ = env.reset(seed=seed + i)
             start_episode(controllers)
-            seen = _perceived(w)
-            frames.append(painter.frame(seen, w.t))
+            seen = perceived(w)
+            painter.add(seen, w.t)
             while env.agents:
                 q0 = {a: w.joint_positions(a) for a in AGENTS}
                 t0 = w.t
                 obs, *_ = env.step({a: act(controllers[a], a, obs[a]) for a in env.agents})
-                frames += painter.between(q0, t0, smooth, seen)
-                seen = _perceived(w)
-                frames.append(painter.frame(seen, w.t))
+                painter.frames += painter.between(q0, t0, smooth, seen)
+                seen = perceived(w)
+                painter.add(seen, w.t)
     finally:
         env.close()
-    period_ms = round(1000 * w.config.control_period / smooth)
-    frames[0].save(
-        out, save_all=True, append_images=frames[1:], duration=period_ms, loop=0, quality=70
-    )
-    return out
+    return painter.save(out, w.config.control_period / smooth)
 
 
-def _perceived(w: Workspace) -> dict[str, FloatArray]:
+def perceived(w: Workspace) -> dict[str, FloatArray]:
     """Each arm's perceived obstacle points now, (M, 3) in the world."""
     out = {}
     for agent in AGENTS:
@@ -114,7 +109,7 @@ def _perceived(w: Workspace) -> dict[str, FloatArray]:
     return out
 
 
-class _Painter:
+class Painter:
     """The frames of one workspace at one size: PyBullet's render from :data:`DEMO_VIEW`
     with the overlays of the module docstring."""
 
@@ -127,6 +122,31 @@ class _Painter:
         from PIL import ImageFont
 
         self.font = ImageFont.load_default(size=max(12, height // 30))
+        #: The frames drawn so far (:meth:`add`).
+        self.frames: list[Any] = []
+
+    def add(self, seen: dict[str, FloatArray], t: float, extra: Sequence[str] = ()) -> None:
+        """Draws the cell now (:meth:`frame`) as the next frame."""
+        self.frames.append(self.frame(seen, t, extra=extra))
+
+    def save(self, output: str | Path, seconds: float) -> Path:
+        """Writes the frames to ``output`` (``.gif`` or ``.webp``), ``seconds`` apart."""
+        out = Path(output)
+        if out.suffix.lower() not in FORMATS:
+            raise ValueError(f"output must be a {' or '.join(FORMATS)} file, got {out}")
+        if not self.frames:
+            raise ValueError("no frames to write")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        first, *rest = self.frames
+        first.save(
+            out,
+            save_all=True,
+            append_images=rest,
+            duration=round(1000 * seconds),
+            loop=0,
+            quality=70,
+        )
+        return out
 
     def between(
         self, q0: dict[str, FloatArray], t0: float, smooth: int, seen: dict[str, FloatArray]
@@ -157,9 +177,16 @@ class _Painter:
                 person.follow(walk, t1 - start)
         return frames
 
-    def frame(self, seen: dict[str, FloatArray], t: float, synced: bool = True) -> Any:
-        """The cell as PyBullet shows it at time ``t``, with the overlays;
-        ``synced=False``: PyBullet's bodies are posed by hand, draw them as they stand."""
+    def frame(
+        self,
+        seen: dict[str, FloatArray],
+        t: float,
+        synced: bool = True,
+        extra: Sequence[str] = (),
+    ) -> Any:
+        """The cell as PyBullet shows it at time ``t``, with the overlays and ``extra``
+        lines of text; ``synced=False``: PyBullet's bodies are posed by hand, draw them as
+        they stand."""
         from PIL import Image, ImageDraw
 
         w = self.w
@@ -196,6 +223,7 @@ class _Painter:
                     draw.text((u + 12, v - 22), text, fill=(255, 255, 255), font=self.font)
                 line += f"  ssm {text}"
             lines.append(line)
+        lines += extra
         draw.multiline_text((8, 6), "\n".join(lines), fill=(0, 0, 0))
         legend = LEGEND + (SHIELD_LEGEND if w.shield is not None else "")
         draw.multiline_text(

@@ -56,7 +56,7 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 
 #: Where each arm's tool waits when it has no work: over its own end of the table, high.
-HOME = {AGENTS[0]: (-0.75, 0.0, 1.05), AGENTS[1]: (0.75, 0.0, 1.05)}
+HOME = {AGENTS[0]: (-0.55, 0.0, 1.05), AGENTS[1]: (0.55, 0.0, 1.05)}
 #: Horizontal reach (m) from an arm's base axis within which its tool, pointing down,
 #: closes on an item on the table (PyBullet's inverse kinematics reaches every point of
 #: the table's top within 1.25 m to the millimetre, not 1.35 m: ``tests/world/test_shift.py``).

@@ -21,9 +21,11 @@ Two coordinations (:data:`COORDINATIONS`):
   mate's on its own side of it) and :data:`LATERAL` along the table (the y axis): the arms
   reach over the table from opposite ends, so two tools that far apart in x, each on its
   own side, keep their arms apart. It chooses, among the items it may take, the first its
-  mate's reservation lets it have; with none it waits at home. Lifted, it gives its item's
-  point up and goes to its box when it may, waiting at home (its own end, high: in no
-  one's way) until then. Waiting arms hold no reservation, so no two wait on each other.
+  mate's reservation lets it have; with none it waits at home. Lifted, it goes to its box
+  when it may reserve it too, else home (its own end, high: in no one's way) to wait; it
+  gives its item's point up once its tool has drawn back from it by the separation
+  (over its box at the latest) or is home. An arm waiting at home holds no
+  reservation, so no two wait on each other.
 
 With its mate out (failed: stopped where it stood), an arm takes only the trips whose
 joint-space paths (sampled at :data:`PATH_SAMPLES` poses between waypoints, its solids as
@@ -63,7 +65,7 @@ APPROACH = 0.10
 CARRY = 1.0
 #: Least gap (m) across the arms' line between two reserved points of the two arms, each
 #: on its own arm's side, and the greatest along the table at which that gap is asked.
-SEPARATION = 0.25
+SEPARATION = 0.2
 LATERAL = 0.8
 #: Least distance (m) between a reserved point off the table (a box) and any of the mate's.
 BESIDE = 0.45
@@ -174,14 +176,17 @@ class SortingCell:
             home = np.array(HOME[AGENTS[a]])
             self._go(a, "wait" if holding else "home", home)
         elif arm.phase == "carry" and self._reached(a):
+            arm.points = arm.points[-1:]
             self._go(a, "lower", self._drop_point(arm.box))
+        elif arm.phase == "carry" and len(arm.points) > 1 and self._left(a, arm.points[0]):
+            arm.points = arm.points[-1:]
         elif arm.phase == "rise" and self._reached(a):
             arm.points = []
             self._go(a, "choose", arm.waypoint)
             self._choose(a)
 
     def _choose(self, a: int) -> None:
-        """Arm ``a``'s next item, if there is one and (``turns``) its zones are free; else
+        """Arm ``a``'s next item, if there is one its mate's reservation lets it have; else
         its home point."""
         arm, world = self.arms[a], self.world
         item = world.task.claim(
@@ -348,16 +353,25 @@ class SortingCell:
 
     # -- reservations (``turns``) ------------------------------------------------------------
 
+    def _left(self, a: int, point: FloatArray) -> bool:
+        """Whether arm ``a``'s tool has drawn back from ``point`` (x, y) towards its own end
+        by :data:`SEPARATION`: its mate may work there."""
+        side = -1.0 if a == 0 else 1.0
+        return bool(side * (self._tool(a)[0] - point[0]) >= SEPARATION)
+
     def _item_xy(self, item: int) -> FloatArray:
         out: FloatArray = self.world.heap.centres()[item][:2]
         return out
 
     def _to_box(self, a: int) -> None:
-        """Lifted (or waiting at home with its item): to its box if it may reserve it, else
-        home to wait, reserving nothing."""
+        """Lifted (or at home with its item): to its box if it may reserve the box as
+        well, else home to wait; the item's point stays reserved until the arm has left
+        it (over its box, or home)."""
         arm = self.arms[a]
-        arm.points = []
-        if self._reserve(a, [np.array(self._box_xy(arm.box))]):
+        if arm.phase == "wait":
+            arm.points = []
+        box = np.array(self._box_xy(arm.box))
+        if self._reserve(a, [*arm.points, box]):
             self._go(a, "carry", self._over_box(arm.box))
         elif arm.phase != "wait":
             self._go(a, "wait", np.array(HOME[AGENTS[a]]))
