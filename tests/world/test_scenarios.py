@@ -104,7 +104,18 @@ def _footprint_gap(footprints: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.hypot(out[..., 0], out[..., 1]).min(axis=1)
 
 
-@pytest.mark.parametrize("name", ["in_the_way", "crossing", "lingering"])
+def test_the_operator_walks_to_the_tables_long_side_and_stays_a_while(world: Workspace) -> None:
+    for walk, _ in _draws(world, "operator", seed=5):
+        x, y = walk.lane.end
+        # By a long side (the top spans |y| <= 0.4), clear of it by the legs' reach.
+        assert abs(x) <= 0.6 + 1e-9 and 0.62 - 1e-9 <= abs(y) <= 0.72 + 1e-9
+        assert 2.0 - 1e-9 <= walk.length <= 3.5 + 1e-9
+        assert 3.0 <= walk.pause <= 5.0 and walk.speed <= sc.FASTEST + 1e-12
+        # Walks towards the table: the start is farther from it.
+        assert abs(walk.lane.start[1]) > abs(y)
+
+
+@pytest.mark.parametrize("name", ["in_the_way", "crossing", "lingering", "operator"])
 def test_no_walk_puts_a_foot_in_a_fixture(world: Workspace, name: str) -> None:
     for walk, _ in _draws(world, name, seed=3):
         a, b = np.array(walk.lane.start), np.array(walk.lane.end)

@@ -164,6 +164,11 @@ class ItemBodies:
         ]
         c = sim.client
         self._mass = [float(c.getDynamicsInfo(b, -1)[0]) for b in self.bodies]
+        for b in self.bodies:
+            # Steel on wood: a dropped bolt settles where it lands instead of rolling off.
+            c.changeDynamics(
+                b, -1, lateralFriction=0.8, rollingFriction=0.002, spinningFriction=0.002
+            )
         self._constraints: dict[int, int] = {}
         for i in range(len(self.bodies)):
             self.park(i)

@@ -50,6 +50,7 @@ from mldenv.sim.simulation import Simulation
 __all__ = [
     "KIND_BOX",
     "PLACES",
+    "REACH",
     "TOOL_CLEARANCE",
     "GripperConfig",
     "Heap",
@@ -69,11 +70,18 @@ TOOL_CLEARANCE = 0.065
 #: Poses along an arm's joint-space path over a period at which the kinematic mode looks
 #: for item contacts (the last is where it ended).
 SWEEP_SAMPLES = 6
-#: How far (m) beyond the arm's surface a pushed item comes to rest.
+#: How far (m) beyond the arm's surface a pushed item comes to rest, and the most pushes it
+#: takes at one pose to get there.
 PUSH_MARGIN = 0.005
+PUSHES = 8
 #: Least gap (m) between two items' centres when a heap is laid out in the kinematic mode,
 #: as a factor of their reaches.
 SPACING = 1.05
+#: Horizontal reach (m) from an arm's base axis within which its tool, pointing down,
+#: closes on an item on the table (PyBullet's inverse kinematics reaches every point of
+#: the table's top within 1.25 m to the millimetre: ``tests/world/test_shift.py``). Piles
+#: land within it of both arms, less the item's size, so that every item can be sorted.
+REACH = 1.25
 
 
 @dataclass(frozen=True)
@@ -242,10 +250,12 @@ class Heap:
     def _layout(
         self, rng: np.random.Generator, order: Sequence[int], centre: FloatArray, spread: float
     ) -> list[FloatArray]:
-        """Where each of ``order``'s items lands (x, y): uniform in the pile's disc, clear of
-        the other items on the table by :data:`SPACING` times their reaches (the kinematic
-        mode, whose items do not collide with each other) and of the table's edge."""
+        """Where each of ``order``'s items lands (x, y): uniform in the pile's disc, within
+        :data:`REACH` of both arms, clear of the other items on the table by
+        :data:`SPACING` times their reaches (the kinematic mode, whose items do not collide
+        with each other) and of the table's edge."""
         reach = {k: ITEM_KINDS[k].reach for k in KIND_NAMES}
+        bases = np.array([self.cell.robots[a].base_position[:2] for a in AGENTS])
         taken = [
             (self.centres()[j][:2], reach[self.kinds[j]])
             for j in np.flatnonzero(self.place == TABLE)
@@ -260,6 +270,8 @@ class Heap:
                 a, d = rng.uniform(0, 2 * math.pi), radius * math.sqrt(rng.uniform())
                 xy = centre + d * np.array([math.cos(a), math.sin(a)])
                 if (np.abs(xy) > limit).any():
+                    continue
+                if (np.linalg.norm(bases - xy, axis=1) > REACH - r).any():
                     continue
                 if self.dynamics == "physics" or all(
                     np.linalg.norm(xy - p) >= SPACING * (r + q) for p, q in taken
@@ -398,26 +410,41 @@ class Heap:
             g = gap[:, owner == k]  # (S, n_k, 2)
             if g.min() >= 0.0:
                 continue
-            step, sphere, arm = np.unravel_index(int(np.argmin(g)), g.shape)
+            first = int(np.argmax((g < 0.0).any(axis=(1, 2))))
+            arm = int(np.unravel_index(int(np.argmin(g[first])), g[first].shape)[1])
             contacts[arm] += 1
             self.last_arm[item] = arm
-            self._push(int(item), qs[step], points[owner == k][sphere], -float(g.min()))
+            # Pushed along with the arm from where it met the item to where it stopped.
+            for q in qs[first:]:
+                # A tool pressing down squeezes the item out sideways in small steps.
+                for _ in range(PUSHES):
+                    if self.place[item] != TABLE or not self._push(int(item), q):
+                        break
         return contacts
 
-    def _push(self, item: int, q: FloatArray, point: FloatArray, depth: float) -> None:
-        """Moves ``item`` out of the arms at joint angles ``q`` (2, 6): along the horizontal
-        gradient of their distance at its deepest ``point``, by the depth and a margin."""
+    def _push(self, item: int, q: FloatArray) -> bool:
+        """Moves ``item`` out of the arms at joint angles ``q`` (2, 6), if they reach into
+        it (whether they did): along the horizontal gradient of their distance at its
+        deepest sphere, by the depth and a margin; off the table's edge, it falls."""
         assert self.field is not None
+        frame = _frames(self.position[item], self.orientation[item])[0]
+        spheres = self._spheres[item]
+        points = spheres[:, :3] @ frame[:3, :3].T + frame[:3, 3]
+        gaps = self.field.distances(q, points)[:, : len(AGENTS)].min(axis=1) - spheres[:, 3]
+        deepest = int(np.argmin(gaps))
+        if gaps[deepest] >= 0.0:
+            return False
         h = 1e-3
-        probe = point[None] + np.array([[h, 0, 0], [-h, 0, 0], [0, h, 0], [0, -h, 0]])
+        probe = points[deepest] + np.array([[h, 0, 0], [-h, 0, 0], [0, h, 0], [0, -h, 0]])
         d = self.field.distances(q, probe)[:, : len(AGENTS)].min(axis=1)
         grad = np.array([d[0] - d[1], d[2] - d[3], 0.0])
         norm = float(np.linalg.norm(grad))
         direction = grad / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
-        self.position[item] += direction * (depth + PUSH_MARGIN)
+        self.position[item] += direction * (-float(gaps[deepest]) + PUSH_MARGIN)
         centre = self.centres()[item]
         if (np.abs(centre[:2]) > np.array(TABLE_HALF)).any():
             self._fall(item)
+        return True
 
     def _fall(self, item: int) -> None:
         """The kinematic mode drops ``item`` straight down from where it is: into the box

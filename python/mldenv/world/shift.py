@@ -37,7 +37,7 @@ from mldenv.sim.cell import AGENTS, BOX_HEIGHT, SHARED_ACCESS, TABLE_HALF
 from mldenv.sim.items import KIND_NAMES
 from mldenv.sim.people import Walk
 from mldenv.world.config import LAYOUTS, WorkspaceConfig
-from mldenv.world.heap import DROPPED, TABLE, GripperConfig, Heap
+from mldenv.world.heap import DROPPED, REACH, TABLE, GripperConfig, Heap
 from mldenv.world.kinematic import KinematicDynamics, arm_model
 from mldenv.world.observation import ArmState
 from mldenv.world.physics import ITEM_CONTACT
@@ -57,10 +57,6 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Where each arm's tool waits when it has no work: over its own end of the table, high.
 HOME = {AGENTS[0]: (-0.55, 0.0, 1.05), AGENTS[1]: (0.55, 0.0, 1.05)}
-#: Horizontal reach (m) from an arm's base axis within which its tool, pointing down,
-#: closes on an item on the table (PyBullet's inverse kinematics reaches every point of
-#: the table's top within 1.25 m to the millimetre, not 1.35 m: ``tests/world/test_shift.py``).
-REACH = 1.25
 #: Attempts at an item before an arm leaves it for a while, and how long (s).
 ATTEMPTS = 3
 SKIP_SECONDS = 10.0

@@ -22,7 +22,8 @@ Two coordinations (:data:`COORDINATIONS`):
   reach over the table from opposite ends, so two tools that far apart in x, each on its
   own side, keep their arms apart. It chooses, among the items it may take, the first its
   mate's reservation lets it have; with none it waits at home. Lifted, it goes to its box
-  when it may reserve it too, else home (its own end, high: in no one's way) to wait; it
+  when it may reserve the box and the way there (no other work within the separation of
+  that path, no crossing), else home (its own end, high: in no one's way) to wait; it
   gives its item's point up once its tool has drawn back from it by the separation
   (over its box at the latest) or is home. An arm waiting at home holds no
   reservation, so no two wait on each other.
@@ -178,8 +179,8 @@ class SortingCell:
         elif arm.phase == "carry" and self._reached(a):
             arm.points = arm.points[-1:]
             self._go(a, "lower", self._drop_point(arm.box))
-        elif arm.phase == "carry" and len(arm.points) > 1 and self._left(a, arm.points[0]):
-            arm.points = arm.points[-1:]
+        elif arm.phase == "carry" and len(arm.points) > 2 and self._left(a, arm.points[0]):
+            arm.points = arm.points[1:]
         elif arm.phase == "rise" and self._reached(a):
             arm.points = []
             self._go(a, "choose", arm.waypoint)
@@ -371,27 +372,31 @@ class SortingCell:
         if arm.phase == "wait":
             arm.points = []
         box = np.array(self._box_xy(arm.box))
-        if self._reserve(a, [*arm.points, box]):
+        path = np.stack([self._tool(a)[:2], box])
+        if self._reserve(a, [*arm.points, path, box]):
             self._go(a, "carry", self._over_box(arm.box))
         elif arm.phase != "wait":
             self._go(a, "wait", np.array(HOME[AGENTS[a]]))
 
     def _fits(self, a: int, points: list[FloatArray]) -> bool:
-        """Whether arm ``a`` may reserve ``points``: none too near one its mate has
-        reserved (always, ``blind``)."""
+        """Whether arm ``a`` may reserve ``points`` (points (2,), and the paths of its
+        carries as (2, 2) segments): none too near one its mate has reserved (always,
+        ``blind``)."""
         if self.coordination == "blind":
             return True
         side = -1.0 if a == 0 else 1.0
         for p in points:
             for q in self.arms[1 - a].points:
-                if not (_on_table(p) and _on_table(q)):
+                if p.ndim == 2 or q.ndim == 2:
+                    # A carry's path: no other work beside it, no crossing.
+                    if _segment_gap(_segment(p), _segment(q)) < SEPARATION:
+                        return False
+                elif not (_on_table(p) and _on_table(q)):
                     # A box beside the table: the arms come at it from above.
                     if np.linalg.norm(p - q) < BESIDE:
                         return False
-                    continue
-                # How far p lies from q towards a's own end, across the arms' line.
-                clearance = side * (p[0] - q[0])
-                if clearance < SEPARATION and abs(p[1] - q[1]) <= LATERAL:
+                elif side * (p[0] - q[0]) < SEPARATION and abs(p[1] - q[1]) <= LATERAL:
+                    # Too little clearance from q towards a's own end, across the line.
                     return False
         return True
 
@@ -407,6 +412,33 @@ class SortingCell:
         protective stop, and giving up a trip without headway, keep it off the stopped
         arm."""
         self.arms[a].points = []
+
+
+def _segment(e: FloatArray) -> FloatArray:
+    """(2, 2) a reservation as a segment (a point: both ends the same)."""
+    out: FloatArray = e if e.ndim == 2 else np.stack([e, e])
+    return out
+
+
+def _segment_gap(s: FloatArray, u: FloatArray) -> float:
+    """The least distance between two (2, 2) segments in the plane (zero where they
+    cross)."""
+    (a, b), (c, d) = s, u
+
+    def cross(o: FloatArray, p: FloatArray, q: FloatArray) -> float:
+        return float((p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0]))
+
+    d1, d2, d3, d4 = cross(c, d, a), cross(c, d, b), cross(a, b, c), cross(a, b, d)
+    if d1 * d2 < 0 and d3 * d4 < 0:
+        return 0.0
+
+    def to_segment(p: FloatArray, e0: FloatArray, e1: FloatArray) -> float:
+        v = e1 - e0
+        length2 = float(v @ v)
+        f = 0.0 if length2 < 1e-18 else min(max(float((p - e0) @ v) / length2, 0.0), 1.0)
+        return float(np.linalg.norm(p - (e0 + f * v)))
+
+    return min(to_segment(a, c, d), to_segment(b, c, d), to_segment(c, a, b), to_segment(d, a, b))
 
 
 def _on_table(xy: FloatArray) -> bool:
