@@ -13,8 +13,9 @@ The package's parts, in layer order (each imports only the ones before it; a tes
 - :mod:`mldenv.learning`: PPO for both arms, evaluation, the experiment;
 - :mod:`mldenv.bench`, :mod:`mldenv.cli`: the benchmarks and the command line.
 
-Importing the package registers ``mldenv/SharedWorkspace-v0`` with Gymnasium: ``make``
-builds the one-arm env, ``make_vec`` the batched kinematic vector env
+Importing the package registers ``mldenv/SharedWorkspace-v0`` and ``mldenv/Shift-v0`` (a
+segregation shift: :mod:`mldenv.envs.shift`) with Gymnasium: ``make`` builds the one-arm
+env, ``make_vec`` the batched kinematic vector env
 (:mod:`mldenv.envs.vector`; ``vectorization_mode="sync"`` for Gymnasium's own over copies of
 the one-arm env, as the physics mode and the camera sources need).
 """
@@ -25,15 +26,19 @@ from mldenv import geometry
 from mldenv._core import __version__
 from mldenv.envs.parallel import SharedWorkspaceParallelEnv, parallel_env
 from mldenv.envs.shared_workspace import SharedWorkspaceEnv
+from mldenv.envs.shift import ShiftEnv, ShiftParallelEnv, shift_parallel_env
 from mldenv.envs.vector import SharedWorkspaceVectorEnv
 
 __all__ = [
     "SharedWorkspaceEnv",
     "SharedWorkspaceParallelEnv",
     "SharedWorkspaceVectorEnv",
+    "ShiftEnv",
+    "ShiftParallelEnv",
     "__version__",
     "geometry",
     "parallel_env",
+    "shift_parallel_env",
 ]
 
 gymnasium.register(
@@ -42,3 +47,4 @@ gymnasium.register(
     vector_entry_point="mldenv.envs.vector:SharedWorkspaceVectorEnv",
     max_episode_steps=40,
 )
+gymnasium.register(id="mldenv/Shift-v0", entry_point="mldenv.envs.shift:ShiftEnv")

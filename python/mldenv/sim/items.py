@@ -166,8 +166,15 @@ class ItemBodies:
         self._mass = [float(c.getDynamicsInfo(b, -1)[0]) for b in self.bodies]
         for b in self.bodies:
             # Steel on wood: a dropped bolt settles where it lands instead of rolling off.
+            # Never asleep: a body's sleep is not part of PyBullet's saved state, so a heap
+            # that slept in one shift would step differently from the next shift's start.
             c.changeDynamics(
-                b, -1, lateralFriction=0.8, rollingFriction=0.002, spinningFriction=0.002
+                b,
+                -1,
+                lateralFriction=0.8,
+                rollingFriction=0.002,
+                spinningFriction=0.002,
+                activationState=c.ACTIVATION_STATE_DISABLE_SLEEPING,
             )
         self._constraints: dict[int, int] = {}
         for i in range(len(self.bodies)):

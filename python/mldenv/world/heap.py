@@ -209,14 +209,16 @@ class Heap:
         kinds: Sequence[str],
         centre: npt.ArrayLike,
         spread: float,
+        dropped: bool = True,
         drop: tuple[float, float] = (0.05, 0.15),
     ) -> list[int]:
         """Puts pool items of ``kinds`` onto the table in a pile about ``centre`` (x, y)
-        of radius ``spread`` (m): in the physics mode dropped from ``drop`` metres over
-        the table at random orientations (they fall during the next periods: a batch an
-        operator tips); in the kinematic mode laid at rest, no two touching. Returns the
-        items' indices; ValueError if the pool lacks enough of a kind or the pile does
-        not fit on the table."""
+        of radius ``spread`` (m): ``dropped`` (the physics mode: a batch an operator
+        tips), from ``drop`` metres over the table at random orientations, falling during
+        the next periods; else laid at rest, no two touching (always in the kinematic
+        mode: a heap that was dropped before the shift began is at rest, and lays out
+        the same in both modes). Returns the items' indices; ValueError if the pool lacks
+        enough of a kind or the pile does not fit on the table."""
         chosen: list[int] = []
         for name in sorted(set(kinds)):
             need = sum(1 for k in kinds if k == name)
@@ -228,15 +230,16 @@ class Heap:
                 )
             chosen += [int(i) for i in free[:need]]
         order = [chosen[j] for j in rng.permutation(len(chosen))]
-        placed = self._layout(rng, order, np.asarray(centre, dtype=np.float64), spread)
+        falls = dropped and self.dynamics == "physics"
+        placed = self._layout(rng, order, np.asarray(centre, dtype=np.float64), spread, falls)
         for i, xy in zip(order, placed, strict=True):
             kind = ITEM_KINDS[self.kinds[i]]
             yaw = float(rng.uniform(-math.pi, math.pi))
             orn = lying_orientation(kind, yaw)
-            lift = float(rng.uniform(*drop)) if self.dynamics == "physics" else 0.0
+            lift = float(rng.uniform(*drop)) if falls else 0.0
             centre_world = np.array([xy[0], xy[1], TABLE_TOP + kind.centre_height + lift])
             pos = centre_world - _rotate(orn, np.asarray(kind.centre))
-            if self.dynamics == "physics":
+            if falls:
                 tilt = rng.uniform(-0.4, 0.4, 2)
                 orn = multiply_quaternions(_tilt(float(tilt[0]), float(tilt[1])), orn)
             self.items.place(i, pos, orn)
@@ -248,12 +251,17 @@ class Heap:
         return order
 
     def _layout(
-        self, rng: np.random.Generator, order: Sequence[int], centre: FloatArray, spread: float
+        self,
+        rng: np.random.Generator,
+        order: Sequence[int],
+        centre: FloatArray,
+        spread: float,
+        falls: bool,
     ) -> list[FloatArray]:
         """Where each of ``order``'s items lands (x, y): uniform in the pile's disc, within
-        :data:`REACH` of both arms, clear of the other items on the table by
-        :data:`SPACING` times their reaches (the kinematic mode, whose items do not collide
-        with each other) and of the table's edge."""
+        :data:`REACH` of both arms, and (laid at rest, not ``falls``) clear of the other
+        items on the table by :data:`SPACING` times their reaches, and of the table's
+        edge."""
         reach = {k: ITEM_KINDS[k].reach for k in KIND_NAMES}
         bases = np.array([self.cell.robots[a].base_position[:2] for a in AGENTS])
         taken = [
@@ -273,9 +281,7 @@ class Heap:
                     continue
                 if (np.linalg.norm(bases - xy, axis=1) > REACH - r).any():
                     continue
-                if self.dynamics == "physics" or all(
-                    np.linalg.norm(xy - p) >= SPACING * (r + q) for p, q in taken
-                ):
+                if falls or all(np.linalg.norm(xy - p) >= SPACING * (r + q) for p, q in taken):
                     break
             else:
                 raise ValueError(

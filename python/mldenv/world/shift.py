@@ -365,10 +365,12 @@ class ShiftWorld:
         )
         self.heap = Heap(self.sim, self.cell, w.items, w.config.dynamics, config.gripper, field_)
         self.task = ShiftTask(self)
-        #: Whether the world chooses each arm's next item itself (for arms that only move:
-        #: a learned policy, a user's); a controller that chooses them (the scripted cell,
-        #: whose coordination decides which) turns it off.
-        self.auto_claim = True
+        #: The arms whose next item the world chooses itself (arms that only move: a learned
+        #: policy's, a user's); a controller that chooses them (the scripted cell, whose
+        #: coordination decides which) takes its arms out.
+        self.auto_claim = set(range(len(AGENTS)))
+        #: Each arm's state after the last period (or the reset), as its env observes it.
+        self.states: dict[str, ArmState] = {}
         self.period = w.config.control_period
         self.active: set[int] = set()
         self.failed: dict[int, float] = {}
@@ -384,12 +386,26 @@ class ShiftWorld:
         self.cleared_at: float | None = None
         self._tools_before = self._tool_frames()
         self._speeds = np.zeros(len(AGENTS))
+        # The physics' snapshot every shift starts from (:meth:`reset`), taken at the first
+        # shift's start, not here: controllers built beside the world read PyBullet too.
+        self._built: int | None = None
 
     # -- a new shift -------------------------------------------------------------------------
 
     def reset(self, seed: int) -> None:
         """A new shift: the arms at their start poses, the heap dropped in piles, the
         people's first walks (the operator's visits drawn)."""
+        if self._built is None and self.workspace.config.dynamics == "physics":
+            # The physics' state at the first shift's start, taken once (its contact
+            # caches too): every shift starts from it, so that a seed gives the same shift
+            # however many came before. The first start is made twice: PyBullet keeps
+            # what a snapshot does not (the pairs it has met), and the second start is
+            # the one every later start repeats.
+            self._built = self.sim.client.saveState()
+            self._start(seed)
+        self._start(seed)
+
+    def _start(self, seed: int) -> None:
         # Separate streams: the walks, the heap and the gripper draw the same whatever the
         # controllers do (one grasp more or less changes no one's walk).
         walks, heap, grip = np.random.SeedSequence(seed).spawn(3)
@@ -397,6 +413,8 @@ class ShiftWorld:
         self._rng, self._walk_rng = rng, np.random.default_rng(walks)
         self._grip_rng = np.random.default_rng(grip)
         w, cfg = self.workspace, self.config
+        if self._built is not None:
+            self.sim.client.restoreState(self._built)
         w.reset(self._walk_rng)
         self.heap.reset()
         self.task.reset()
@@ -413,7 +431,7 @@ class ShiftWorld:
         for pile in piles:
             if len(pile):
                 centre = rng.uniform(-region, region)
-                self.heap.tip(rng, [str(k) for k in pile], centre, cfg.pile_spread)
+                self.heap.tip(rng, [str(k) for k in pile], centre, cfg.pile_spread, dropped=False)
         self.heap.settle(SETTLE_STEPS)
         self._visits = []
         if cfg.scenario == "operator":
@@ -428,6 +446,8 @@ class ShiftWorld:
         self._tips = []
         self._tools_before = self._tool_frames()
         self._speeds = np.zeros(len(AGENTS))
+        self.states = {a: w.state(a) for a in AGENTS}
+        self._claim()
 
     def _send_operator_later(self) -> None:
         """Parks the operator (slot 0) outside until their next visit: a walk that starts
@@ -481,17 +501,25 @@ class ShiftWorld:
             if arm >= 0:
                 events[arm].append("sorted" if right else "wrong_box")
         self.heap.landed.clear()
+        self._operator()
+        self._claim()
         infos = {}
         for a, agent in enumerate(AGENTS):
             c = collisions[agent]
             c[ITEM_CONTACT] = int(c.get(ITEM_CONTACT, 0)) + int(knocks[a])
             state = w.state(agent, {k: v for k, v in c.items() if k != ITEM_CONTACT})
+            self.states[agent] = state
             self._add(a, c, state, events[a])
             infos[agent] = self._info(a, c, state, events[a])
-        self._operator()
         if self.cleared_at is None and self.heap.in_play().any() and not self._work_left():
             self.cleared_at = self.t
         return infos
+
+    def _claim(self) -> None:
+        """The next item of every arm at work whose items the world chooses and that has
+        none (or whose item is gone)."""
+        for a in sorted(self.auto_claim & self.active):
+            self.task.claim(a)
 
     def _work_left(self) -> bool:
         """Whether an arm at work holds an item or has one to go for (one left for a while
@@ -519,7 +547,7 @@ class ShiftWorld:
                 return []
             self.task.claims.pop(arm, None)
             return ["released"]
-        item = self.task.claim(arm) if self.auto_claim else self.task.claims.get(arm, -1)
+        item = self.task.claims.get(arm, -1)
         if item < 0:
             return []
         result = heap.try_grasp(arm, item, tool, speed, self._grip_rng)

@@ -112,15 +112,26 @@ class SortingCell:
         coordination: ``"blind"`` or ``"turns"``.
         gain: joint pursuit's gain, 1/s (at 3 an arm covers 90% of a joint gap in a
             0.3 s period).
+        arms: the arms it drives (the others another controller's: a learner's).
     """
 
-    def __init__(self, world: ShiftWorld, coordination: str = "turns", gain: float = 3.0) -> None:
+    def __init__(
+        self,
+        world: ShiftWorld,
+        coordination: str = "turns",
+        gain: float = 3.0,
+        arms: tuple[str, ...] = AGENTS,
+    ) -> None:
         if coordination not in COORDINATIONS:
             raise ValueError(f"coordination must be one of {COORDINATIONS}, got {coordination!r}")
         if not gain > 0:
             raise ValueError(f"gain must be > 0, got {gain}")
+        unknown = sorted(set(arms) - set(AGENTS))
+        if unknown or not arms:
+            raise ValueError(f"arms must name one or both of {AGENTS}, got {list(arms)}")
         self.world, self.coordination, self.gain = world, coordination, gain
-        world.auto_claim = False
+        self.driven = tuple(AGENTS.index(a) for a in AGENTS if a in arms)
+        world.auto_claim -= set(self.driven)
         self.arms = [_Arm() for _ in AGENTS]
         self._mates_out: set[int] = set()
         self._clear_cache: dict[tuple[float, ...], bool] = {}
@@ -140,6 +151,8 @@ class SortingCell:
         """Each active arm's action for the next period, in [-1, 1]^6."""
         out = {}
         for a, agent in enumerate(AGENTS):
+            if a not in self.driven:
+                continue
             if a not in self.world.active:
                 self._let_go(a)
                 continue
