@@ -91,6 +91,20 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_table_dataset(args: argparse.Namespace) -> int:
+    from mldenv.perception.tablegen import TableDatasetConfig, generate_table
+
+    given = overrides(args, ["shifts", "frames", "every", "num_points", "seed"])
+    try:
+        config = TableDatasetConfig.from_dict(given)
+        manifest = generate_table(args.output, config, progress=not args.quiet)
+    except ValueError as e:
+        raise SystemExit(f"mldenv perception table-dataset: {e}") from None
+    clouds = sum(s["samples"] for s in manifest["shards"])
+    print(f"wrote {clouds} clouds of the camera over the table to {args.output}")
+    return 0
+
+
 def cmd_perception_train(args: argparse.Namespace) -> int:
     from mldenv.perception.training import SegTrainConfig, checkpoint_config, train
 
@@ -273,6 +287,20 @@ def add_perception_parsers(sub: argparse._SubParsersAction[argparse.ArgumentPars
 
     parser = sub.add_parser("perception", help="the point-cloud segmenter (PointNet)")
     psub = parser.add_subparsers(dest="perception_command", required=True)
+
+    p = psub.add_parser(
+        "table-dataset",
+        help="annotated clouds of the camera over the table during scripted shifts (what "
+        "the pointnet source's item segmenter learns from)",
+    )
+    p.add_argument("--output", default="data/table", help="dataset directory (resumed if present)")
+    p.add_argument("--shifts", type=int, help="shifts run (40)")
+    p.add_argument("--frames", type=int, help="clouds taken per shift (10)")
+    p.add_argument("--every", type=int, help="control periods between two clouds (12)")
+    p.add_argument("--num-points", dest="num_points", type=int, help="points per cloud (1024)")
+    p.add_argument("--seed", type=int, help="held-out data: a seed never used in training (0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_table_dataset)
 
     p = psub.add_parser("train", help="train the segmenter on an annotated dataset")
     p.add_argument("--dataset", required=True, help="the training dataset's directory")

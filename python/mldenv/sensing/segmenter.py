@@ -52,6 +52,7 @@ __all__ = [
     "point_features",
     "save_segmenter",
     "shipped_segmenter",
+    "shipped_table_segmenter",
 ]
 
 #: The version of ``model.pt``'s layout (1: the network alone, reading coordinates).
@@ -173,6 +174,16 @@ def shipped_segmenter() -> Path:
     path = Path(str(files("mldenv") / "assets" / "perception" / "pointnet.pt"))
     if not path.is_file():
         raise FileNotFoundError(f"this install ships no PointNet ({path})")
+    return path
+
+
+def shipped_table_segmenter() -> Path:
+    """The shipped segmenter of the camera over the table (the ``pointnet`` source's items
+    in a shift: :mod:`mldenv.world.itemsight`; ``TRAINED.md`` beside it gives the command
+    that reproduces it)."""
+    path = Path(str(files("mldenv") / "assets" / "perception" / "table" / "model.pt"))
+    if not path.is_file():
+        raise FileNotFoundError(f"this install ships no table segmenter ({path})")
     return path
 
 

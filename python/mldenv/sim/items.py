@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mldenv import geometry
+from mldenv.sim.shapes import inertial_frame
 from mldenv.sim.simulation import Simulation
 
 __all__ = [
@@ -164,6 +166,10 @@ class ItemBodies:
         ]
         c = sim.client
         self._mass = [float(c.getDynamicsInfo(b, -1)[0]) for b in self.bodies]
+        # PyBullet's base pose is the inertial frame's (the centre of mass): the items'
+        # poses here are their URDF frames', converted in place() and poses().
+        self._inertial = [inertial_frame(sim, b, -1) for b in self.bodies]
+        self._frame = [geometry.invert_transform(m) for m in self._inertial]
         for b in self.bodies:
             # Steel on wood: a dropped bolt settles where it lands instead of rolling off.
             # Never asleep: a body's sleep is not part of PyBullet's saved state, so a heap
@@ -199,22 +205,25 @@ class ItemBodies:
         self.sim.client.changeDynamics(self.bodies[i], -1, mass=self._mass[i])
 
     def place(self, i: int, position: npt.ArrayLike, orientation: npt.ArrayLike) -> None:
-        """Puts item ``i`` at a PyBullet pose ((3,) position, (4,) ``[x, y, z, w]``), at
+        """Puts item ``i``'s URDF frame at a pose ((3,) position, (4,) ``[x, y, z, w]``), at
         rest."""
         c = self.sim.client
-        pos = np.asarray(position, dtype=np.float64).tolist()
-        orn = np.asarray(orientation, dtype=np.float64).tolist()
-        c.resetBasePositionAndOrientation(self.bodies[i], pos, orn)
+        frame = geometry.pose_to_matrix(position, orientation)
+        pos, orn = geometry.matrix_to_pose(frame @ self._inertial[i])
+        c.resetBasePositionAndOrientation(self.bodies[i], pos.tolist(), orn.tolist())
         c.resetBaseVelocity(self.bodies[i], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
 
     def poses(self) -> tuple[FloatArray, FloatArray]:
-        """(M, 3) positions and (M, 4) ``[x, y, z, w]`` orientations, as PyBullet has them."""
+        """(M, 3) positions and (M, 4) ``[x, y, z, w]`` orientations of the items' URDF
+        frames, as PyBullet has the bodies."""
         c = self.sim.client
         states = [c.getBasePositionAndOrientation(b) for b in self.bodies]
-        return (
-            np.array([s[0] for s in states], dtype=np.float64).reshape(-1, 3),
-            np.array([s[1] for s in states], dtype=np.float64).reshape(-1, 4),
-        )
+        if not states:
+            return np.zeros((0, 3)), np.zeros((0, 4))
+        bases = geometry.poses_to_matrices([s[0] for s in states], [s[1] for s in states])
+        frames = bases @ np.array(self._frame)
+        out = [geometry.matrix_to_pose(f) for f in frames]
+        return np.array([p for p, _ in out]), np.array([q for _, q in out])
 
     def attach(self, i: int, arm_body: int, link: int) -> None:
         """Holds item ``i`` where it is now relative to ``arm_body``'s ``link``, by a

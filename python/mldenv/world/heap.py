@@ -74,9 +74,9 @@ SWEEP_SAMPLES = 6
 #: takes at one pose to get there.
 PUSH_MARGIN = 0.005
 PUSHES = 8
-#: Least gap (m) between two items' centres when a heap is laid out in the kinematic mode,
-#: as a factor of their reaches.
-SPACING = 1.05
+#: Least gap (m) between two items laid out at rest, beyond their reaches: more than the
+#: camera's clustering radius, so that it tells them apart.
+SPACING = 0.015
 #: Horizontal reach (m) from an arm's base axis within which its tool, pointing down,
 #: closes on an item on the table (PyBullet's inverse kinematics reaches every point of
 #: the table's top within 1.25 m to the millimetre: ``tests/world/test_shift.py``). Piles
@@ -191,6 +191,15 @@ class Heap:
         out: FloatArray = self.centres()[i] + np.array([0.0, 0.0, lift])
         return out
 
+    def nearest_free(self, point: FloatArray) -> int:
+        """The item free on the table whose grip point lies nearest ``point`` (3,), -1 if
+        none is."""
+        free = np.flatnonzero(self.place == TABLE)
+        if not len(free):
+            return -1
+        grips = np.array([self.grip_point(int(i)) for i in free])
+        return int(free[int(np.argmin(np.linalg.norm(grips - point, axis=1)))])
+
     def held_by(self, arm: int) -> int:
         """The item arm ``arm`` holds, -1 if none."""
         held = np.flatnonzero(self.holder == arm)
@@ -211,6 +220,7 @@ class Heap:
         spread: float,
         dropped: bool = True,
         drop: tuple[float, float] = (0.05, 0.15),
+        partial: bool = False,
     ) -> list[int]:
         """Puts pool items of ``kinds`` onto the table in a pile about ``centre`` (x, y)
         of radius ``spread`` (m): ``dropped`` (the physics mode: a batch an operator
@@ -218,7 +228,8 @@ class Heap:
         the next periods; else laid at rest, no two touching (always in the kinematic
         mode: a heap that was dropped before the shift began is at rest, and lays out
         the same in both modes). Returns the items' indices; ValueError if the pool lacks
-        enough of a kind or the pile does not fit on the table."""
+        enough of a kind or the pile does not fit on the table (``partial``: the items that
+        find no room stay in the pool)."""
         chosen: list[int] = []
         for name in sorted(set(kinds)):
             need = sum(1 for k in kinds if k == name)
@@ -231,8 +242,10 @@ class Heap:
             chosen += [int(i) for i in free[:need]]
         order = [chosen[j] for j in rng.permutation(len(chosen))]
         falls = dropped and self.dynamics == "physics"
-        placed = self._layout(rng, order, np.asarray(centre, dtype=np.float64), spread, falls)
-        for i, xy in zip(order, placed, strict=True):
+        spot = np.asarray(centre, dtype=np.float64)
+        placed = self._layout(rng, order, spot, spread, falls, partial)
+        order = [i for i, xy in zip(order, placed, strict=True) if xy is not None]
+        for i, xy in zip(order, [xy for xy in placed if xy is not None], strict=True):
             kind = ITEM_KINDS[self.kinds[i]]
             yaw = float(rng.uniform(-math.pi, math.pi))
             orn = lying_orientation(kind, yaw)
@@ -257,18 +270,19 @@ class Heap:
         centre: FloatArray,
         spread: float,
         falls: bool,
-    ) -> list[FloatArray]:
+        partial: bool,
+    ) -> list[FloatArray | None]:
         """Where each of ``order``'s items lands (x, y): uniform in the pile's disc, within
         :data:`REACH` of both arms, and (laid at rest, not ``falls``) clear of the other
-        items on the table by :data:`SPACING` times their reaches, and of the table's
-        edge."""
+        items on the table by :data:`SPACING` beyond their reaches, and of the table's
+        edge; None for an item that finds no room (``partial``), else ValueError."""
         reach = {k: ITEM_KINDS[k].reach for k in KIND_NAMES}
         bases = np.array([self.cell.robots[a].base_position[:2] for a in AGENTS])
         taken = [
             (self.centres()[j][:2], reach[self.kinds[j]])
             for j in np.flatnonzero(self.place == TABLE)
         ]
-        out = []
+        out: list[FloatArray | None] = []
         limit = np.array(TABLE_HALF) - 0.05
         for i in order:
             r = reach[self.kinds[i]]
@@ -281,12 +295,16 @@ class Heap:
                     continue
                 if (np.linalg.norm(bases - xy, axis=1) > REACH - r).any():
                     continue
-                if falls or all(np.linalg.norm(xy - p) >= SPACING * (r + q) for p, q in taken):
+                if falls or all(np.linalg.norm(xy - p) >= r + q + SPACING for p, q in taken):
                     break
             else:
-                raise ValueError(
-                    f"a pile of {len(order)} items about {tuple(centre)} does not fit on the table"
-                )
+                if not partial:
+                    raise ValueError(
+                        f"a pile of {len(order)} items about {tuple(centre)} does not fit on "
+                        "the table within both arms' reach"
+                    )
+                out.append(None)
+                continue
             taken.append((xy, r))
             out.append(xy)
         return out

@@ -33,11 +33,14 @@ import numpy as np
 import numpy.typing as npt
 
 from mldenv import geometry
+from mldenv.sensing.backends import make_camera
+from mldenv.sensing.pointcloud import PointCloudSensor
 from mldenv.sim.cell import AGENTS, BOX_HEIGHT, SHARED_ACCESS, TABLE_HALF
 from mldenv.sim.items import KIND_NAMES
 from mldenv.sim.people import Walk
 from mldenv.world.config import LAYOUTS, WorkspaceConfig
-from mldenv.world.heap import DROPPED, REACH, TABLE, GripperConfig, Heap
+from mldenv.world.heap import DROPPED, KIND_BOX, REACH, GripperConfig, Heap
+from mldenv.world.itemsight import TABLE_CAMERA, CameraSight, Sight, TrueSight
 from mldenv.world.kinematic import KinematicDynamics, arm_model
 from mldenv.world.observation import ArmState
 from mldenv.world.physics import ITEM_CONTACT
@@ -183,6 +186,19 @@ class ShiftConfig:
         return cls(**options)
 
 
+def _table_labeller() -> Callable[[FloatArray], npt.NDArray[np.int64]]:
+    """The shipped table segmenter as a function of a cloud's (N, 3) world points."""
+    # Imported here: torch is needed only by the PointNet source.
+    from mldenv.sensing.segmenter import Segmenter, shipped_table_segmenter
+
+    segmenter = Segmenter(shipped_table_segmenter(), self_filter=None)
+
+    def labels(points: FloatArray) -> npt.NDArray[np.int64]:
+        return segmenter.labels(points)
+
+    return labels
+
+
 def _integer(name: str, value: object, least: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < least:
         raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
@@ -231,16 +247,19 @@ class ShiftMetrics:
 
 
 class ShiftTask:
-    """The work each arm is given: which kinds it sorts, the item it goes for, where it
-    takes it.
+    """The work each arm is given: which kinds it sorts, the item it goes for (by its key
+    in what the arms see of the heap, :mod:`~mldenv.world.itemsight`), where it takes it.
 
     Args:
         world: the shift's world.
+        sight: what the arms know of the items on the table.
     """
 
-    def __init__(self, world: ShiftWorld) -> None:
-        self.world = world
+    def __init__(self, world: ShiftWorld, sight: Sight) -> None:
+        self.world, self.sight = world, sight
         self.claims: dict[int, int] = {}
+        #: Per arm holding an item: the kind it believes it holds (its box's).
+        self.belief: dict[int, str] = {}
         self.attempts: dict[int, int] = {}
         self.skip: dict[tuple[int, int], float] = {}
         self._bases = np.array([world.cell.robots[a].base_position[:2] for a in AGENTS])
@@ -251,8 +270,10 @@ class ShiftTask:
 
     def reset(self) -> None:
         self.claims.clear()
+        self.belief.clear()
         self.attempts.clear()
         self.skip.clear()
+        self.sight.reset()
 
     def kinds(self, arm: int) -> tuple[str, ...]:
         """The kinds arm ``arm`` sorts now: its own, and its mate's too when the mate is out
@@ -269,46 +290,54 @@ class ShiftTask:
         out: npt.NDArray[np.bool_] = d <= REACH
         return out
 
+    def box_of(self, key: int) -> int:
+        """The box (index into AGENTS) the item seen under ``key`` belongs in, by its kind
+        as seen."""
+        return AGENTS.index(KIND_BOX[self.sight.kind(key)])
+
+    def grip_point(self, key: int) -> FloatArray:
+        """(3,) where the tool closes on the item seen under ``key``."""
+        return self.sight.grip_point(key)
+
+    def centre(self, key: int) -> FloatArray:
+        """(3,) the grip centre of the item seen under ``key``."""
+        out: FloatArray = self.sight.centres[self.sight.index(key)]
+        return out
+
     def candidates(self, arm: int) -> npt.NDArray[np.int64]:
-        """The items arm ``arm`` may go for: of its kinds, free on the table, in its reach,
-        not claimed by its mate nor left by it lately; the nearest to its base first."""
-        heap, t = self.world.heap, self.world.t
-        kinds = [KIND_NAMES.index(k) for k in self.kinds(arm)]
-        free = (heap.place == TABLE) & np.isin(heap.kind, kinds)
+        """The keys of the items arm ``arm`` may go for: seen on the table, of its kinds,
+        in its reach, not claimed by its mate nor left by it lately; the nearest to its
+        base first."""
+        s, t = self.sight, self.world.t
+        kinds = self.kinds(arm)
+        free = np.array([k in kinds for k in s.kinds], dtype=bool)
         mate_claim = self.claims.get(1 - arm, -1)
-        if mate_claim >= 0:
-            free[mate_claim] = False
-        for (a, item), until in list(self.skip.items()):
+        free &= s.keys != mate_claim
+        for (a, key), until in list(self.skip.items()):
             if until <= t:
-                del self.skip[(a, item)]
+                del self.skip[(a, key)]
             elif a == arm:
-                free[item] = False
-        items = np.flatnonzero(free)
-        centres = heap.centres()[items, :2]
+                free &= s.keys != key
+        keys, centres = s.keys[free], s.centres[free, :2]
         keep = self.reachable(arm, centres)
-        items, centres = items[keep], centres[keep]
+        keys, centres = keys[keep], centres[keep]
         order = np.argsort(np.linalg.norm(centres - self._bases[arm], axis=1), kind="stable")
-        out: npt.NDArray[np.int64] = items[order]
+        out: npt.NDArray[np.int64] = keys[order]
         return out
 
     def claim(self, arm: int, allowed: Callable[[int], bool] | None = None) -> int:
-        """The item arm ``arm`` goes for: the one in its gripper, or its claim if that still
-        lies free on the table, else the first of its :meth:`candidates` that ``allowed``
-        lets it take (-1 if none)."""
-        heap = self.world.heap
-        held = heap.held_by(arm)
-        if held >= 0:
-            self.claims[arm] = held
-            return held
-        item = self.claims.get(arm, -1)
-        if item >= 0 and heap.place[item] == TABLE:
-            return item
+        """The key of the item arm ``arm`` goes for: its claim while it holds that item or
+        it is still seen on the table, else the first of its :meth:`candidates` that
+        ``allowed`` lets it take (-1 if none)."""
+        key = self.claims.get(arm, -1)
+        if self.world.heap.held_by(arm) >= 0 or (key >= 0 and self.sight.index(key) >= 0):
+            return key
         self.claims.pop(arm, None)
-        for item in self.candidates(arm):
-            if allowed is None or allowed(int(item)):
-                self.claims[arm] = int(item)
+        for key in self.candidates(arm):
+            if allowed is None or allowed(int(key)):
+                self.claims[arm] = int(key)
                 self.attempts[arm] = 0
-                return int(item)
+                return int(key)
         return -1
 
     def missed(self, arm: int) -> None:
@@ -316,21 +345,24 @@ class ShiftTask:
         the item for :data:`SKIP_SECONDS`."""
         self.attempts[arm] = self.attempts.get(arm, 0) + 1
         if self.attempts[arm] >= ATTEMPTS:
-            item = self.claims.pop(arm)
-            self.skip[(arm, item)] = self.world.t + SKIP_SECONDS
+            self.give_up(arm)
+
+    def give_up(self, arm: int) -> None:
+        """Arm ``arm`` leaves its claim for :data:`SKIP_SECONDS`."""
+        key = self.claims.pop(arm, -1)
+        if key >= 0:
+            self.skip[(arm, key)] = self.world.t + SKIP_SECONDS
 
     def goal(self, arm: int) -> tuple[FloatArray, bool]:
-        """(3,) the point arm ``arm``'s tool goes for now and whether it is a box: its
-        item's box's drop point while it holds one, else its claim's grip point, else its
-        :data:`HOME`."""
-        heap = self.world.heap
-        held = heap.held_by(arm)
-        if held >= 0:
-            box = AGENTS[int(heap.target_box[held])]
+        """(3,) the point arm ``arm``'s tool goes for now and whether it is a box: the
+        drop point of the box of the kind it believes it holds, else its claim's grip
+        point, else its :data:`HOME`."""
+        if arm in self.belief:
+            box = KIND_BOX[self.belief[arm]]
             return box_drop_point(self.world.cell.box_xy(box)), True
-        item = self.claims.get(arm, -1)
-        if item >= 0 and heap.place[item] == TABLE:
-            return heap.grip_point(item), False
+        key = self.claims.get(arm, -1)
+        if key >= 0 and self.sight.index(key) >= 0:
+            return self.sight.grip_point(key), False
         return np.array(HOME[AGENTS[arm]]), False
 
 
@@ -364,7 +396,7 @@ class ShiftWorld:
             else None
         )
         self.heap = Heap(self.sim, self.cell, w.items, w.config.dynamics, config.gripper, field_)
-        self.task = ShiftTask(self)
+        self.task = ShiftTask(self, self._sight())
         #: The arms whose next item the world chooses itself (arms that only move: a learned
         #: policy's, a user's); a controller that chooses them (the scripted cell, whose
         #: coordination decides which) takes its arms out.
@@ -447,6 +479,7 @@ class ShiftWorld:
         self._tools_before = self._tool_frames()
         self._speeds = np.zeros(len(AGENTS))
         self.states = {a: w.state(a) for a in AGENTS}
+        self.task.sight.update()
         self._claim()
 
     def _send_operator_later(self) -> None:
@@ -492,6 +525,7 @@ class ShiftWorld:
         self._speeds = np.linalg.norm(moved, axis=1) / self.period
         self._tools_before = tools
         knocks = self.heap.after_period(q_before, q_after, tools)
+        self.task.sight.update()
         events: list[list[str]] = [
             self._gripper(a, tools[a]) if a in self.active else [] for a in range(len(AGENTS))
         ]
@@ -537,24 +571,50 @@ class ShiftWorld:
         out: FloatArray = poses[:, link]
         return out
 
+    def _sight(self) -> Sight:
+        """What the arms know of the heap, by the obstacle source
+        (:mod:`~mldenv.world.itemsight`)."""
+        w = self.workspace
+        if w.config.obstacle_source == "privileged":
+            return TrueSight(self.heap)
+        camera = make_camera(self.sim, TABLE_CAMERA, w.config.camera_backend)
+        sensor = PointCloudSensor(
+            camera, w.body_classes(), CameraSight.cloud_config(w.config.sensor_noise)
+        )
+        labeller = _table_labeller() if w.config.obstacle_source == "pointnet" else None
+
+        def holding() -> FloatArray:
+            held = [a for a in range(len(AGENTS)) if self.heap.held_by(a) >= 0]
+            out: FloatArray = self._tools_before[held][:, :2, 3].reshape(-1, 2)
+            return out
+
+        return CameraSight(sensor, labeller, holding)
+
     def _gripper(self, arm: int, tool: FloatArray) -> list[str]:
         """Closes or opens arm ``arm``'s gripper where it can; the events."""
-        heap, speed = self.heap, float(self._speeds[arm])
+        heap, task, speed = self.heap, self.task, float(self._speeds[arm])
         held = heap.held_by(arm)
         if held >= 0:
             box = heap.try_release(arm, speed)
             if box < 0:
                 return []
-            self.task.claims.pop(arm, None)
+            task.claims.pop(arm, None)
+            task.belief.pop(arm, None)
             return ["released"]
-        item = self.task.claims.get(arm, -1)
-        if item < 0:
+        key = task.claims.get(arm, -1)
+        if key < 0:
             return []
-        result = heap.try_grasp(arm, item, tool, speed, self._grip_rng)
+        # The gripper closes on the real item nearest the tool, whatever the arm saw.
+        item = heap.nearest_free(tool[:3, 3])
+        result = heap.try_grasp(arm, item, tool, speed, self._grip_rng) if item >= 0 else None
         if result == "missed":
-            self.task.missed(arm)
+            task.missed(arm)
             return ["missed"]
-        return ["grasped"] if result == "grasped" else []
+        if result == "grasped":
+            task.belief[arm] = task.sight.kind_held(item, key)
+            task.sight.forget(key)
+            return ["grasped"]
+        return []
 
     def _operator(self) -> None:
         """Sends the operator on their visits and tips each batch when they stand at the
@@ -572,7 +632,8 @@ class ShiftWorld:
         while self._tips and self.t >= self._tips[0][0]:
             _, centre = self._tips.pop(0)
             kinds = [KIND_NAMES[int(k)] for k in self._rng.integers(0, 2, cfg.batch)]
-            self.heap.tip(self._rng, kinds, centre, cfg.pile_spread)
+            # What finds no room on the table stays with the operator.
+            self.heap.tip(self._rng, kinds, centre, cfg.pile_spread, partial=True)
             self.events.append((self.t, "operator", "tipped"))
             self.cleared_at = None
 

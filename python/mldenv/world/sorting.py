@@ -50,7 +50,7 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.sim.cell import AGENTS, BOX_INNER_HALF, TABLE_HALF, TABLE_TOP
 from mldenv.world.kinematic import arm_model
-from mldenv.world.shift import HOME, SKIP_SECONDS, ShiftWorld, box_drop_point
+from mldenv.world.shift import HOME, ShiftWorld, box_drop_point
 from mldenv.world.task import reaching_pose
 
 __all__ = ["APPROACH", "COORDINATIONS", "LATERAL", "SEPARATION", "SortingCell"]
@@ -83,7 +83,7 @@ STUCK = 8
 #: How near (m) a waypoint counts as reached: passing points, and the ones the gripper
 #: works at (it has its own tolerance there: these only end the wait).
 PASSING = 0.04
-#: Periods an arm waits at a grip point for the gripper before approaching again.
+#: Periods an arm waits at a grip point for the gripper before it leaves the item.
 GRIP_WAIT = 5
 #: The tool pointing down: the ``[x, y, z, w]`` quaternion of a half turn about x.
 DOWN = (1.0, 0.0, 0.0, 0.0)
@@ -173,15 +173,18 @@ class SortingCell:
         holding = heap.held_by(a) >= 0
         if arm.phase in ("approach", "descend") and holding:
             self._go(a, "lift", _above(self._tool(a), APPROACH + 0.05))
-        elif arm.phase in ("approach", "descend") and task.claims.get(a, -1) != arm.item:
-            # The world took the item away (a miss too many, or it moved off the table).
+        elif arm.phase in ("approach", "descend") and (
+            task.claims.get(a, -1) != arm.item or task.sight.index(arm.item) < 0
+        ):
+            # The item is gone (a miss too many, off the table, out of sight too long).
+            task.claims.pop(a, None)
             self._go(a, "choose", arm.waypoint)
         elif arm.phase == "lower" and not holding:
             self._go(a, "rise", self._over_box(arm.box))
         if arm.phase in ("choose", "home"):
             self._choose(a)
         elif arm.phase == "approach" and self._reached(a):
-            self._go(a, "descend", heap.grip_point(arm.item))
+            self._go(a, "descend", task.grip_point(arm.item))
         elif arm.phase == "descend":
             self._follow_item(a)
         elif arm.phase in ("lift", "wait") and self._reached(a):
@@ -207,23 +210,29 @@ class SortingCell:
             a, lambda i: self._fits(a, [self._item_xy(i)]) and self._clear_trip(a, i)
         )
         if item >= 0 and self._reserve(a, [self._item_xy(item)]):
-            arm.item, arm.box = item, int(world.heap.target_box[item])
-            self._go(a, "approach", _above(world.heap.grip_point(item), APPROACH))
+            arm.item, arm.box = item, world.task.box_of(item)
+            self._go(a, "approach", _above(world.task.grip_point(item), APPROACH))
             return
         if arm.phase != "home":
             self._go(a, "home", np.array(HOME[AGENTS[a]]))
 
     def _follow_item(self, a: int) -> None:
-        """At the grip point: follows the item if it moved (pushed, or settling), and
-        approaches again when the gripper has not closed for :data:`GRIP_WAIT` periods."""
-        arm, heap = self.arms[a], self.world.heap
-        grip = heap.grip_point(arm.item)
+        """At the grip point: follows the item if it moved (pushed, or settling), and leaves
+        it when the gripper has not closed for :data:`GRIP_WAIT` periods."""
+        arm, task = self.arms[a], self.world.task
+        grip = task.grip_point(arm.item)
         if np.linalg.norm(grip - arm.waypoint) > 0.005:
             self._go(a, "descend", grip)
         if self._reached(a):
             arm.waited += 1
             if arm.waited > GRIP_WAIT:
-                self._go(a, "approach", _above(grip, APPROACH))
+                # Nothing to close on where the item was seen: left for a while.
+                self.world.task.give_up(a)
+                self._release_points(a)
+                self._go(a, "retreat", _above(self._tool(a), APPROACH))
+
+    def _release_points(self, a: int) -> None:
+        self.arms[a].points = []
 
     def _go(self, a: int, phase: str, waypoint: npt.ArrayLike) -> None:
         arm = self.arms[a]
@@ -252,9 +261,7 @@ class SortingCell:
         world = self.world
         arm.points = []
         if world.heap.held_by(a) < 0:
-            item = world.task.claims.pop(a, -1)
-            if item >= 0:
-                world.task.skip[(a, item)] = world.t + SKIP_SECONDS
+            world.task.give_up(a)
         # Straight up, then (``retreat`` reached) home, to wait or choose again.
         self._go(a, "retreat", _above(self._tool(a), RETREAT))
 
@@ -293,9 +300,7 @@ class SortingCell:
         if arm.phase in ("choose", "home") or self._clear_path(a, [arm.waypoint]):
             return
         if not holding:
-            item = world.task.claims.pop(a, -1)
-            if item >= 0:
-                world.task.skip[(a, item)] = world.t + SKIP_SECONDS
+            world.task.give_up(a)
         home = np.array(HOME[AGENTS[a]])
         up = _above(self._tool(a), RETREAT)
         way = [home] if self._clear_path(a, [home]) else [up, home]
@@ -308,13 +313,13 @@ class SortingCell:
         world = self.world
         if 1 - a in world.active:
             return True
-        grip = world.heap.grip_point(item)
+        grip = world.task.grip_point(item)
         q = world.workspace.joint_positions(AGENTS[a])
         # An arm waiting at home asks again every period: the same answer while neither it
         # nor the item has moved.
         key = (a, item, *np.round(grip, 3), *np.round(q, 3))
         if key not in self._clear_cache:
-            box = int(world.heap.target_box[item])
+            box = world.task.box_of(item)
             legs = [
                 _above(grip, APPROACH),
                 grip,
@@ -374,7 +379,7 @@ class SortingCell:
         return bool(side * (self._tool(a)[0] - point[0]) >= SEPARATION)
 
     def _item_xy(self, item: int) -> FloatArray:
-        out: FloatArray = self.world.heap.centres()[item][:2]
+        out: FloatArray = self.world.task.centre(item)[:2]
         return out
 
     def _to_box(self, a: int) -> None:

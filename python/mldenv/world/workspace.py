@@ -130,7 +130,7 @@ class Workspace:
                 self.sensor,
                 config.dbscan_eps,
                 config.dbscan_min_samples,
-                self._segmenter() if config.obstacle_source == "pointnet" else None,
+                self.segmenter_labels() if config.obstacle_source == "pointnet" else None,
             )
         # Per cell: the people's walks, when each began, the clock, the people's cloud.
         self._walks: list[list[Walk]] = [[] for _ in range(cells)]
@@ -191,7 +191,9 @@ class Workspace:
             self._camera = make_camera(self.sim, self.config.camera, self.config.camera_backend)
         return self._camera
 
-    def _segmenter(self) -> Any:
+    def segmenter_labels(self) -> Any:
+        """The shipped (or the config's) segmenter as a function of a cloud's (N, 3) world
+        points: their classes, with the arms' angles now."""
         # Imported here: torch is needed only by the PointNet source.
         from mldenv.sensing.segmenter import Segmenter, shipped_segmenter
 
