@@ -62,7 +62,7 @@ main: $(BUILD_STAMP) ## The main job: the paper's experiment (mldenv reproduce),
 PERC := results/perception
 PREVIOUS := python/mldenv/assets/perception/previous/pointnet.pt
 HELD_OUT := val close val-pybullet close-pybullet composites
-perception: $(BUILD_STAMP) ## The shipped segmenter: datasets, training, held-out evaluation against the previous PointNet (results/perception)
+perception: $(BUILD_STAMP) ## The shipped segmenters (the cell's, the table's): datasets, training, held-out evaluation (results/perception)
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/train --scenes 480 --composites 320 --seed 0 --pixel-jitter
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/val --scenes 100 --composites 0 --seed 1000
 	$(VENV)/bin/mldenv dataset --output $(PERC)/data/close --scenes 100 --composites 0 --seed 2000 --close-fraction 1.0
@@ -78,6 +78,10 @@ perception: $(BUILD_STAMP) ## The shipped segmenter: datasets, training, held-ou
 	$(VENV)/bin/mldenv perception agreement --model $(PERC)/run/model.pt --episodes 25 --output $(PERC)/agreement-rust.json
 	$(VENV)/bin/mldenv perception agreement --model $(PERC)/run/model.pt --episodes 25 --camera-backend pybullet --output $(PERC)/agreement-pybullet.json
 	$(VENV)/bin/mldenv perception agreement --model $(PREVIOUS) --episodes 25 --output $(PERC)/agreement-previous.json
+	$(VENV)/bin/mldenv perception table-dataset --output $(PERC)/table/train --shifts 60 --frames 20 --every 3 --seed 0
+	$(VENV)/bin/mldenv perception table-dataset --output $(PERC)/table/val --shifts 15 --frames 20 --every 3 --seed 1000
+	$(VENV)/bin/mldenv perception train --config python/mldenv/assets/perception/table/train.toml --dataset $(PERC)/table/train --val-dataset $(PERC)/table/val --run-dir $(PERC)/table/run --self-filter none --threads 2
+	$(VENV)/bin/mldenv perception eval --model $(PERC)/table/run/model.pt --dataset $(PERC)/table/val --output $(PERC)/table/eval-val --self-filter none
 
 bench-env: $(BUILD_STAMP) ## env steps/s, simulated s per wall s against panda-gym, share in stepSimulation
 	$(PY) -m mldenv.bench env --steps 500

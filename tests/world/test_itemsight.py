@@ -45,7 +45,7 @@ def test_the_second_stage_tells_bolts_from_nuts_by_their_shape(seed: int) -> Non
             for k, c in zip(kinds, centres, strict=True)
         ]
     )
-    found, _, seen = detect_items(points + rng.normal(0, 0.001, points.shape))
+    found, _, seen, _ = detect_items(points + rng.normal(0, 0.001, points.shape))
     assert len(found) == 4
     order = [int(np.argmin(np.linalg.norm(found[:, :2] - c[:2], axis=1))) for c in centres]
     assert sorted(order) == [0, 1, 2, 3]
@@ -55,7 +55,7 @@ def test_the_second_stage_tells_bolts_from_nuts_by_their_shape(seed: int) -> Non
 
 
 def test_nothing_seen_of_too_few_points() -> None:
-    found, _, kinds = detect_items(np.zeros((2, 3)))
+    found, _, kinds, _ = detect_items(np.zeros((2, 3)))
     assert found.shape == (0, 3) and kinds == []
 
 

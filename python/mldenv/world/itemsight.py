@@ -83,6 +83,9 @@ TRACK_RADIUS = 0.03
 HELD_RADIUS = 0.06
 #: Frames an item not seen keeps its last estimate.
 MEMORY = 10
+#: A detection with fewer points than this share of the most its item was seen with is
+#: that item in part.
+WHOLE = 0.8
 
 
 class Sight(ABC):
@@ -173,6 +176,7 @@ class CameraSight(Sight):
         self.sensor, self.labeller, self.holding = sensor, labeller, holding
         self._next = 0
         self._unseen = np.zeros(0, np.int64)
+        self._best = np.zeros(0, np.int64)
 
     @staticmethod
     def cloud_config(noise: SensorNoise) -> CloudConfig:
@@ -183,33 +187,37 @@ class CameraSight(Sight):
         super().reset()
         self._next = 0
         self._unseen = np.zeros(0, np.int64)
+        self._best = np.zeros(0, np.int64)
 
     def forget(self, key: int) -> None:
         keep = self.keys != key
-        self._unseen = self._unseen[keep]
+        self._unseen, self._best = self._unseen[keep], self._best[keep]
         super().forget(key)
 
     def update(self) -> None:
         cloud = self.sensor.capture()
-        labels = cloud.labels if self.labeller is None else self.labeller(cloud.points)
-        centres, tops, kinds = detect_items(cloud.points[labels == ITEM])
+        if self.labeller is None or not len(cloud.points):
+            labels = cloud.labels
+        else:
+            labels = self.labeller(cloud.points)
+        centres, tops, kinds, counts = detect_items(cloud.points[labels == ITEM])
         lying = tops <= TABLE_TOP + ON_TABLE
-        centres, tops = centres[lying], tops[lying]
-        kinds = [k for k, f in zip(kinds, lying, strict=True) if f]
         held = self.holding()
         if len(centres) and len(held):
             # What an arm holds hangs from its tool: not on the table.
             gap = np.linalg.norm(centres[:, None, :2] - held[None], axis=-1).min(axis=1)
-            keep = gap > HELD_RADIUS
-            centres, tops = centres[keep], tops[keep]
-            kinds = [k for k, f in zip(kinds, keep, strict=True) if f]
-        self._track(centres, tops, kinds)
+            lying &= gap > HELD_RADIUS
+        kinds = [k for k, f in zip(kinds, lying, strict=True) if f]
+        self._track(centres[lying], tops[lying], kinds, counts[lying])
 
-    def _track(self, centres: FloatArray, tops: FloatArray, kinds: list[str]) -> None:
+    def _track(
+        self, centres: FloatArray, tops: FloatArray, kinds: list[str], counts: IntArray
+    ) -> None:
         """Gives each detection the key of the item seen last nearest to it (within
-        :data:`TRACK_RADIUS`, each key once), or a new one; an item not seen keeps its
-        last estimate for :data:`MEMORY` frames (an arm over it hides it from the
-        camera)."""
+        :data:`TRACK_RADIUS`, each key once), or a new one. An item seen in part (an arm
+        over it hides some of it: fewer points than :data:`WHOLE` of the most it was
+        seen with) keeps its estimate; one not seen keeps it for :data:`MEMORY`
+        frames."""
         keys = np.full(len(centres), -1, dtype=np.int64)
         matched = np.zeros(len(self.keys), dtype=bool)
         if len(self.keys) and len(centres):
@@ -220,28 +228,39 @@ class CameraSight(Sight):
                     break
                 if keys[i] < 0 and not matched[j]:
                     keys[i], matched[j] = self.keys[j], True
-        for i in np.flatnonzero(keys < 0):
-            keys[i] = self._next
+        for fresh in np.flatnonzero(keys < 0):
+            keys[fresh] = self._next
             self._next += 1
+        centres, tops, kinds = centres.reshape(-1, 3).copy(), tops.copy(), list(kinds)
+        best = counts.copy()
+        before = {int(k): m for m, k in enumerate(self.keys)}
+        for n, key in enumerate(keys.tolist()):
+            m = before.get(key)
+            if m is None:
+                continue
+            best[n] = max(int(counts[n]), int(self._best[m]))
+            if counts[n] < WHOLE * self._best[m]:
+                centres[n], tops[n], kinds[n] = self.centres[m], self.tops[m], self.kinds[m]
         kept = np.flatnonzero(~matched & (self._unseen < MEMORY))
         self.keys = np.concatenate([keys, self.keys[kept]])
-        self.centres = np.concatenate([centres.reshape(-1, 3), self.centres[kept]])
+        self.centres = np.concatenate([centres, self.centres[kept]])
         self.tops = np.concatenate([tops, self.tops[kept]])
         self.kinds = [*kinds, *(self.kinds[j] for j in kept)]
         self._unseen = np.concatenate([np.zeros(len(keys), np.int64), self._unseen[kept] + 1])
+        self._best = np.concatenate([best, self._best[kept]])
 
     def kind_held(self, item: int, key: int) -> str:
         i = self.index(key)
         return self.kinds[i] if i >= 0 else KIND_NAMES[0]
 
 
-def detect_items(points: FloatArray) -> tuple[FloatArray, FloatArray, list[str]]:
+def detect_items(points: FloatArray) -> tuple[FloatArray, FloatArray, list[str], IntArray]:
     """The items in (N, 3) item-labelled points over the table: per DBSCAN cluster its
-    centre (3,), top and kind (see the module docstring)."""
+    centre (3,), top, kind (see the module docstring) and how many points it has."""
     if len(points) < ITEM_MIN_SAMPLES:
-        return np.zeros((0, 3)), np.zeros(0), []
+        return np.zeros((0, 3)), np.zeros(0), [], np.zeros(0, np.int64)
     labels = geometry.dbscan(points, ITEM_EPS, ITEM_MIN_SAMPLES)
-    centres, tops, kinds = [], [], []
+    centres, tops, kinds, counts = [], [], [], []
     for c in range(int(labels.max()) + 1):
         p = points[labels == c]
         xy = p[:, :2] - p[:, :2].mean(axis=0)
@@ -258,4 +277,5 @@ def detect_items(points: FloatArray) -> tuple[FloatArray, FloatArray, list[str]]
         centres.append(centre)
         tops.append(top)
         kinds.append(kind)
-    return np.array(centres).reshape(-1, 3), np.array(tops), kinds
+        counts.append(len(p))
+    return np.array(centres).reshape(-1, 3), np.array(tops), kinds, np.array(counts, np.int64)
