@@ -104,3 +104,30 @@ def test_keys_follow_the_items_and_an_unseen_one_is_remembered(seen: ShiftWorld)
         assert sight.index(hidden) >= 0
     sight.update()
     assert sight.index(hidden) < 0
+
+
+def test_the_pointnet_source_sorts_through_the_table_segmenter() -> None:
+    from mldenv.world.sorting import SortingCell
+
+    w = ShiftWorld(
+        ShiftConfig(
+            duration=20.0,
+            scenario="none",
+            world={"dynamics": "kinematic", "obstacle_source": "pointnet"},
+        )
+    )
+    try:
+        cell = SortingCell(w, "turns")
+        w.reset(15)
+        cell.reset()
+        sight = w.task.sight
+        truth = w.heap.centres()[w.heap.place == 1]
+        assert len(sight.keys) == len(truth)
+        while not w.done:
+            w.step(cell.actions())
+        w.finish()
+        records = w.records()
+        assert sum(r["items_sorted"] for r in records) >= 4
+        assert all(r["wrong_box"] == 0 for r in records)
+    finally:
+        w.workspace.close()

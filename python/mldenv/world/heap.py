@@ -25,6 +25,10 @@ Both dynamics keep the same places with the same rules:
   exact for the UR10's capsules) is an item contact and is pushed out along the arm's
   surface normal, falling off the table if pushed past its edge; a released item falls
   straight down into the box, onto the table or to the floor below it.
+
+Why this module is long: it is one record of every item's place kept by two dynamics'
+rules, each rule a few lines over the same arrays (places, poses, holders); apart, the
+dynamics would hand those arrays back and forth.
 """
 
 from __future__ import annotations

@@ -24,9 +24,7 @@ within reach of both arms) its mate then sorts both kinds.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -35,16 +33,24 @@ import numpy.typing as npt
 from mldenv import geometry
 from mldenv.sensing.backends import make_camera
 from mldenv.sensing.pointcloud import PointCloudSensor
-from mldenv.sim.cell import AGENTS, BOX_HEIGHT, SHARED_ACCESS, TABLE_HALF
+from mldenv.sim.cell import AGENTS
 from mldenv.sim.items import KIND_NAMES
 from mldenv.sim.people import Walk
-from mldenv.world.config import LAYOUTS, WorkspaceConfig
-from mldenv.world.heap import DROPPED, KIND_BOX, REACH, GripperConfig, Heap
+from mldenv.world.heap import DROPPED, TABLE, Heap
 from mldenv.world.itemsight import TABLE_CAMERA, CameraSight, Sight, TrueSight
 from mldenv.world.kinematic import KinematicDynamics, arm_model
 from mldenv.world.observation import ArmState
 from mldenv.world.physics import ITEM_CONTACT
-from mldenv.world.scenarios import scenario_names
+from mldenv.world.shiftconfig import (
+    BATCH_X,
+    BATCH_Y,
+    HOME,
+    QUIET,
+    SETTLE_STEPS,
+    ShiftConfig,
+    box_drop_point,
+)
+from mldenv.world.shifttask import ShiftMetrics, ShiftTask
 from mldenv.world.workspace import Workspace
 
 __all__ = [
@@ -58,133 +64,6 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Where each arm's tool waits when it has no work: over its own end of the table, high.
-HOME = {AGENTS[0]: (-0.55, 0.0, 1.05), AGENTS[1]: (0.55, 0.0, 1.05)}
-#: Attempts at an item before an arm leaves it for a while, and how long (s).
-ATTEMPTS = 3
-SKIP_SECONDS = 10.0
-#: Physics steps the dropped heap settles for before a shift starts.
-SETTLE_STEPS = 240
-#: Where an operator's batch lands, from the spot they stand at: on the table's near half,
-#: within the region both arms reach.
-BATCH_X = 0.15
-BATCH_Y = 0.2
-#: The last seconds of a shift, in which no operator comes (their batch would not be
-#: sorted).
-QUIET = 15.0
-
-
-def box_drop_point(xy: Sequence[float]) -> FloatArray:
-    """(3,) where a tool lets go of an item over the box standing at ``xy``: over its
-    centre, high enough that a hanging bolt clears the rim."""
-    return np.array([xy[0], xy[1], BOX_HEIGHT + 0.17])
-
-
-@dataclass(frozen=True)
-class ShiftConfig:
-    """A shift's options."""
-
-    items: int = 12
-    """Items in the heap at the start, both kinds (half each, the odd one drawn)."""
-    piles: int = 3
-    """Piles the heap is dropped in."""
-    pile_spread: float = 0.07
-    """Radius (m) of a pile."""
-    heap_region: tuple[float, float] = (0.15, 0.22)
-    """Half extents (x, y), m, about the table's centre where the piles' centres fall:
-    within both arms' reach."""
-    duration: float = 120.0
-    """Seconds of shift."""
-    scenario: str | Sequence[str] = "operator"
-    """``"operator"``, ``"none"`` or scenario families (see the module docstring)."""
-    batch: int = 6
-    """Items an operator tips per visit."""
-    visit_every: float = 60.0
-    """Seconds of shift per operator visit (one in each such stretch, not in the last
-    15 s of the shift)."""
-    layout: str = "paper"
-    """Where the boxes stand: ``"paper"`` or ``"shared"`` (:data:`~mldenv.world.config.LAYOUTS`)."""
-    gripper: GripperConfig = field(default_factory=GripperConfig)
-    world: Mapping[str, Any] = field(default_factory=dict)
-    """The cell's other options, as :class:`~mldenv.world.config.WorkspaceConfig` names
-    them (``dynamics``, ``obstacle_source``, ``shield``, ``ssm``, ...)."""
-
-    def __post_init__(self) -> None:
-        _integer("items", self.items, 1)
-        _integer("piles", self.piles, 1)
-        _integer("batch", self.batch, 1)
-        for name in ("duration", "visit_every", "pile_spread"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ValueError(
-                    f"{name} must be a finite number of seconds or metres > 0, got {value!r}"
-                )
-        region = tuple(self.heap_region)
-        if len(region) != 2 or not all(
-            0 <= r <= h for r, h in zip(region, TABLE_HALF, strict=True)
-        ):
-            raise ValueError(
-                f"heap_region must be (x, y) half extents within the table's {TABLE_HALF}, "
-                f"got {self.heap_region!r}"
-            )
-        if self.layout not in LAYOUTS:
-            raise ValueError(f"layout must be one of {tuple(LAYOUTS)}, got {self.layout!r}")
-        if not isinstance(self.gripper, GripperConfig):
-            if isinstance(self.gripper, Mapping):
-                object.__setattr__(self, "gripper", GripperConfig(**self.gripper))
-            else:
-                raise ValueError(
-                    f"gripper must be a GripperConfig, got {type(self.gripper).__name__}"
-                )
-        owned = {"held_items", "layout", "human", "scenario", "people"}
-        clash = sorted(owned & set(self.world))
-        if clash:
-            raise ValueError(f"world must not set {clash}: the shift sets them ({sorted(owned)})")
-        if self.scenario != "none":
-            scenario_names(self.scenario)
-        # The cell's options fail here, not at the first shift.
-        self.workspace_config()
-        area = (2 * TABLE_HALF[0] - 0.1) * (2 * TABLE_HALF[1] - 0.1)
-        if self.items + self.visits * self.batch > area / 0.004:
-            raise ValueError(
-                f"a heap of {self.items} items and {self.visits} batches of {self.batch} "
-                f"does not fit on the table ({int(area / 0.004)} at most)"
-            )
-
-    @property
-    def visits(self) -> int:
-        """Operator visits in a shift: one per ``visit_every`` seconds, none in the last
-        :data:`QUIET` seconds."""
-        if self.scenario != "operator" or self.duration <= QUIET:
-            return 0
-        return int((self.duration - QUIET) // self.visit_every) + 1
-
-    @property
-    def capacity(self) -> int:
-        """Items of each kind the pool holds: enough for every batch of one kind."""
-        return self.items + self.visits * self.batch
-
-    def workspace_config(self) -> WorkspaceConfig:
-        """The cell's options (the shift's layout, no items in hand)."""
-        human = self.scenario != "none"
-        scenario = self.scenario if human else "default"
-        return WorkspaceConfig(
-            held_items=False,
-            layout=self.layout,
-            human=human,
-            scenario=scenario,
-            **dict(self.world),
-        )
-
-    @classmethod
-    def from_dict(cls, options: Mapping[str, Any]) -> ShiftConfig:
-        """From a mapping of its fields (a TOML table); unknown keys are named."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(options) - names)
-        if unknown:
-            raise ValueError(f"shift options have no {unknown}; they are {sorted(names)}")
-        return cls(**options)
-
 
 def _table_labeller() -> Callable[[FloatArray], npt.NDArray[np.int64]]:
     """The shipped table segmenter as a function of a cloud's (N, 3) world points."""
@@ -197,173 +76,6 @@ def _table_labeller() -> Callable[[FloatArray], npt.NDArray[np.int64]]:
         return segmenter.labels(points)
 
     return labels
-
-
-def _integer(name: str, value: object, least: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < least:
-        raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
-
-
-@dataclass
-class ShiftMetrics:
-    """One arm's shift, from the simulation's truth (the heap's places, the bodies'
-    contacts and gaps). Contacts count the control periods in which the arm touched
-    that kind of body."""
-
-    items_sorted: int = 0
-    """Items it let go of over their own box that landed there."""
-    wrong_box: int = 0
-    """Items it let go of that landed in the other box."""
-    dropped: int = 0
-    """Items it last held or pushed that ended off the table and in no box."""
-    grasp_failures: int = 0
-    arm_arm_contacts: int = 0
-    person_contacts_moving: int = 0
-    person_contacts_resting: int = 0
-    table_contacts: int = 0
-    box_stand_contacts: int = 0
-    """Contacts with a box, a stand or the floor."""
-    item_knocks: int = 0
-    """Contacts with an item it was not holding."""
-    shield_stops: int = 0
-    shield_time_lost: float = 0.0
-    time_in_spheres: float = 0.0
-    min_person_distance: float = math.inf
-    sorted_at: list[float] = field(default_factory=list)
-    """When each sorted item landed, seconds into the shift."""
-
-    def record(self, minutes_worked: float) -> dict[str, Any]:
-        """The shift's record of this arm (``minutes_worked``: the time items per minute
-        are counted over)."""
-        out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)}
-        rate = self.items_sorted / minutes_worked if minutes_worked > 0 else 0.0
-        out["items_per_minute"] = round(rate, 6)
-        near = self.min_person_distance
-        out["min_person_distance"] = None if math.isinf(near) else round(near, 6)
-        out["time_in_spheres"] = round(self.time_in_spheres, 6)
-        out["shield_time_lost"] = round(self.shield_time_lost, 6)
-        out["sorted_at"] = [round(t, 3) for t in self.sorted_at]
-        return out
-
-
-class ShiftTask:
-    """The work each arm is given: which kinds it sorts, the item it goes for (by its key
-    in what the arms see of the heap, :mod:`~mldenv.world.itemsight`), where it takes it.
-
-    Args:
-        world: the shift's world.
-        sight: what the arms know of the items on the table.
-    """
-
-    def __init__(self, world: ShiftWorld, sight: Sight) -> None:
-        self.world, self.sight = world, sight
-        self.claims: dict[int, int] = {}
-        #: Per arm holding an item: the kind it believes it holds (its box's).
-        self.belief: dict[int, str] = {}
-        self.attempts: dict[int, int] = {}
-        self.skip: dict[tuple[int, int], float] = {}
-        self._bases = np.array([world.cell.robots[a].base_position[:2] for a in AGENTS])
-        # Whether each arm reaches each box: the shared layout's boxes, both; the paper's,
-        # its own.
-        layout = world.config.layout
-        self.reaches_both_boxes = layout == "shared" or LAYOUTS[layout] == SHARED_ACCESS
-
-    def reset(self) -> None:
-        self.claims.clear()
-        self.belief.clear()
-        self.attempts.clear()
-        self.skip.clear()
-        self.sight.reset()
-
-    def kinds(self, arm: int) -> tuple[str, ...]:
-        """The kinds arm ``arm`` sorts now: its own, and its mate's too when the mate is out
-        (failed or not in the cell) and it reaches the mate's box."""
-        own = KIND_NAMES[arm]
-        mate = 1 - arm
-        if mate not in self.world.active and self.reaches_both_boxes:
-            return KIND_NAMES
-        return (own,)
-
-    def reachable(self, arm: int, xy: FloatArray) -> npt.NDArray[np.bool_]:
-        """(M,) whether arm ``arm``'s tool reaches each of the (M, 2) points on the table."""
-        d = np.linalg.norm(np.asarray(xy).reshape(-1, 2) - self._bases[arm], axis=1)
-        out: npt.NDArray[np.bool_] = d <= REACH
-        return out
-
-    def box_of(self, key: int) -> int:
-        """The box (index into AGENTS) the item seen under ``key`` belongs in, by its kind
-        as seen."""
-        return AGENTS.index(KIND_BOX[self.sight.kind(key)])
-
-    def grip_point(self, key: int) -> FloatArray:
-        """(3,) where the tool closes on the item seen under ``key``."""
-        return self.sight.grip_point(key)
-
-    def centre(self, key: int) -> FloatArray:
-        """(3,) the grip centre of the item seen under ``key``."""
-        out: FloatArray = self.sight.centres[self.sight.index(key)]
-        return out
-
-    def candidates(self, arm: int) -> npt.NDArray[np.int64]:
-        """The keys of the items arm ``arm`` may go for: seen on the table, of its kinds,
-        in its reach, not claimed by its mate nor left by it lately; the nearest to its
-        base first."""
-        s, t = self.sight, self.world.t
-        kinds = self.kinds(arm)
-        free = np.array([k in kinds for k in s.kinds], dtype=bool)
-        mate_claim = self.claims.get(1 - arm, -1)
-        free &= s.keys != mate_claim
-        for (a, key), until in list(self.skip.items()):
-            if until <= t:
-                del self.skip[(a, key)]
-            elif a == arm:
-                free &= s.keys != key
-        keys, centres = s.keys[free], s.centres[free, :2]
-        keep = self.reachable(arm, centres)
-        keys, centres = keys[keep], centres[keep]
-        order = np.argsort(np.linalg.norm(centres - self._bases[arm], axis=1), kind="stable")
-        out: npt.NDArray[np.int64] = keys[order]
-        return out
-
-    def claim(self, arm: int, allowed: Callable[[int], bool] | None = None) -> int:
-        """The key of the item arm ``arm`` goes for: its claim while it holds that item or
-        it is still seen on the table, else the first of its :meth:`candidates` that
-        ``allowed`` lets it take (-1 if none)."""
-        key = self.claims.get(arm, -1)
-        if self.world.heap.held_by(arm) >= 0 or (key >= 0 and self.sight.index(key) >= 0):
-            return key
-        self.claims.pop(arm, None)
-        for key in self.candidates(arm):
-            if allowed is None or allowed(int(key)):
-                self.claims[arm] = int(key)
-                self.attempts[arm] = 0
-                return int(key)
-        return -1
-
-    def missed(self, arm: int) -> None:
-        """Arm ``arm``'s gripper missed its claim: after :data:`ATTEMPTS` misses it leaves
-        the item for :data:`SKIP_SECONDS`."""
-        self.attempts[arm] = self.attempts.get(arm, 0) + 1
-        if self.attempts[arm] >= ATTEMPTS:
-            self.give_up(arm)
-
-    def give_up(self, arm: int) -> None:
-        """Arm ``arm`` leaves its claim for :data:`SKIP_SECONDS`."""
-        key = self.claims.pop(arm, -1)
-        if key >= 0:
-            self.skip[(arm, key)] = self.world.t + SKIP_SECONDS
-
-    def goal(self, arm: int) -> tuple[FloatArray, bool]:
-        """(3,) the point arm ``arm``'s tool goes for now and whether it is a box: the
-        drop point of the box of the kind it believes it holds, else its claim's grip
-        point, else its :data:`HOME`."""
-        if arm in self.belief:
-            box = KIND_BOX[self.belief[arm]]
-            return box_drop_point(self.world.cell.box_xy(box)), True
-        key = self.claims.get(arm, -1)
-        if key >= 0 and self.sight.index(key) >= 0:
-            return self.sight.grip_point(key), False
-        return np.array(HOME[AGENTS[arm]]), False
 
 
 class ShiftWorld:
@@ -396,7 +108,7 @@ class ShiftWorld:
             else None
         )
         self.heap = Heap(self.sim, self.cell, w.items, w.config.dynamics, config.gripper, field_)
-        self.task = ShiftTask(self, self._sight())
+        self.task = ShiftTask(self, self.heap, self.cell, config.layout, self._sight())
         #: The arms whose next item the world chooses itself (arms that only move: a learned
         #: policy's, a user's); a controller that chooses them (the scripted cell, whose
         #: coordination decides which) takes its arms out.
@@ -556,13 +268,19 @@ class ShiftWorld:
             self.task.claim(a)
 
     def _work_left(self) -> bool:
-        """Whether an arm at work holds an item or has one to go for (one left for a while
-        counts), or the operator still brings some this shift."""
-        if self._visits or self._tips:
+        """Whether an arm at work holds an item, or an item lies on the table that an arm
+        at work sorts and reaches (the truth, whatever the arms see), or the operator still
+        brings some this shift."""
+        heap = self.heap
+        if self._visits or self._tips or any(heap.held_by(a) >= 0 for a in self.active):
             return True
-        held = any(self.heap.held_by(a) >= 0 for a in self.active)
-        skipped = {item for (a, item) in self.task.skip if a in self.active}
-        return held or bool(skipped) or any(len(self.task.candidates(a)) for a in self.active)
+        on = np.flatnonzero(heap.place == TABLE)
+        xy = heap.centres()[on, :2]
+        for a in self.active:
+            mine = np.array([heap.kinds[i] in self.task.kinds(a) for i in on], dtype=bool)
+            if (mine & self.task.reachable(a, xy)).any():
+                return True
+        return False
 
     def _tool_frames(self) -> FloatArray:
         """(2, 4, 4) the arms' tool frames now."""
