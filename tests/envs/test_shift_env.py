@@ -150,8 +150,26 @@ def test_the_events_are_what_the_reward_adds() -> None:
         ({"flat_observation": True}, "Dict"),
         ({"render_mode": "human"}, "render_mode"),
         ({"shift": ShiftConfig(), "dynamics": "kinematic"}, "in the ShiftConfig's world"),
+        (
+            {"shift": {"world": {"dynamics": "kinematic"}}, "dynamics": "physics"},
+            r"\['dynamics'\] are given both",
+        ),
     ],
 )
 def test_bad_env_options_are_named(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         ShiftEnv(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("terms", "error", "message"),
+    [
+        ({"sorted": -1.0}, ValueError, "ShiftTerms.sorted must be finite and >= 0"),
+        ({"knock": float("nan")}, ValueError, "ShiftTerms.knock"),
+        ({"grasped": "1"}, TypeError, "ShiftTerms.grasped must be a number"),
+        ({"dropped": True}, TypeError, "ShiftTerms.dropped must be a number"),
+    ],
+)
+def test_bad_reward_terms_are_named(terms: dict, error: type, message: str) -> None:
+    with pytest.raises(error, match=message):
+        ShiftTerms(**terms)

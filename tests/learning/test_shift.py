@@ -5,6 +5,7 @@ one arm failing or alone from the command line, bad input refused with its name.
 from __future__ import annotations
 
 import json
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +70,9 @@ def test_the_command_writes_the_records_the_table_the_plot_and_a_demo(tmp_path: 
     payload = json.loads((out / "shift.json").read_text())
     assert payload["options"]["controllers"] == "turns"
     assert payload["options"]["world"] == {"dynamics": "kinematic", "shield": "ssm"}
+    # Every option of the shift, as ShiftConfig takes it back.
+    options = {f.name: payload["options"][f.name] for f in fields(ShiftConfig)}
+    assert ShiftConfig.from_dict(options).duration == 12.0
     assert len(payload["records"]) == 4 and KEYS <= set(payload["records"][0])
     assert "| items_per_minute |" in (out / "shift.md").read_text()
     with Image.open(out / "sorted.png") as plot:
@@ -96,6 +100,7 @@ def test_one_arm_failing_and_one_alone_from_the_command_line(tmp_path: Path) -> 
         (["--fail", "robot_2@500"], "failure time"),
         (["--fail", "robot_9@5"], "failing arm"),
         (["--active", "robot_7"], "active must name"),
+        (["--active", "robot_1", "--fail", "robot_2@5"], "failing arm must be one at work"),
         (["--demo", "x.mp4"], "demo must be"),
     ],
 )

@@ -54,7 +54,14 @@ def _places_from_poses(heap: Heap) -> list[str]:
 def test_a_new_heap_lies_in_its_piles_on_the_table(world: ShiftWorld) -> None:
     world.reset(3)
     heap = world.heap
-    assert heap.account() == {"table": 12, "held": 0, "box": 0, "dropped": 0, "lost": 0}
+    assert heap.account() == {
+        "table": 12,
+        "held": 0,
+        "box": 0,
+        "dropped": 0,
+        "lost": 0,
+        "falling": 0,
+    }
     on = heap.in_play()
     centres = heap.centres()[on]
     kinds = [heap.kinds[i] for i in np.flatnonzero(on)]
@@ -97,7 +104,7 @@ def test_the_gripper_closes_only_near_and_slow_and_misses_as_drawn(world: ShiftW
 
 def test_an_item_falls_into_the_box_it_is_let_go_over(world: ShiftWorld) -> None:
     world.reset(5)
-    heap, w = world.heap, world.workspace
+    heap = world.heap
     item = int(np.flatnonzero(heap.place == PLACES.index("table"))[0])
     rng = np.random.default_rng(1)
     # Held where the tool is: over the table a release does nothing.
@@ -120,7 +127,6 @@ def test_an_item_falls_into_the_box_it_is_let_go_over(world: ShiftWorld) -> None
     assert heap.place[item] == PLACES.index("box") and heap.box[item] == 1
     assert heap.landed[-1] == item
     assert _places_from_poses(heap)[item] == "box"
-    w.dynamics.sync()
 
 
 def test_a_kinematic_arm_sweeping_through_an_item_knocks_it_out_of_its_way() -> None:

@@ -104,6 +104,12 @@ def test_keys_follow_the_items_and_an_unseen_one_is_remembered(seen: ShiftWorld)
         assert sight.index(hidden) >= 0
     sight.update()
     assert sight.index(hidden) < 0
+    # What is not seen has no place, kind or grip point: asking is an error, not the
+    # last item's answer.
+    for ask in (sight.grip_point, sight.kind, sight.centre):
+        with pytest.raises(KeyError, match="an item seen now"):
+            ask(hidden)
+    assert sight.nearest(centre, 0.01) < 0
 
 
 def test_the_pointnet_source_sorts_through_the_table_segmenter() -> None:

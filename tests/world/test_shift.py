@@ -74,7 +74,6 @@ def test_the_reach_the_task_assumes_is_the_arms(layout: CellLayout) -> None:
             for box in own:
                 xy = layout.grey_box_xy if box == "robot_1" else layout.white_box_xy
                 point = box_drop_point(xy)
-                point[2] = max(point[2], TABLE_TOP + 0.12)
                 arm.reset(start)
                 q = reaching_pose(sim, arm, point, DOWN)
                 assert np.linalg.norm(_tool_at(sim, arm, q) - point) < 2e-3, (agent, box)
@@ -148,7 +147,7 @@ def test_the_mates_failure_leaves_both_kinds_to_the_other_with_shared_boxes() ->
 
 
 def test_the_operator_tips_batches_and_the_shield_keeps_them_untouched() -> None:
-    cfg = ShiftConfig(duration=75.0, world={"dynamics": "kinematic", "shield": "ssm"})
+    cfg = ShiftConfig(duration=90.0, world={"dynamics": "kinematic", "shield": "ssm"})
     assert cfg.visits == 2 and cfg.capacity == 24
     w = ShiftWorld(cfg)
     try:
@@ -159,11 +158,10 @@ def test_the_operator_tips_batches_and_the_shield_keeps_them_untouched() -> None
             assert [e for e in w.events if e[2] == "tipped"] and len(w.events) >= 2
             assert all(r["person_contacts_moving"] == 0 for r in records)
             assert records[0]["lost"] == 0
-            assert (
-                sum(records[0][k] for k in ("left", "held", "in_boxes"))
-                + sum(r["dropped"] for r in records)
-                == records[0]["items_in_play"]
-            )
+            # Every item in one place, by the truth.
+            places = ("left", "held", "in_boxes", "off_table", "falling", "lost")
+            assert sum(records[0][k] for k in places) == records[0]["items_in_play"]
+            assert sum(r["dropped"] for r in records) <= records[0]["off_table"]
     finally:
         w.workspace.close()
 
@@ -182,6 +180,12 @@ def test_the_operator_tips_batches_and_the_shield_keeps_them_untouched() -> None
         ({"world": {"dynamics": "warp"}}, "dynamics must be one of"),
         ({"heap_region": (0.9, 0.1)}, "heap_region"),
         ({"gripper": {"tolerance": -1.0}}, "tolerance"),
+        ({"gripper": {"grip": 1.0}}, "gripper has no"),
+        ({"items": True}, "items must be an integer"),
+        ({"duration": True}, "duration"),
+        ({"heap_region": (0.6, 0.4)}, "reaches"),
+        ({"scenario": ("operator", "crossing")}, "takes no mix"),
+        ({"world": {"wings": 2}}, "world has no"),
     ],
 )
 def test_bad_shift_options_are_named(options: dict, message: str) -> None:
@@ -189,8 +193,24 @@ def test_bad_shift_options_are_named(options: dict, message: str) -> None:
         ShiftConfig(**options)
 
 
+def test_a_shifts_options_come_back_from_their_dict() -> None:
+    cfg = ShiftConfig(
+        items=10,
+        scenario=("crossing",),
+        layout="shared",
+        gripper={"tolerance": 0.03},
+        world={"dynamics": "kinematic"},
+    )
+    assert ShiftConfig.from_dict(cfg.to_dict()) == cfg
+
+
 def test_bad_arms_and_controllers_are_named(kinematic: ShiftWorld) -> None:
     with pytest.raises(ValueError, match="coordination must be one of"):
         SortingCell(kinematic, "chaos")
+    for gain in (0.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="gain must be a finite number"):
+            SortingCell(kinematic, "turns", gain=gain)
+    with pytest.raises(ValueError, match="the failing arm must be one at work"):
+        kinematic.fail("robot_3")
     with pytest.raises(ValueError, match="active must name"):
         ShiftWorld(ShiftConfig(scenario="none"), active=("robot_3",))

@@ -30,6 +30,7 @@ def _fail(value: str) -> tuple[str, float]:
 
 def cmd_shift(args: argparse.Namespace) -> int:
     from mldenv.learning.shift import run_shifts, shift_table, write_shifts
+    from mldenv.sim.cell import AGENTS
     from mldenv.world.shift import ShiftConfig
 
     options: dict[str, Any] = config_file(args.config, "shift")
@@ -43,7 +44,7 @@ def cmd_shift(args: argparse.Namespace) -> int:
     for name in ("dynamics", "shield", "obstacle_source"):
         if getattr(args, name) is not None:
             world[name] = getattr(args, name)
-    active = tuple(args.active.split(",")) if args.active else ("robot_1", "robot_2")
+    active = tuple(a.strip() for a in args.active.split(",")) if args.active else AGENTS
     try:
         config = ShiftConfig.from_dict({**options, "world": world})
         records = run_shifts(
@@ -64,11 +65,7 @@ def cmd_shift(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "active": list(active),
         "fail": list(args.fail) if args.fail else None,
-        "duration": config.duration,
-        "items": config.items,
-        "layout": config.layout,
-        "scenario": config.scenario,
-        "world": world,
+        **config.to_dict(),
     }
     out = write_shifts(records, args.output, summary)
     print(shift_table(records))

@@ -22,8 +22,9 @@ operator brings no more; ``truncated`` when the shift's time is up.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import gymnasium as gym
@@ -59,6 +60,14 @@ class ShiftTerms:
     knock: float = 0.5
     dropped: float = 2.0
 
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise TypeError(f"ShiftTerms.{f.name} must be a number, got {value!r}")
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"ShiftTerms.{f.name} must be finite and >= 0, got {value}")
+
 
 def _space(world: ShiftWorld) -> spaces.Dict:
     base = world.workspace.observation_space
@@ -79,7 +88,14 @@ def _config(shift: Mapping[str, Any] | ShiftConfig | None, world: Mapping[str, A
         if world:
             raise ValueError("give the cell's options in the ShiftConfig's world, or as keywords")
         return shift
-    return ShiftConfig.from_dict({**(shift or {}), "world": dict(world)})
+    shift = dict(shift or {})
+    inner = dict(shift.get("world") or {})
+    clash = sorted(set(inner) & set(world))
+    if clash:
+        raise ValueError(
+            f"the cell's options {clash} are given both in shift['world'] and as keywords"
+        )
+    return ShiftConfig.from_dict({**shift, "world": {**inner, **world}})
 
 
 class _Arms:

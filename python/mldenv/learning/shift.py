@@ -45,13 +45,15 @@ TABLE_KEYS = (
 )
 
 
-def check_fail(fail: tuple[str, float] | None, duration: float) -> None:
-    """A failing arm's name and time, checked."""
+def check_fail(
+    fail: tuple[str, float] | None, duration: float, active: Sequence[str] = AGENTS
+) -> None:
+    """A failing arm's name (one at work) and time, checked."""
     if fail is None:
         return
     agent, at = fail
-    if agent not in AGENTS:
-        raise ValueError(f"the failing arm must be one of {AGENTS}, got {agent!r}")
+    if agent not in active:
+        raise ValueError(f"the failing arm must be one at work, {tuple(active)}, got {agent!r}")
     if not (isinstance(at, int | float) and 0 <= at < duration):
         raise ValueError(f"the failure time must be in [0, {duration}) s, got {at!r}")
 
@@ -75,7 +77,7 @@ def run_shifts(
         raise ValueError(f"controllers must be one of {CONTROLLERS}, got {controllers!r}")
     if isinstance(shifts, bool) or not isinstance(shifts, int) or shifts < 1:
         raise ValueError(f"shifts must be an integer >= 1, got {shifts!r}")
-    check_fail(fail, config.duration)
+    check_fail(fail, config.duration, active)
     if demo is not None and Path(demo).suffix.lower() not in FORMATS:
         raise ValueError(f"the demo must be a {' or '.join(FORMATS)} file, got {demo}")
     world = ShiftWorld(config, active=active)

@@ -107,8 +107,6 @@ def _shift_frames(
     coordination = ("turns", "blind")[int(rng.integers(2))]
     world, sensor = cells.worlds[layout], cells.sensors[layout]
     cell = cells.cells[(layout, coordination)]
-    # The cell whose scripted arms drive this shift chooses their items.
-    world.auto_claim = set()
     world.reset(int(rng.integers(2**31)))
     cell.reset()
     sensor.seed(int(rng.integers(2**31)))

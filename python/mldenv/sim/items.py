@@ -225,6 +225,13 @@ class ItemBodies:
         out = [geometry.matrix_to_pose(f) for f in frames]
         return np.array([p for p, _ in out]), np.array([q for _, q in out])
 
+    def speeds(self) -> FloatArray:
+        """(M,) each item's speed, m/s (its centre of mass's)."""
+        c = self.sim.client
+        return np.array(
+            [float(np.linalg.norm(c.getBaseVelocity(b)[0])) for b in self.bodies], dtype=np.float64
+        )
+
     def attach(self, i: int, arm_body: int, link: int) -> None:
         """Holds item ``i`` where it is now relative to ``arm_body``'s ``link``, by a
         fixed constraint (the physics mode's grip); the arm's links stop colliding with

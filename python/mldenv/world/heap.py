@@ -2,9 +2,11 @@
 
 Each item is in one place at a time (:data:`PLACES`): ``pool`` (not yet in play), ``table``
 (on the shared table), ``held`` (in an arm's gripper), ``box`` (inside a box: which one in
-:attr:`Heap.box`), ``dropped`` (off the table: on the floor, a stand, a box's rim) or
-``lost`` (nowhere in the cell: a fault of the simulation, which the metrics report and a
-test forbids). :meth:`Heap.account` counts them; an item is never in two.
+:attr:`Heap.box`), ``dropped`` (off the table: on the floor, a stand, a box's rim, at
+rest), ``falling`` (the physics mode: let go of or knocked off, not yet at rest anywhere)
+or ``lost`` (nowhere in the cell: a fault of the simulation, which the metrics report and
+a test forbids). :meth:`Heap.account` counts them; an item is never in two. An item lands
+in a box once: a landing counts the first time it comes to rest in one.
 
 The gripper is simulated: it closes on an item when the tool (``tool0``) is within
 :attr:`GripperConfig.tolerance` of the item's grip point (:data:`TOOL_CLEARANCE` over its
@@ -52,6 +54,7 @@ from mldenv.sim.items import (
 from mldenv.sim.simulation import Simulation
 
 __all__ = [
+    "FALLING",
     "KIND_BOX",
     "PLACES",
     "REACH",
@@ -63,8 +66,10 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
-PLACES = ("pool", "table", "held", "box", "dropped", "lost")
-POOL, TABLE, HELD, BOX, DROPPED, LOST = range(len(PLACES))
+PLACES = ("pool", "table", "held", "box", "dropped", "lost", "falling")
+POOL, TABLE, HELD, BOX, DROPPED, LOST, FALLING = range(len(PLACES))
+#: Below this speed (m/s) an item the physics moves has come to rest where it is.
+RESTING = 0.05
 #: Which arm's box each kind belongs in: robot-1 sorts bolts into the grey box, robot-2
 #: nuts into the white one.
 KIND_BOX = {"bolt": AGENTS[0], "nut": AGENTS[1]}
@@ -152,6 +157,7 @@ class Heap:
         self.last_arm = np.full(m, -1, dtype=np.int64)
         #: Items that came to lie in a box since the world last read them (it clears it).
         self.landed: list[int] = []
+        self._landed = np.zeros(m, dtype=bool)
         # Per arm: the held item's pose in the tool's frame (kinematic mode).
         self._grip: dict[int, FloatArray] = {}
         self._spheres = [ITEM_KINDS[k].sphere_array for k in self.kinds]
@@ -171,6 +177,7 @@ class Heap:
         self.holder[:] = -1
         self.last_arm[:] = -1
         self.landed.clear()
+        self._landed[:] = False
         self._read()
 
     def in_play(self) -> npt.NDArray[np.bool_]:
@@ -195,13 +202,22 @@ class Heap:
         out: FloatArray = self.centres()[i] + np.array([0.0, 0.0, lift])
         return out
 
-    def nearest_free(self, point: FloatArray) -> int:
-        """The item free on the table whose grip point lies nearest ``point`` (3,), -1 if
-        none is."""
-        free = np.flatnonzero(self.place == TABLE)
+    def grip_points(self) -> FloatArray:
+        """(M, 3) every item's grip point (see :meth:`grip_point`)."""
+        lift = np.array(
+            [ITEM_KINDS[k].top - ITEM_KINDS[k].centre_height + TOOL_CLEARANCE for k in self.kinds]
+        )
+        out: FloatArray = self.centres()
+        out[:, 2] += lift
+        return out
+
+    def nearest_free(self, point: FloatArray, skip: int = -1) -> int:
+        """The item free on the table (but ``skip``) whose grip point lies nearest
+        ``point`` (3,), -1 if none is."""
+        free = np.flatnonzero((self.place == TABLE) & (np.arange(len(self.place)) != skip))
         if not len(free):
             return -1
-        grips = np.array([self.grip_point(int(i)) for i in free])
+        grips = self.grip_points()[free]
         return int(free[int(np.argmin(np.linalg.norm(grips - point, axis=1)))])
 
     def held_by(self, arm: int) -> int:
@@ -225,6 +241,7 @@ class Heap:
         dropped: bool = True,
         drop: tuple[float, float] = (0.05, 0.15),
         partial: bool = False,
+        arms: FloatArray | None = None,
     ) -> list[int]:
         """Puts pool items of ``kinds`` onto the table in a pile about ``centre`` (x, y)
         of radius ``spread`` (m): ``dropped`` (the physics mode: a batch an operator
@@ -233,7 +250,8 @@ class Heap:
         mode: a heap that was dropped before the shift began is at rest, and lays out
         the same in both modes). Returns the items' indices; ValueError if the pool lacks
         enough of a kind or the pile does not fit on the table (``partial``: the items that
-        find no room stay in the pool)."""
+        find no room stay in the pool). ``arms``: (2, 6) the arms' joint angles now (the
+        kinematic mode lays no item into an arm)."""
         chosen: list[int] = []
         for name in sorted(set(kinds)):
             need = sum(1 for k in kinds if k == name)
@@ -247,7 +265,7 @@ class Heap:
         order = [chosen[j] for j in rng.permutation(len(chosen))]
         falls = dropped and self.dynamics == "physics"
         spot = np.asarray(centre, dtype=np.float64)
-        placed = self._layout(rng, order, spot, spread, falls, partial)
+        placed = self._layout(rng, order, spot, spread, falls, partial, arms)
         order = [i for i, xy in zip(order, placed, strict=True) if xy is not None]
         for i, xy in zip(order, [xy for xy in placed if xy is not None], strict=True):
             kind = ITEM_KINDS[self.kinds[i]]
@@ -275,6 +293,7 @@ class Heap:
         spread: float,
         falls: bool,
         partial: bool,
+        arms: FloatArray | None = None,
     ) -> list[FloatArray | None]:
         """Where each of ``order``'s items lands (x, y): uniform in the pile's disc, within
         :data:`REACH` of both arms, and (laid at rest, not ``falls``) clear of the other
@@ -299,6 +318,10 @@ class Heap:
                     continue
                 if (np.linalg.norm(bases - xy, axis=1) > REACH - r).any():
                     continue
+                if arms is not None and self.field is not None:
+                    at = np.array([[xy[0], xy[1], TABLE_TOP + 0.02]])
+                    if self.field.distances(arms, at)[0, : len(AGENTS)].min() < r + SPACING:
+                        continue
                 if falls or all(np.linalg.norm(xy - p) >= r + q + SPACING for p, q in taken):
                     break
             else:
@@ -384,8 +407,7 @@ class Heap:
         self.holder[item] = -1
         if self.dynamics == "physics":
             self.items.detach(item, self.cell.robots[AGENTS[arm]].body)
-            self.place[item] = TABLE
-            self._classify_one(item)
+            self.place[item] = FALLING
         else:
             self._grip.pop(arm, None)
             self._fall(item)
@@ -497,11 +519,14 @@ class Heap:
             self.position, self.orientation = self.items.poses()
 
     def _classify(self) -> None:
-        for i in np.flatnonzero((self.place != POOL) & (self.place != HELD)):
-            self._classify_one(int(i))
+        free = np.flatnonzero((self.place != POOL) & (self.place != HELD))
+        speeds = self.items.speeds()
+        for i in free:
+            self._classify_one(int(i), float(speeds[i]))
 
-    def _classify_one(self, item: int) -> None:
-        """Where a free item lies now, from its centre (the physics mode)."""
+    def _classify_one(self, item: int, speed: float = 0.0) -> None:
+        """Where a free item lies now, from its centre, moving at ``speed`` (m/s; the
+        physics mode): off the table and still moving, it is falling."""
         centre = self.centres()[item]
         if not np.isfinite(centre).all() or np.abs(centre[:2]).max() > 20 or centre[2] < -0.5:
             self._put(item, LOST)
@@ -509,16 +534,21 @@ class Heap:
         for b, agent in enumerate(AGENTS):
             offset = np.abs(centre[:2] - np.array(self.cell.box_xy(agent)))
             if (offset <= np.array(BOX_INNER_HALF)).all() and centre[2] < BOX_HEIGHT:
-                self._put(item, BOX, b)
+                self._put(item, BOX if speed < RESTING else FALLING, b)
                 return
         on_table = (np.abs(centre[:2]) <= np.array(TABLE_HALF)).all() and centre[2] > TABLE_TOP
-        self._put(item, TABLE if on_table else DROPPED)
+        if on_table:
+            self._put(item, TABLE)
+        else:
+            self._put(item, DROPPED if speed < RESTING else FALLING)
 
     def _put(self, item: int, place: int, box: int = -1) -> None:
-        """Records ``item``'s new place (``box``: which, for a box), noting a landing."""
-        if place == BOX and (self.place[item] != BOX or self.box[item] != box):
+        """Records ``item``'s new place (``box``: which, for a box), noting its first
+        landing in a box."""
+        if place == BOX and not self._landed[item]:
             self.landed.append(item)
-        self.place[item], self.box[item] = place, box
+            self._landed[item] = True
+        self.place[item], self.box[item] = place, (box if place == BOX else -1)
 
     def _show(self) -> None:
         """Puts the item bodies where the kinematic heap has them (when PyBullet is read)."""

@@ -36,7 +36,7 @@ from mldenv.sensing.camera import CameraConfig
 from mldenv.sensing.labels import ITEM
 from mldenv.sensing.pointcloud import CloudConfig, PointCloudSensor, SensorNoise
 from mldenv.sim.cell import TABLE_HALF, TABLE_TOP
-from mldenv.sim.items import ITEM_KINDS, KIND_NAMES
+from mldenv.sim.items import ITEM_KINDS
 from mldenv.world.heap import TABLE, TOOL_CLEARANCE, Heap
 
 __all__ = [
@@ -114,25 +114,45 @@ class Sight(ABC):
         hit = np.flatnonzero(self.keys == key)
         return int(hit[0]) if len(hit) else -1
 
+    def nearest(self, xy: FloatArray, radius: float) -> int:
+        """The key of the item seen nearest the point ``xy`` (2,) on the table, -1 if none
+        lies within ``radius`` (m) of it."""
+        if not len(self.keys):
+            return -1
+        d = np.linalg.norm(self.centres[:, :2] - np.asarray(xy)[:2], axis=1)
+        i = int(np.argmin(d))
+        return int(self.keys[i]) if d[i] <= radius else -1
+
+    def _row(self, key: int) -> int:
+        i = self.index(key)
+        if i < 0:
+            raise KeyError(f"key must be an item seen now, got {key} (seen: {self.keys.tolist()})")
+        return i
+
     def grip_point(self, key: int) -> FloatArray:
         """(3,) where the tool's frame closes on ``key``: over its top by
         :data:`~mldenv.world.heap.TOOL_CLEARANCE`."""
-        i = self.index(key)
+        i = self._row(key)
         c = self.centres[i]
         out: FloatArray = np.array([c[0], c[1], self.tops[i] + TOOL_CLEARANCE])
         return out
 
+    def centre(self, key: int) -> FloatArray:
+        """(3,) the grip centre of ``key``."""
+        out: FloatArray = self.centres[self._row(key)]
+        return out
+
     def kind(self, key: int) -> str:
-        return self.kinds[self.index(key)]
+        return self.kinds[self._row(key)]
 
     @abstractmethod
     def update(self) -> None:
         """Looks again (once per control period)."""
 
     @abstractmethod
-    def kind_held(self, item: int, key: int) -> str:
+    def kind_held(self, item: int, key: int) -> str | None:
         """The kind the arm believes it holds, having closed on heap item ``item`` going
-        for ``key``."""
+        for ``key``; None where it cannot tell (``key`` not seen now)."""
 
 
 class TrueSight(Sight):
@@ -150,7 +170,7 @@ class TrueSight(Sight):
         self.kinds = [heap.kinds[i] for i in on]
         self.tops = np.array([heap.grip_point(int(i))[2] - TOOL_CLEARANCE for i in on])
 
-    def kind_held(self, item: int, key: int) -> str:
+    def kind_held(self, item: int, key: int) -> str | None:
         return self.heap.kinds[item]
 
 
@@ -249,9 +269,9 @@ class CameraSight(Sight):
         self._unseen = np.concatenate([np.zeros(len(keys), np.int64), self._unseen[kept] + 1])
         self._best = np.concatenate([best, self._best[kept]])
 
-    def kind_held(self, item: int, key: int) -> str:
+    def kind_held(self, item: int, key: int) -> str | None:
         i = self.index(key)
-        return self.kinds[i] if i >= 0 else KIND_NAMES[0]
+        return self.kinds[i] if i >= 0 else None
 
 
 def detect_items(points: FloatArray) -> tuple[FloatArray, FloatArray, list[str], IntArray]:

@@ -36,7 +36,7 @@ from mldenv.sensing.pointcloud import PointCloudSensor
 from mldenv.sim.cell import AGENTS
 from mldenv.sim.items import KIND_NAMES
 from mldenv.sim.people import Walk
-from mldenv.world.heap import DROPPED, TABLE, Heap
+from mldenv.world.heap import DROPPED, FALLING, TABLE, Heap
 from mldenv.world.itemsight import TABLE_CAMERA, CameraSight, Sight, TrueSight
 from mldenv.world.kinematic import KinematicDynamics, arm_model
 from mldenv.world.observation import ArmState
@@ -125,7 +125,8 @@ class ShiftWorld:
         self._walk_rng = np.random.default_rng(0)
         self._grip_rng = np.random.default_rng(0)
         self._visits: list[float] = []
-        self._tips: list[tuple[float, FloatArray]] = []
+        self._tips: list[tuple[float, FloatArray, np.random.Generator]] = []
+        self._visit_rngs: list[np.random.Generator] = []
         self.events: list[tuple[float, str, str]] = []
         self.cleared_at: float | None = None
         self._tools_before = self._tool_frames()
@@ -152,10 +153,13 @@ class ShiftWorld:
     def _start(self, seed: int) -> None:
         # Separate streams: the walks, the heap and the gripper draw the same whatever the
         # controllers do (one grasp more or less changes no one's walk).
-        walks, heap, grip = np.random.SeedSequence(seed).spawn(3)
+        walks, heap, grip, visits = np.random.SeedSequence(seed).spawn(4)
         rng = np.random.default_rng(heap)
         self._rng, self._walk_rng = rng, np.random.default_rng(walks)
         self._grip_rng = np.random.default_rng(grip)
+        # One stream per operator visit (its walk, its batch): the same visits whatever the
+        # arms did before.
+        self._visit_rngs = [np.random.default_rng(s) for s in visits.spawn(self.config.visits)]
         w, cfg = self.workspace, self.config
         if self._built is not None:
             self.sim.client.restoreState(self._built)
@@ -204,11 +208,15 @@ class ShiftWorld:
 
     def fail(self, agent: str) -> None:
         """``agent`` stops for good now (a protective stop that does not clear)."""
+        if agent not in self.active_names:
+            raise ValueError(
+                f"the failing arm must be one at work, {self.active_names}, got {agent!r}"
+            )
         arm = AGENTS.index(agent)
         self.active.discard(arm)
         self.failed[arm] = self.t
         if self.heap.held_by(arm) < 0:
-            self.task.claims.pop(arm, None)
+            self.task.unclaim(arm)
         self.events.append((self.t, agent, "failed"))
 
     # -- one control period ------------------------------------------------------------------
@@ -274,6 +282,8 @@ class ShiftWorld:
         heap = self.heap
         if self._visits or self._tips or any(heap.held_by(a) >= 0 for a in self.active):
             return True
+        if (heap.place == FALLING).any():
+            return True
         on = np.flatnonzero(heap.place == TABLE)
         xy = heap.centres()[on, :2]
         for a in self.active:
@@ -316,8 +326,7 @@ class ShiftWorld:
             box = heap.try_release(arm, speed)
             if box < 0:
                 return []
-            task.claims.pop(arm, None)
-            task.belief.pop(arm, None)
+            task.released(arm)
             return ["released"]
         key = task.claims.get(arm, -1)
         if key < 0:
@@ -329,8 +338,7 @@ class ShiftWorld:
             task.missed(arm)
             return ["missed"]
         if result == "grasped":
-            task.belief[arm] = task.sight.kind_held(item, key)
-            task.sight.forget(key)
+            task.grasped(arm, item)
             return ["grasped"]
         return []
 
@@ -340,18 +348,20 @@ class ShiftWorld:
         w, cfg = self.workspace, self.config
         if self._visits and self.t >= self._visits[0]:
             self._visits.pop(0)
+            rng = self._visit_rngs.pop(0)
             tools = {a: self._tools_before[i][:3, 3] for i, a in enumerate(AGENTS)}
-            walk = w.scenarios.draw(self._walk_rng, 0, lambda: tools)
+            walk = w.scenarios.draw(rng, 0, lambda: tools)
             w.give_walk(0, walk)
             arrive = self.t + walk.delay + walk.length / walk.speed
             spot = np.array(walk.lane.end)
             centre = np.array([np.clip(spot[0], -BATCH_X, BATCH_X), np.sign(spot[1]) * BATCH_Y])
-            self._tips.append((arrive + min(1.0, walk.pause / 2), centre))
+            self._tips.append((arrive + min(1.0, walk.pause / 2), centre, rng))
         while self._tips and self.t >= self._tips[0][0]:
-            _, centre = self._tips.pop(0)
-            kinds = [KIND_NAMES[int(k)] for k in self._rng.integers(0, 2, cfg.batch)]
+            _, centre, rng = self._tips.pop(0)
+            kinds = [KIND_NAMES[int(k)] for k in rng.integers(0, 2, cfg.batch)]
             # What finds no room on the table stays with the operator.
-            self.heap.tip(self._rng, kinds, centre, cfg.pile_spread, partial=True)
+            q = np.stack([w.joint_positions(a) for a in AGENTS])
+            self.heap.tip(rng, kinds, centre, cfg.pile_spread, partial=True, arms=q)
             self.events.append((self.t, "operator", "tipped"))
             self.cleared_at = None
 
@@ -431,9 +441,8 @@ class ShiftWorld:
         worked = (self.cleared_at if self.cleared_at is not None else self.t) / 60.0
         out = []
         for a, agent in enumerate(AGENTS):
-            rec = self.metrics[a].record(worked)
-            last = heap.last_arm == a
-            rec["dropped"] = int(((heap.place == DROPPED) & last).sum())
+            dropped = int(((heap.place == DROPPED) & (heap.last_arm == a)).sum())
+            rec = self.metrics[a].record(worked, dropped)
             rec.update(
                 agent=agent,
                 active=a in self.active or a in self.failed,
@@ -444,6 +453,8 @@ class ShiftWorld:
                 left=places["table"],
                 held=places["held"],
                 in_boxes=places["box"],
+                off_table=places["dropped"],
+                falling=places["falling"],
                 lost=places["lost"],
                 items_in_play=int(heap.in_play().sum()),
             )

@@ -4,6 +4,7 @@ each arm's home, where a box takes its items.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
@@ -12,9 +13,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mldenv.sim.cell import AGENTS, BOX_HEIGHT, TABLE_HALF
+from mldenv.sim.cell import AGENTS, BOX_HEIGHT, BOX_INNER_HALF, TABLE_HALF, TABLE_TOP
+from mldenv.sim.items import ITEM_KINDS, KIND_NAMES
 from mldenv.world.config import LAYOUTS, WorkspaceConfig
-from mldenv.world.heap import GripperConfig
+from mldenv.world.heap import REACH, SPACING, GripperConfig
 from mldenv.world.scenarios import scenario_names
 
 __all__ = [
@@ -22,6 +24,7 @@ __all__ = [
     "BATCH_X",
     "BATCH_Y",
     "HOME",
+    "NEAR_TABLE",
     "QUIET",
     "SETTLE_STEPS",
     "SKIP_SECONDS",
@@ -30,6 +33,8 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
+#: Each arm's base axis stands this far from the table's centre, along x.
+BASE_X = 1.0
 
 #: Where each arm's tool waits when it has no work: over its own end of the table, high.
 HOME = {AGENTS[0]: (-0.55, 0.0, 1.05), AGENTS[1]: (0.55, 0.0, 1.05)}
@@ -45,12 +50,22 @@ BATCH_Y = 0.2
 #: The last seconds of a shift, in which no operator comes (their batch would not be
 #: sorted).
 QUIET = 15.0
+#: A box whose inside comes closer than this (m) to the table's edge is dropped into from
+#: over the table's height.
+NEAR_TABLE = 0.15
 
 
 def box_drop_point(xy: Sequence[float]) -> FloatArray:
     """(3,) where a tool lets go of an item over the box standing at ``xy``: over its
-    centre, high enough that a hanging bolt clears the rim."""
-    return np.array([xy[0], xy[1], BOX_HEIGHT + 0.17])
+    centre, high enough that a hanging bolt clears the rim; just over the table's top
+    where the box stands within :data:`NEAR_TABLE` of the table (lower, the wrist would
+    touch the table's edge)."""
+    gap = max(
+        abs(xy[0]) - TABLE_HALF[0] - BOX_INNER_HALF[0],
+        abs(xy[1]) - TABLE_HALF[1] - BOX_INNER_HALF[1],
+    )
+    height = TABLE_TOP + 0.12 if gap < NEAR_TABLE else BOX_HEIGHT + 0.17
+    return np.array([xy[0], xy[1], height])
 
 
 @dataclass(frozen=True)
@@ -88,49 +103,77 @@ class ShiftConfig:
         _integer("batch", self.batch, 1)
         for name in ("duration", "visit_every", "pile_spread"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not (
+                isinstance(value, int | float) and math.isfinite(value) and value > 0
+            ):
                 raise ValueError(
                     f"{name} must be a finite number of seconds or metres > 0, got {value!r}"
                 )
+        self._check_heap()
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {tuple(LAYOUTS)}, got {self.layout!r}")
+        if isinstance(self.gripper, Mapping):
+            names = {f.name for f in fields(GripperConfig)}
+            unknown = sorted(set(self.gripper) - names)
+            if unknown:
+                raise ValueError(f"gripper has no {unknown}; its options: {sorted(names)}")
+            object.__setattr__(self, "gripper", GripperConfig(**self.gripper))
+        if not isinstance(self.gripper, GripperConfig):
+            raise ValueError(f"gripper must be a GripperConfig, got {type(self.gripper).__name__}")
+        owned = {"held_items", "layout", "human", "scenario", "people"}
+        clash = sorted(owned & set(self.world))
+        if clash:
+            raise ValueError(f"world must not set {clash}: the shift sets them ({sorted(owned)})")
+        known = {f.name for f in fields(WorkspaceConfig)}
+        unknown = sorted(set(self.world) - known)
+        if unknown:
+            raise ValueError(f"world has no {unknown}; the cell's options: {sorted(known - owned)}")
+        if self.scenario != "none":
+            families = scenario_names(self.scenario)
+            if "operator" in families and len(families) > 1:
+                raise ValueError(
+                    "scenario 'operator' is the shift's visitor: it takes no mix with others, "
+                    f"got {self.scenario!r}"
+                )
+            object.__setattr__(self, "scenario", families[0] if len(families) == 1 else families)
+        # The cell's options fail here, not at the first shift.
+        self.workspace_config()
+
+    def _check_heap(self) -> None:
+        """The heap's region within both arms' reach, and its items within what that
+        region holds laid apart."""
         region = tuple(self.heap_region)
         if len(region) != 2 or not all(
-            0 <= r <= h for r, h in zip(region, TABLE_HALF, strict=True)
+            isinstance(r, int | float) and 0 <= r <= h
+            for r, h in zip(region, TABLE_HALF, strict=True)
         ):
             raise ValueError(
                 f"heap_region must be (x, y) half extents within the table's {TABLE_HALF}, "
                 f"got {self.heap_region!r}"
             )
-        if self.layout not in LAYOUTS:
-            raise ValueError(f"layout must be one of {tuple(LAYOUTS)}, got {self.layout!r}")
-        if not isinstance(self.gripper, GripperConfig):
-            if isinstance(self.gripper, Mapping):
-                object.__setattr__(self, "gripper", GripperConfig(**self.gripper))
-            else:
-                raise ValueError(
-                    f"gripper must be a GripperConfig, got {type(self.gripper).__name__}"
-                )
-        owned = {"held_items", "layout", "human", "scenario", "people"}
-        clash = sorted(owned & set(self.world))
-        if clash:
-            raise ValueError(f"world must not set {clash}: the shift sets them ({sorted(owned)})")
-        if self.scenario != "none":
-            scenario_names(self.scenario)
-        # The cell's options fail here, not at the first shift.
-        self.workspace_config()
-        area = (2 * TABLE_HALF[0] - 0.1) * (2 * TABLE_HALF[1] - 0.1)
-        if self.items + self.visits * self.batch > area / 0.004:
+        object.__setattr__(self, "heap_region", (float(region[0]), float(region[1])))
+        # Every pile's centre (anywhere in the region) within both arms' reach.
+        corner = np.array(region)
+        far = float(np.hypot(BASE_X + corner[0], corner[1]))
+        if far > REACH:
             raise ValueError(
-                f"a heap of {self.items} items and {self.visits} batches of {self.batch} "
-                f"does not fit on the table ({int(area / 0.004)} at most)"
+                f"heap_region {self.heap_region!r} reaches {far:.2f} m from an arm's base: "
+                f"both arms reach {REACH} m"
+            )
+        most = reachable_capacity()
+        if self.items > most:
+            raise ValueError(
+                f"a heap of {self.items} items does not fit on the table within both arms' "
+                f"reach ({most} at most, laid apart)"
             )
 
     @property
     def visits(self) -> int:
-        """Operator visits in a shift: one per ``visit_every`` seconds, none in the last
-        :data:`QUIET` seconds."""
+        """Operator visits in a shift: one per ``visit_every`` seconds of it, none starting
+        in its last :data:`QUIET` seconds."""
         if self.scenario != "operator" or self.duration <= QUIET:
             return 0
-        return int((self.duration - QUIET) // self.visit_every) + 1
+        return math.ceil((self.duration - QUIET) / self.visit_every)
 
     @property
     def capacity(self) -> int:
@@ -149,6 +192,17 @@ class ShiftConfig:
             **dict(self.world),
         )
 
+    def to_dict(self) -> dict[str, Any]:
+        """Every field, as :meth:`from_dict` takes it back (a JSON- or TOML-ready
+        mapping)."""
+        out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["heap_region"] = list(self.heap_region)
+        if not isinstance(self.scenario, str):
+            out["scenario"] = list(self.scenario)
+        out["gripper"] = {f.name: getattr(self.gripper, f.name) for f in fields(self.gripper)}
+        out["world"] = dict(self.world)
+        return out
+
     @classmethod
     def from_dict(cls, options: Mapping[str, Any]) -> ShiftConfig:
         """From a mapping of its fields (a TOML table); unknown keys are named."""
@@ -162,3 +216,17 @@ class ShiftConfig:
 def _integer(name: str, value: object, least: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < least:
         raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+
+
+@functools.cache
+def reachable_capacity() -> int:
+    """How many items (half bolts, half nuts) lie apart on the part of the table both arms
+    reach, at most: that area over each item's share of it (its reach and half the
+    spacing, as a disc), packed as discs pack at best (0.9)."""
+    g = np.linspace(-1.0, 1.0, 201)
+    x, y = np.meshgrid(g * TABLE_HALF[0], g * TABLE_HALF[1])
+    both = (np.hypot(BASE_X + np.abs(x), y) <= REACH) & (np.abs(x) <= TABLE_HALF[0] - 0.05)
+    both &= np.abs(y) <= TABLE_HALF[1] - 0.05
+    area = both.mean() * 4 * TABLE_HALF[0] * TABLE_HALF[1]
+    share = np.mean([math.pi * (ITEM_KINDS[k].reach + SPACING / 2) ** 2 for k in KIND_NAMES])
+    return int(0.9 * area / share)

@@ -17,7 +17,7 @@ from mldenv.sim.cell import AGENTS, SHARED_ACCESS, Cell
 from mldenv.sim.items import KIND_NAMES
 from mldenv.world.config import LAYOUTS
 from mldenv.world.heap import KIND_BOX, REACH, Heap
-from mldenv.world.itemsight import Sight
+from mldenv.world.itemsight import HELD_RADIUS, Sight
 from mldenv.world.shiftconfig import ATTEMPTS, HOME, SKIP_SECONDS, box_drop_point
 
 __all__ = ["Clock", "ShiftMetrics", "ShiftTask"]
@@ -42,8 +42,6 @@ class ShiftMetrics:
     """Items it let go of over their own box that landed there."""
     wrong_box: int = 0
     """Items it let go of that landed in the other box."""
-    dropped: int = 0
-    """Items it last held or pushed that ended off the table and in no box."""
     grasp_failures: int = 0
     arm_arm_contacts: int = 0
     person_contacts_moving: int = 0
@@ -60,10 +58,12 @@ class ShiftMetrics:
     sorted_at: list[float] = field(default_factory=list)
     """When each sorted item landed, seconds into the shift."""
 
-    def record(self, minutes_worked: float) -> dict[str, Any]:
+    def record(self, minutes_worked: float, dropped: int) -> dict[str, Any]:
         """The shift's record of this arm (``minutes_worked``: the time items per minute
-        are counted over)."""
+        are counted over; ``dropped``: the items it last held or pushed that lie off the
+        table and in no box, counted from the heap at the end)."""
         out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["dropped"] = dropped
         rate = self.items_sorted / minutes_worked if minutes_worked > 0 else 0.0
         out["items_per_minute"] = round(rate, 6)
         near = self.min_person_distance
@@ -91,6 +91,8 @@ class ShiftTask:
         self.claims: dict[int, int] = {}
         #: Per arm holding an item: the kind it believes it holds (its box's).
         self.belief: dict[int, str] = {}
+        #: Per arm with a claim: its item's kind as seen when it claimed it.
+        self.claimed_kinds: dict[int, str] = {}
         self.attempts: dict[int, int] = {}
         self.skip: dict[tuple[int, int], float] = {}
         self._bases = np.array([cell.robots[a].base_position[:2] for a in AGENTS])
@@ -101,6 +103,7 @@ class ShiftTask:
     def reset(self) -> None:
         self.claims.clear()
         self.belief.clear()
+        self.claimed_kinds.clear()
         self.attempts.clear()
         self.skip.clear()
         self.sight.reset()
@@ -125,14 +128,19 @@ class ShiftTask:
         as seen."""
         return AGENTS.index(KIND_BOX[self.sight.kind(key)])
 
+    def box_held(self, arm: int) -> int:
+        """The box (index into AGENTS) of the kind arm ``arm`` believes it holds (-1 while
+        it holds nothing)."""
+        kind = self.belief.get(arm)
+        return -1 if kind is None else AGENTS.index(KIND_BOX[kind])
+
     def grip_point(self, key: int) -> FloatArray:
         """(3,) where the tool closes on the item seen under ``key``."""
         return self.sight.grip_point(key)
 
     def centre(self, key: int) -> FloatArray:
         """(3,) the grip centre of the item seen under ``key``."""
-        out: FloatArray = self.sight.centres[self.sight.index(key)]
-        return out
+        return self.sight.centre(key)
 
     def candidates(self, arm: int) -> npt.NDArray[np.int64]:
         """The keys of the items arm ``arm`` may go for: seen on the table, of its kinds,
@@ -166,9 +174,34 @@ class ShiftTask:
         for key in self.candidates(arm):
             if allowed is None or allowed(int(key)):
                 self.claims[arm] = int(key)
+                self.claimed_kinds[arm] = self.sight.kind(int(key))
                 self.attempts[arm] = 0
                 return int(key)
         return -1
+
+    def grasped(self, arm: int, item: int) -> None:
+        """Arm ``arm``'s gripper closed on heap item ``item`` going for its claim: it
+        believes it holds the kind the sight tells there (its claim's, as seen when it
+        claimed it, where the sight cannot tell), and the item is off the table."""
+        key = self.claims.get(arm, -1)
+        kind = self.sight.kind_held(item, key)
+        self.belief[arm] = kind if kind is not None else self.claimed_kinds[arm]
+        self.sight.forget(key)
+        # The gripper closes on the real item nearest the tool: where that is not the one
+        # claimed, the one it took is gone from the table too.
+        taken = self.sight.nearest(self.heap.centres()[item], HELD_RADIUS)
+        if taken >= 0:
+            self.sight.forget(taken)
+
+    def released(self, arm: int) -> None:
+        """Arm ``arm`` let its item go: no claim, no belief."""
+        self.unclaim(arm)
+        self.belief.pop(arm, None)
+
+    def unclaim(self, arm: int) -> None:
+        """Arm ``arm`` goes for nothing now."""
+        self.claims.pop(arm, None)
+        self.claimed_kinds.pop(arm, None)
 
     def missed(self, arm: int) -> None:
         """Arm ``arm``'s gripper missed its claim: after :data:`ATTEMPTS` misses it leaves
@@ -179,7 +212,8 @@ class ShiftTask:
 
     def give_up(self, arm: int) -> None:
         """Arm ``arm`` leaves its claim for :data:`SKIP_SECONDS`."""
-        key = self.claims.pop(arm, -1)
+        key = self.claims.get(arm, -1)
+        self.unclaim(arm)
         if key >= 0:
             self.skip[(arm, key)] = self.clock.t + SKIP_SECONDS
 

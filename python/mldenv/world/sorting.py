@@ -18,7 +18,7 @@ Two coordinations (:data:`COORDINATIONS`):
 - ``turns``: what a plant would program: an arm reserves the point it works at (its item
   while it picks it, its box while it drops into it) and goes only if no point its mate
   has reserved lies within :data:`SEPARATION` of it across the arms' line (the x axis; its
-  mate's on its own side of it) and :data:`LATERAL` along the table (the y axis): the arms
+  mate's on its own side of it), wherever they lie along the table (the y axis): the arms
   reach over the table from opposite ends, so two tools that far apart in x, each on its
   own side, keep their arms apart. It chooses, among the items it may take, the first its
   mate's reservation lets it have; with none it waits at home. Lifted, it goes to its box
@@ -42,18 +42,19 @@ Neither sees the people: under ``shield="ssm"`` the monitor slows and stops them
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
 from mldenv import geometry
-from mldenv.sim.cell import AGENTS, BOX_INNER_HALF, TABLE_HALF, TABLE_TOP
+from mldenv.sim.cell import AGENTS, TABLE_HALF
 from mldenv.world.kinematic import arm_model
 from mldenv.world.shift import HOME, ShiftWorld, box_drop_point
 from mldenv.world.task import reaching_pose
 
-__all__ = ["APPROACH", "COORDINATIONS", "LATERAL", "SEPARATION", "SortingCell"]
+__all__ = ["APPROACH", "COORDINATIONS", "SEPARATION", "SortingCell"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -65,14 +66,11 @@ APPROACH = 0.10
 #: between the table and a box dips into the table's edge.
 CARRY = 1.0
 #: Least gap (m) across the arms' line between two reserved points of the two arms, each
-#: on its own arm's side, and the greatest along the table at which that gap is asked.
+#: on its own arm's side, at any distance along the table (the table's 0.8 m across its
+#: length keeps no two arms apart).
 SEPARATION = 0.2
-LATERAL = 0.8
 #: Least distance (m) between a reserved point off the table (a box) and any of the mate's.
 BESIDE = 0.45
-#: A box whose inside comes closer than this (m) to the table's edge is dropped into from
-#: over the table's height.
-NEAR_TABLE = 0.15
 #: Poses sampled per joint-space leg, and the least gap (m) kept from a stopped mate.
 PATH_SAMPLES = 8
 CLEARANCE = 0.05
@@ -124,8 +122,8 @@ class SortingCell:
     ) -> None:
         if coordination not in COORDINATIONS:
             raise ValueError(f"coordination must be one of {COORDINATIONS}, got {coordination!r}")
-        if not gain > 0:
-            raise ValueError(f"gain must be > 0, got {gain}")
+        if not (math.isfinite(gain) and gain > 0):
+            raise ValueError(f"gain must be a finite number > 0, got {gain}")
         unknown = sorted(set(arms) - set(AGENTS))
         if unknown or not arms:
             raise ValueError(f"arms must name one or both of {AGENTS}, got {list(arms)}")
@@ -154,7 +152,7 @@ class SortingCell:
             if a not in self.driven:
                 continue
             if a not in self.world.active:
-                self._let_go(a)
+                self._release(a)
                 continue
             if 1 - a not in self.world.active and a not in self._mates_out:
                 self._mates_out.add(a)
@@ -172,12 +170,15 @@ class SortingCell:
         heap, task = world.heap, world.task
         holding = heap.held_by(a) >= 0
         if arm.phase in ("approach", "descend") and holding:
+            # Its box by the kind the gripper found, which the camera may have mistaken.
+            arm.box = task.box_held(a)
             self._go(a, "lift", _above(self._tool(a), APPROACH + 0.05))
         elif arm.phase in ("approach", "descend") and (
             task.claims.get(a, -1) != arm.item or task.sight.index(arm.item) < 0
         ):
             # The item is gone (a miss too many, off the table, out of sight too long).
-            task.claims.pop(a, None)
+            task.unclaim(a)
+            self._release(a)
             self._go(a, "choose", arm.waypoint)
         elif arm.phase == "lower" and not holding:
             self._go(a, "rise", self._over_box(arm.box))
@@ -194,11 +195,11 @@ class SortingCell:
             self._go(a, "wait" if holding else "home", home)
         elif arm.phase == "carry" and self._reached(a):
             arm.points = arm.points[-1:]
-            self._go(a, "lower", self._drop_point(arm.box))
+            self._go(a, "lower", box_drop_point(self._box_xy(arm.box)))
         elif arm.phase == "carry" and len(arm.points) > 2 and self._left(a, arm.points[0]):
             arm.points = arm.points[1:]
         elif arm.phase == "rise" and self._reached(a):
-            arm.points = []
+            self._release(a)
             self._go(a, "choose", arm.waypoint)
             self._choose(a)
 
@@ -214,6 +215,7 @@ class SortingCell:
             self._go(a, "approach", _above(world.task.grip_point(item), APPROACH))
             return
         if arm.phase != "home":
+            self._release(a)
             self._go(a, "home", np.array(HOME[AGENTS[a]]))
 
     def _follow_item(self, a: int) -> None:
@@ -228,11 +230,8 @@ class SortingCell:
             if arm.waited > GRIP_WAIT:
                 # Nothing to close on where the item was seen: left for a while.
                 self.world.task.give_up(a)
-                self._release_points(a)
+                self._release(a)
                 self._go(a, "retreat", _above(self._tool(a), APPROACH))
-
-    def _release_points(self, a: int) -> None:
-        self.arms[a].points = []
 
     def _go(self, a: int, phase: str, waypoint: npt.ArrayLike) -> None:
         arm = self.arms[a]
@@ -259,7 +258,7 @@ class SortingCell:
         if arm.stalled < STUCK:
             return
         world = self.world
-        arm.points = []
+        self._release(a)
         if world.heap.held_by(a) < 0:
             world.task.give_up(a)
         # Straight up, then (``retreat`` reached) home, to wait or choose again.
@@ -325,7 +324,7 @@ class SortingCell:
                 grip,
                 _above(grip, APPROACH + 0.05),
                 self._over_box(box),
-                self._drop_point(box),
+                box_drop_point(self._box_xy(box)),
                 self._over_box(box),
                 np.array(HOME[AGENTS[a]]),
             ]
@@ -357,19 +356,6 @@ class SortingCell:
             near = min(near, float((d - np.repeat(caps[:, 6], 5)).min()))
         return near >= CLEARANCE
 
-    def _drop_point(self, box: int) -> FloatArray:
-        """(3,) where the tool lets go over box ``box``: :func:`box_drop_point`, or over the
-        table's top where the box stands close beside the table (the wrist would touch its
-        edge below it)."""
-        point = box_drop_point(self._box_xy(box))
-        x, y = self._box_xy(box)
-        gap = max(
-            abs(x) - TABLE_HALF[0] - BOX_INNER_HALF[0], abs(y) - TABLE_HALF[1] - BOX_INNER_HALF[1]
-        )
-        if gap < NEAR_TABLE:
-            point[2] = TABLE_TOP + 0.12
-        return point
-
     # -- reservations (``turns``) ------------------------------------------------------------
 
     def _left(self, a: int, point: FloatArray) -> bool:
@@ -388,7 +374,7 @@ class SortingCell:
         it (over its box, or home)."""
         arm = self.arms[a]
         if arm.phase == "wait":
-            arm.points = []
+            self._release(a)
         box = np.array(self._box_xy(arm.box))
         path = np.stack([self._tool(a)[:2], box])
         if self._reserve(a, [*arm.points, path, box]):
@@ -413,7 +399,7 @@ class SortingCell:
                     # A box beside the table: the arms come at it from above.
                     if np.linalg.norm(p - q) < BESIDE:
                         return False
-                elif side * (p[0] - q[0]) < SEPARATION and abs(p[1] - q[1]) <= LATERAL:
+                elif side * (p[0] - q[0]) < SEPARATION:
                     # Too little clearance from q towards a's own end, across the line.
                     return False
         return True
@@ -425,10 +411,10 @@ class SortingCell:
         self.arms[a].points = [np.asarray(p, dtype=np.float64) for p in points]
         return True
 
-    def _let_go(self, a: int) -> None:
-        """Arm ``a`` is out (failed, or never in): it reserves nothing; its mate's
-        protective stop, and giving up a trip without headway, keep it off the stopped
-        arm."""
+    def _release(self, a: int) -> None:
+        """Arm ``a`` reserves nothing: it has given its trip up, waits at home, or is out
+        (failed: its mate's protective stop, and giving up a trip without headway, keep the
+        mate off it)."""
         self.arms[a].points = []
 
 
