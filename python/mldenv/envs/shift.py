@@ -38,9 +38,9 @@ from mldenv.sim.cell import AGENTS
 from mldenv.world.heap import DROPPED
 from mldenv.world.observation import POINT_BOUND, observation
 from mldenv.world.physics import ITEM_CONTACT
-from mldenv.world.rewards import step_rewards
 from mldenv.world.shift import ShiftConfig, ShiftWorld
 from mldenv.world.sorting import SortingCell
+from mldenv.world.task import state_reward
 
 __all__ = ["MATE_POLICIES", "ShiftEnv", "ShiftParallelEnv", "ShiftTerms", "shift_parallel_env"]
 
@@ -126,34 +126,16 @@ class _Arms:
 
     def reward(self, agent: str, info: dict[str, Any]) -> float:
         """The step's reward of ``agent`` from its info (see the module docstring)."""
-        w = self.world.workspace
-        cfg = w.config
         state = self.world.states[agent]
         c = info["collisions"]
-        truth = state.truth
-        contacts = [
-            [c["arm_person"] if truth.moving else 0, c["arm_arm"], c["arm_table"], c["arm_fixture"]]
-        ]
-        base, _ = step_rewards(
-            cfg.reward,
-            cfg.wait_terms,
-            [info["distance_to_goal"]],
-            [state.features.joint_min_distances],
-            [state.features.person_min_distances],
-            [truth.speed],
-            contacts,
-            cfg.weights,
-            cfg.safety_radius,
-            cfg.l1,
-            cfg.l2,
-        )
+        base, _ = state_reward(self.world.workspace.config, state, info["distance_to_goal"])
         t, events = self.terms, info["events"]
         a = AGENTS.index(agent)
         heap = self.world.heap
         dropped = int(((heap.place == DROPPED) & (heap.last_arm == a)).sum())
         new_drops, self._dropped[a] = dropped - int(self._dropped[a]), dropped
         return float(
-            base[0]
+            base
             + t.grasped * events.count("grasped")
             + t.sorted * events.count("sorted")
             - t.wrong_box * events.count("wrong_box")

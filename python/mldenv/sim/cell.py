@@ -74,7 +74,7 @@ class CellLayout:
 #: to each"): by the table's long sides, half way between the arms (the grey one, robot-1's,
 #: on the side the people come from). Measured: each arm's tool reaches 0.35 m over either
 #: box's centre, pointing down, within a millimetre by PyBullet's inverse kinematics
-#: (``tests/sim/test_items.py``).
+#: (``tests/world/test_shift.py``).
 SHARED_ACCESS = CellLayout(grey_box_xy=(0.0, -0.62), white_box_xy=(0.0, 0.62))
 
 #: Height of the goal boxes' walls (assets/cell/box_*.urdf).

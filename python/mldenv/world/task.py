@@ -31,7 +31,7 @@ from mldenv.world.config import WorkspaceConfig
 from mldenv.world.observation import ArmState
 from mldenv.world.rewards import step_rewards
 
-__all__ = ["PlaceTask", "pose_above_box", "reaching_pose"]
+__all__ = ["PlaceTask", "pose_above_box", "reaching_pose", "state_reward"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -70,6 +70,37 @@ def reaching_pose(
         )
     target: FloatArray = np.clip(np.array(ik[:6]), arm.lower, arm.upper)
     return target
+
+
+def state_reward(
+    config: WorkspaceConfig, state: ArmState, distance_to_goal: float
+) -> tuple[float, RewardCase]:
+    """The config's step reward (:attr:`~mldenv.world.config.WorkspaceConfig.reward`) of an
+    arm in ``state`` whose tool stands ``distance_to_goal`` (m) from its goal, and its
+    case; a person's contact counts only while the arm moves."""
+    truth, hits = state.truth, state.collisions
+    contacts = [
+        [
+            hits["arm_person"] if truth.moving else 0,
+            hits["arm_arm"],
+            hits["arm_table"],
+            hits["arm_fixture"],
+        ]
+    ]
+    rewards, cases = step_rewards(
+        config.reward,
+        config.wait_terms,
+        [distance_to_goal],
+        [state.features.joint_min_distances],
+        [state.features.person_min_distances],
+        [truth.speed],
+        contacts,
+        config.weights,
+        config.safety_radius,
+        config.l1,
+        config.l2,
+    )
+    return float(rewards[0]), RewardCase(int(cases[0]))
 
 
 class PlaceTask:
@@ -112,24 +143,7 @@ class PlaceTask:
         truth = state.truth
         touched = state.collisions["arm_person"]
         moving = truth.moving
-        hits = state.collisions
-        contacts = [
-            [touched if moving else 0, hits["arm_arm"], hits["arm_table"], hits["arm_fixture"]]
-        ]
-        rewards, cases = step_rewards(
-            cfg.reward,
-            cfg.wait_terms,
-            [d_goal],
-            [state.features.joint_min_distances],
-            [state.features.person_min_distances],
-            [truth.speed],
-            contacts,
-            cfg.weights,
-            cfg.safety_radius,
-            cfg.l1,
-            cfg.l2,
-        )
-        reward, case = float(rewards[0]), RewardCase(int(cases[0]))
+        reward, case = state_reward(cfg, state, d_goal)
         return reward, {
             "distance_to_goal": d_goal,
             "person_distances": state.features.person_min_distances,
