@@ -24,10 +24,10 @@ $(STAMP): pyproject.toml
 setup: $(STAMP) ## Create the virtual environment with maturin
 
 $(BUILD_STAMP): $(STAMP) $(RUST_SOURCES) $(PY_SOURCES)
-	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --extras test,lint,bench,ray
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --extras test,lint,bench,ray,viewer
 	touch $@
 
-build-dev: $(BUILD_STAMP) ## Build the extension (release) into the venv, with test, lint, bench and ray extras
+build-dev: $(BUILD_STAMP) ## Build the extension (release) into the venv, with test, lint, bench, ray and viewer extras
 
 test: test-rust test-python ## Run every test: cargo test, then pytest
 

@@ -1,5 +1,5 @@
 """``mldenv shift``: N seeded shifts of a sorting cell, written to a folder (``shift.json``,
-the table, the plot of items sorted over time, a demo)."""
+the table, the plot of items sorted over time, a demo, a Rerun recording)."""
 
 from __future__ import annotations
 
@@ -56,8 +56,14 @@ def cmd_shift(args: argparse.Namespace) -> int:
             fail=args.fail,
             progress=True,
             demo=args.demo,
+            record=args.record,
         )
     except ValueError as e:
+        raise SystemExit(f"mldenv shift: {e}") from None
+    except ModuleNotFoundError as e:
+        # Rerun is an optional extra; any other missing module is a broken install.
+        if e.name != "rerun":
+            raise
         raise SystemExit(f"mldenv shift: {e}") from None
     summary = {
         "controllers": args.controllers,
@@ -72,6 +78,8 @@ def cmd_shift(args: argparse.Namespace) -> int:
     print(f"wrote {out / 'shift.json'}, {out / 'shift.md'}, {out / 'sorted.png'}")
     if args.demo:
         print(f"wrote {args.demo}")
+    if args.record:
+        print(f"wrote {args.record} (open it with: rerun {args.record})")
     return 0
 
 
@@ -126,5 +134,11 @@ def add_shift_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -
     )
     p.add_argument("--output", default="shifts", help="the folder written to")
     p.add_argument("--demo", help="draw the first shift into this .webp or .gif (640 x 480)")
+    p.add_argument(
+        "--record",
+        metavar="FILE.rrd",
+        help="stream the first shift into this Rerun recording, one row per control period "
+        "(needs: pip install 'mldenv[viewer]')",
+    )
     p.add_argument("--config", help="a TOML file: [shift] options, its [shift.world] the cell's")
     p.set_defaults(func=cmd_shift)

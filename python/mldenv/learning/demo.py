@@ -32,7 +32,7 @@ from mldenv.sim.people import body_distances
 from mldenv.world.physics import PhysicsDynamics
 from mldenv.world.workspace import View, Workspace
 
-__all__ = ["DEMO_VIEW", "FORMATS", "Painter", "perceived", "record"]
+__all__ = ["DEMO_VIEW", "FORMATS", "Painter", "perceived", "record", "verdict"]
 
 FloatArray = npt.NDArray[np.float64]
 #: Each arm's colour for the points it perceives.
@@ -107,6 +107,20 @@ def perceived(w: Workspace) -> dict[str, FloatArray]:
         pts = features.points[features.mask].reshape(-1, 3)
         out[agent] = pts @ base[:3, :3].T + base[:3, 3]
     return out
+
+
+def verdict(w: Workspace, agent: str) -> tuple[str, tuple[int, int, int]] | None:
+    """The shield's mark for ``agent``'s last step and its colour: ``STOP``, ``SLOW 40%``,
+    or None (unshielded, or the command kept)."""
+    shield = w.shield
+    if shield is None:
+        return None
+    a = AGENTS.index(agent)
+    if shield.stop[0, a]:
+        return "STOP", STOP
+    if shield.intervened[0, a]:
+        return f"SLOW {shield.scale[0, a]:.0%}", SLOW
+    return None
 
 
 class Painter:
@@ -212,7 +226,7 @@ class Painter:
                     draw.ellipse((u - 3, v - 3, u + 3, v + 3), fill=POINT_COLOURS[agent])
             gap = float(self.posed.person_gaps(agent).min(initial=np.inf))
             line = f"{agent}: person {'-' if not np.isfinite(gap) else f'{gap:.2f} m'}"
-            mark = self._verdict(agent)
+            mark = verdict(w, agent)
             if mark is not None:
                 text, colour = mark
                 u, v = self._pixel(centres[3])
@@ -230,18 +244,6 @@ class Painter:
             (8, self.height - 16 - 14 * legend.count("\n")), legend, fill=(60, 60, 60)
         )
         return img
-
-    def _verdict(self, agent: str) -> tuple[str, tuple[int, int, int]] | None:
-        """The shield's mark for ``agent``'s last step (None: unshielded or not slowed)."""
-        shield = self.w.shield
-        if shield is None:
-            return None
-        a = AGENTS.index(agent)
-        if shield.stop[0, a]:
-            return "STOP", STOP
-        if shield.intervened[0, a]:
-            return f"SLOW {shield.scale[0, a]:.0%}", SLOW
-        return None
 
     def _pixel(self, point: FloatArray) -> tuple[float | None, float | None]:
         """The pixel of a world point (None behind the camera)."""

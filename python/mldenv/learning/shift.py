@@ -6,7 +6,8 @@ Each shift is one :class:`~mldenv.world.shift.ShiftWorld` episode driven by a co
 :mod:`mldenv.world.sorting`), seeded ``seed + k`` for the k-th shift, so every controller
 meets the same heaps, the same operator and the same gripper draws. One arm alone
 (``active``) or one arm failing at a given time (``fail``: a protective stop that does not
-clear) are options of the run. Every figure is the simulation's truth
+clear) are options of the run, and so are a demo of the first shift and its Rerun
+recording (:mod:`~mldenv.learning.record`). Every figure is the simulation's truth
 (:class:`~mldenv.world.shift.ShiftMetrics`).
 """
 
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from mldenv.learning.demo import FORMATS, Painter, perceived
+from mldenv.learning.record import ShiftRecorder, check_record
 from mldenv.sim.cell import AGENTS
 from mldenv.world.shift import ShiftConfig, ShiftWorld
 from mldenv.world.sorting import COORDINATIONS, SortingCell
@@ -68,11 +70,14 @@ def run_shifts(
     progress: bool = False,
     demo: str | Path | None = None,
     demo_size: tuple[int, int] = (640, 480),
+    record: str | Path | None = None,
 ) -> list[dict[str, Any]]:
     """Runs ``shifts`` shifts (seeds ``seed``, ``seed + 1``, ...) of the ``controllers``
     cell; one record per shift and arm (:meth:`~mldenv.world.shift.ShiftWorld.records`
     with the shift's number, seed and controllers). ``demo``: the first shift is drawn,
-    one frame per control period, into this ``.gif`` or ``.webp`` file."""
+    one frame per control period, into this ``.gif`` or ``.webp`` file. ``record``: the
+    first shift is streamed, one row per control period, into this Rerun ``.rrd`` file
+    (:class:`~mldenv.learning.record.ShiftRecorder`; needs the ``viewer`` extra)."""
     if controllers not in CONTROLLERS:
         raise ValueError(f"controllers must be one of {CONTROLLERS}, got {controllers!r}")
     if isinstance(shifts, bool) or not isinstance(shifts, int) or shifts < 1:
@@ -80,16 +85,27 @@ def run_shifts(
     check_fail(fail, config.duration, active)
     if demo is not None and Path(demo).suffix.lower() not in FORMATS:
         raise ValueError(f"the demo must be a {' or '.join(FORMATS)} file, got {demo}")
+    if record is not None:
+        check_record(record)
     world = ShiftWorld(config, active=active)
     cell = SortingCell(world, controllers)
     records: list[dict[str, Any]] = []
-    bar = _bar(shifts, controllers) if progress else None
+    recorder: ShiftRecorder | None = None
+    bar = None
     try:
+        if record is not None:
+            recorder = ShiftRecorder(record)
+        bar = _bar(shifts, controllers) if progress else None
         for k in range(shifts):
             painter = None
             if demo is not None and k == 0:
                 painter = Painter(world.workspace, *demo_size)
-            records += _one_shift(world, cell, seed + k, fail, painter)
+            records += _one_shift(
+                world, cell, seed + k, fail, painter, recorder if k == 0 else None
+            )
+            if recorder is not None and k == 0:
+                # Complete on disk while the other shifts run.
+                recorder.close()
             for r in records[-len(AGENTS) :]:
                 r.update(shift=k, seed=seed + k, controllers=controllers)
             if painter is not None and demo is not None:
@@ -101,6 +117,8 @@ def run_shifts(
     finally:
         if bar is not None:
             bar.close()
+        if recorder is not None:
+            recorder.close()
         world.workspace.close()
     return records
 
@@ -111,12 +129,15 @@ def _one_shift(
     seed: int,
     fail: tuple[str, float] | None,
     painter: Painter | None,
+    recorder: ShiftRecorder | None,
 ) -> list[dict[str, Any]]:
     world.reset(seed)
     cell.reset()
     failed = fail is None
     if painter is not None:
         painter.add(perceived(world.workspace), world.t, _lines(world))
+    if recorder is not None:
+        recorder.add(world)
     while not world.done:
         if not failed and fail is not None and world.t >= fail[1]:
             world.fail(fail[0])
@@ -124,6 +145,8 @@ def _one_shift(
         world.step(cell.actions())
         if painter is not None:
             painter.add(perceived(world.workspace), world.t, _lines(world))
+        if recorder is not None:
+            recorder.add(world)
     world.finish()
     return world.records()
 

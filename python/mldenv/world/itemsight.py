@@ -194,6 +194,10 @@ class CameraSight(Sight):
     ) -> None:
         super().__init__()
         self.sensor, self.labeller, self.holding = sensor, labeller, holding
+        #: The last frame's (N, 3) world points and their (N,) classes, the mask's or the
+        #: segmenter's: the cloud the items were found in.
+        self.points: FloatArray = np.zeros((0, 3))
+        self.labels: IntArray = np.zeros(0, np.int64)
         self._next = 0
         self._unseen = np.zeros(0, np.int64)
         self._best = np.zeros(0, np.int64)
@@ -205,6 +209,7 @@ class CameraSight(Sight):
 
     def reset(self) -> None:
         super().reset()
+        self.points, self.labels = np.zeros((0, 3)), np.zeros(0, np.int64)
         self._next = 0
         self._unseen = np.zeros(0, np.int64)
         self._best = np.zeros(0, np.int64)
@@ -220,6 +225,7 @@ class CameraSight(Sight):
             labels = cloud.labels
         else:
             labels = self.labeller(cloud.points)
+        self.points, self.labels = cloud.points, labels
         centres, tops, kinds, counts = detect_items(cloud.points[labels == ITEM])
         lying = tops <= TABLE_TOP + ON_TABLE
         held = self.holding()
