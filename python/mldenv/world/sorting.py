@@ -34,7 +34,9 @@ their holding capsules) keep :data:`CLEARANCE` from the stopped arm's surface, a
 back home the same way. An arm that makes no headway for :data:`STUCK` periods (held by a
 protective stop, say) gives its trip up: it backs :data:`RETREAT` straight up, and the item
 is left for a while (:data:`SKIP_SECONDS` of the task), or, holding one, it goes home and
-carries it again.
+carries it again. An arm that gives a trip up (stuck, its item gone, nothing to close on,
+nothing to take) keeps the point its tool stands over reserved until it has drawn back
+from it or is home: its mate does not come in under it.
 
 Neither sees the people: under ``shield="ssm"`` the monitor slows and stops them.
 """
@@ -169,6 +171,13 @@ class SortingCell:
         arm, world = self.arms[a], self.world
         heap, task = world.heap, world.task
         holding = heap.held_by(a) >= 0
+        if (
+            arm.phase in ("home", "wait")
+            and arm.points
+            and (self._reached(a) or all(self._left(a, p) for p in arm.points))
+        ):
+            # Drawn back from where it last worked: its mate may work there.
+            self._release(a)
         if arm.phase in ("approach", "descend") and holding:
             # Its box by the kind the gripper found, which the camera may have mistaken.
             arm.box = task.box_held(a)
@@ -178,7 +187,7 @@ class SortingCell:
         ):
             # The item is gone (a miss too many, off the table, out of sight too long).
             task.unclaim(a)
-            self._release(a)
+            self._hold_here(a)
             self._go(a, "choose", arm.waypoint)
         elif arm.phase == "lower" and not holding:
             self._go(a, "rise", self._over_box(arm.box))
@@ -215,7 +224,7 @@ class SortingCell:
             self._go(a, "approach", _above(world.task.grip_point(item), APPROACH))
             return
         if arm.phase != "home":
-            self._release(a)
+            self._hold_here(a)
             self._go(a, "home", np.array(HOME[AGENTS[a]]))
 
     def _follow_item(self, a: int) -> None:
@@ -230,7 +239,7 @@ class SortingCell:
             if arm.waited > GRIP_WAIT:
                 # Nothing to close on where the item was seen: left for a while.
                 self.world.task.give_up(a)
-                self._release(a)
+                self._hold_here(a)
                 self._go(a, "retreat", _above(self._tool(a), APPROACH))
 
     def _go(self, a: int, phase: str, waypoint: npt.ArrayLike) -> None:
@@ -258,7 +267,7 @@ class SortingCell:
         if arm.stalled < STUCK:
             return
         world = self.world
-        self._release(a)
+        self._hold_here(a)
         if world.heap.held_by(a) < 0:
             world.task.give_up(a)
         # Straight up, then (``retreat`` reached) home, to wait or choose again.
@@ -410,6 +419,12 @@ class SortingCell:
             return False
         self.arms[a].points = [np.asarray(p, dtype=np.float64) for p in points]
         return True
+
+    def _hold_here(self, a: int) -> None:
+        """Arm ``a`` gives its trip up: it reserves only where its tool stands (if over the
+        table), until it has drawn back from there or is home."""
+        tool = self._tool(a)[:2].copy()
+        self.arms[a].points = [tool] if _on_table(tool) else []
 
     def _release(self, a: int) -> None:
         """Arm ``a`` reserves nothing: it has given its trip up, waits at home, or is out
