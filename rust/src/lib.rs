@@ -18,6 +18,7 @@ pub mod nearest;
 pub mod render;
 pub mod reward;
 pub mod sampling;
+pub mod scan;
 pub mod simd;
 pub mod ssm;
 pub mod walk;

@@ -79,7 +79,7 @@ impl Shape {
         }
     }
 
-    fn check(&self, index: usize) -> Result<()> {
+    pub(crate) fn check(&self, index: usize) -> Result<()> {
         let dims = self.dimensions();
         check_finite("params", &dims).map_err(|_| {
             GeometryError::range(
@@ -100,7 +100,7 @@ impl Shape {
     }
 
     /// Half extents of the local bounding box; None for the unbounded plane.
-    fn half_box(&self) -> Option<[f64; 3]> {
+    pub(crate) fn half_box(&self) -> Option<[f64; 3]> {
         match *self {
             Shape::Plane => None,
             Shape::Box { half_extents } => Some(half_extents),
@@ -119,7 +119,7 @@ impl Shape {
     /// The depths `(t_in, t_out)` at which the ray `o + t d` (local frame) enters and leaves
     /// the solid, or None if it misses.
     #[inline(always)]
-    fn interval(&self, o: &[f64; 3], d: &[f64; 3]) -> Option<(f64, f64)> {
+    pub(crate) fn interval(&self, o: &[f64; 3], d: &[f64; 3]) -> Option<(f64, f64)> {
         match *self {
             Shape::Plane => {
                 if d[2] == 0.0 {
@@ -621,14 +621,14 @@ struct TileBuffer {
 /// Whether depth `t` of primitive `index` replaces depth `d` of primitive `i` at a pixel:
 /// nearer, or as near with a lower index; `t` is infinite where the primitive is not seen.
 #[inline(always)]
-fn nearer(t: f64, index: u32, d: f64, i: u32, far: f64) -> bool {
+pub(crate) fn nearer(t: f64, index: u32, d: f64, i: u32, far: f64) -> bool {
     t <= far && (t < d || (t == d && index < i))
 }
 
 /// The depth a ray meeting a solid over `interval` sees of it: its first surface at or beyond
 /// `near`; infinite if none is, or the first one lies beyond `far`.
 #[inline(always)]
-fn shown(interval: Option<(f64, f64)>, (near, far): (f64, f64)) -> f64 {
+pub(crate) fn shown(interval: Option<(f64, f64)>, (near, far): (f64, f64)) -> f64 {
     match interval {
         Some((t0, t1)) => {
             let t = if t0 >= near { t0 } else { t1 };

@@ -18,7 +18,14 @@ Distances are in metres.
 Layer 0: imports only :mod:`mldenv._core`.
 """
 
-from mldenv.geometry.camera import PinholeCamera, PrimitiveKind, RayScene, deproject, render_depth
+from mldenv.geometry.camera import (
+    PinholeCamera,
+    PlanarScanner,
+    PrimitiveKind,
+    RayScene,
+    deproject,
+    render_depth,
+)
 from mldenv.geometry.cells import CONTACT_KINDS, STOP_GAP, CellField, KinematicCells
 from mldenv.geometry.clustering import dbscan
 from mldenv.geometry.distances import (
@@ -60,6 +67,7 @@ __all__ = [
     "KinematicCells",
     "ObstacleFeatures",
     "PinholeCamera",
+    "PlanarScanner",
     "PrimitiveKind",
     "RayScene",
     "RewardCase",

@@ -13,6 +13,7 @@ from mldenv.geometry._types import ArrayLike, FloatArray, IntArray
 
 __all__ = [
     "PinholeCamera",
+    "PlanarScanner",
     "PrimitiveKind",
     "RayScene",
     "deproject",
@@ -140,6 +141,68 @@ class PinholeCamera:
         return out
 
 
+class PlanarScanner:
+    """A planar laser scanner for :meth:`RayScene.scan`, checked once when it is made.
+
+    Args:
+        scanner_to_world: (4, 4) pose of the scanner's frame: its origin the mirror's
+            centre, its ``xy`` plane the scan plane.
+        start: the first beam's angle about the frame's z axis from its x axis, radians.
+        step: the angle between two beams, radians, > 0.
+        beams: how many, >= 1.
+        min_range, max_range: ranges returned lie in ``[min_range, max_range]``, metres,
+            ``0 <= min_range < max_range``.
+
+    Raises:
+        ValueError: a wrong shape, a NaN or inf, a range or count out of range, or a pose
+            that is not rigid, naming the argument.
+    """
+
+    __slots__ = ("_scanner",)
+
+    def __init__(
+        self,
+        scanner_to_world: ArrayLike,
+        start: float,
+        step: float,
+        beams: int,
+        min_range: float,
+        max_range: float,
+    ) -> None:
+        self._scanner = _core.PlanarScanner(
+            scanner_to_world, start, step, beams, min_range, max_range
+        )
+
+    @property
+    def scanner_to_world(self) -> FloatArray:
+        return self._scanner.scanner_to_world
+
+    @property
+    def beams(self) -> int:
+        return self._scanner.beams
+
+    @property
+    def start(self) -> float:
+        return self._scanner.start
+
+    @property
+    def step(self) -> float:
+        return self._scanner.step
+
+    @property
+    def min_range(self) -> float:
+        return self._scanner.min_range
+
+    @property
+    def max_range(self) -> float:
+        return self._scanner.max_range
+
+    def angles(self) -> FloatArray:
+        """(B,) each beam's angle in the scanner's frame, radians."""
+        out: FloatArray = self.start + self.step * np.arange(self.beams)
+        return out
+
+
 def _native_camera(camera: PinholeCamera) -> _core.PinholeCamera:
     if not isinstance(camera, PinholeCamera):
         raise TypeError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
@@ -200,6 +263,26 @@ class RayScene:
             TypeError: ``camera`` is not a :class:`PinholeCamera`.
         """
         return self._scene.render(_native_camera(camera), poses)
+
+    def scan(
+        self, scanner: PlanarScanner, poses: Sequence[tuple[Sequence[float], Sequence[float]]]
+    ) -> tuple[FloatArray, npt.NDArray[np.int32]]:
+        """The returns of ``scanner``'s beams among the primitives, frame ``f`` at
+        ``poses[f]``.
+
+        Returns:
+            ``(ranges (B,) float64, seg (B,) int32)``: per beam the first surface it meets
+            between ``min_range`` and ``max_range`` (a beam from inside a solid returns
+            where it leaves it), the lower primitive index at equal ranges; ``max_range``
+            and -1 where it meets none.
+
+        Raises:
+            ValueError: as :meth:`render` for ``poses``.
+            TypeError: ``scanner`` is not a :class:`PlanarScanner`.
+        """
+        if not isinstance(scanner, PlanarScanner):
+            raise TypeError(f"scanner must be a PlanarScanner, got {type(scanner).__name__}")
+        return self._scene.scan(scanner._scanner, poses)
 
 
 def render_depth(

@@ -47,7 +47,7 @@ from mldenv.sensing.camera import TINYRENDERER_PIXEL_OFFSET, CameraConfig, camer
 from mldenv.sim.shapes import BOX, CAPSULE, CYLINDER, PLANE, SPHERE, TYPE_NAMES, collision_shapes
 from mldenv.sim.simulation import Simulation
 
-__all__ = ["GEOMETRIES", "PIXEL_CENTRES", "TINYRENDERER_PIXEL_OFFSET", "RayCamera"]
+__all__ = ["GEOMETRIES", "PIXEL_CENTRES", "TINYRENDERER_PIXEL_OFFSET", "BodyScene", "RayCamera"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -70,49 +70,26 @@ class _Shape:
     local: FloatArray
 
 
-class RayCamera:
-    """Renders metric depth and PyBullet's segmentation mask of a :class:`Simulation` by
-    ray casting, with the interface of :class:`~mldenv.sensing.tinyrenderer.DepthCamera`.
+class BodyScene:
+    """Every body's primitive shapes in a :class:`Simulation`, read once, and their poses
+    read again at each :meth:`poses` (see the module docstring): what the camera and the
+    floor scanner (:mod:`~mldenv.sensing.scanner`) cast their rays at.
 
     Args:
-        sim: the simulation whose bodies are drawn (read now; see the module docstring).
-        config: image size, field of view, clip planes and pose.
+        sim: the simulation whose bodies are read (now: bodies must not be added or
+            removed afterwards).
         geometry: ``"collision"`` or ``"visual"`` (see the module docstring).
-        pixel_offset: where each pixel's ray passes: pixel (row, col) looks through image
-            point ``(col + ox, row + oy)``; TinyRenderer's corner
-            (:data:`TINYRENDERER_PIXEL_OFFSET`) by default, :data:`PIXEL_CENTRES` for
-            centres. An attribute: it may be changed between captures.
 
     Raises:
         ValueError: an unknown ``geometry``, or a shape other than a plane, box, sphere,
             capsule or cylinder (a mesh, say), naming its body and link.
     """
 
-    def __init__(
-        self,
-        sim: Simulation,
-        config: CameraConfig | None = None,
-        geometry: str = "collision",
-        pixel_offset: tuple[float, float] = TINYRENDERER_PIXEL_OFFSET,
-    ) -> None:
+    def __init__(self, sim: Simulation, geometry: str = "collision") -> None:
         if geometry not in GEOMETRIES:
             raise ValueError(f"geometry must be one of {GEOMETRIES}, got {geometry!r}")
-        self.sim = sim
-        self.config = config = config or CameraConfig()
-        self.geometry = geometry
-        self.pixel_offset = (float(pixel_offset[0]), float(pixel_offset[1]))
+        self.sim, self.geometry = sim, geometry
         c = sim.client
-        self.camera_to_world = camera_to_world(sim, config)
-        self.intrinsics = np.array(config.intrinsics, dtype=np.float64)
-        self._pinhole = PinholeCamera(
-            config.width,
-            config.height,
-            self.intrinsics,
-            self.camera_to_world,
-            config.near,
-            config.far,
-            self.pixel_offset,
-        )
         self._n_bodies = c.getNumBodies()
         shapes: list[_Shape] = []
         for i in range(self._n_bodies):
@@ -130,7 +107,8 @@ class RayCamera:
         frames = [(b, -1) for b in self._bases]
         frames += [(b, link) for b, links in self._links.items() for link in links]
         index = {f: i for i, f in enumerate(frames)}
-        self._scene = RayScene(
+        #: The shapes fixed to their frames, checked once.
+        self.scene = RayScene(
             np.array([s.kind for s in shapes], dtype=np.int64),
             np.array([s.params for s in shapes], dtype=np.float64).reshape(-1, 3),
             np.array([s.local for s in shapes], dtype=np.float64).reshape(-1, 4, 4),
@@ -180,6 +158,67 @@ class RayCamera:
             out.append(_Shape(kind, params, body, link, local))
         return out
 
+    def poses(self) -> list[tuple[Sequence[float], Sequence[float]]]:
+        """Every frame's PyBullet pose now, in :attr:`scene`'s order.
+
+        Raises:
+            RuntimeError: bodies were added or removed since the scene was read.
+        """
+        # The methods are bound once; the bodies must be up to date all the same.
+        self.sim.refresh()
+        if self._num_bodies() != self._n_bodies:
+            raise RuntimeError(
+                "bodies were added or removed since this scene was read; read a new one"
+            )
+        poses = [self._base_pose(b) for b in self._bases]
+        state = self._state
+        for b, links in self._links.items():
+            poses += [s[state] for s in self._link_states(b, links, computeForwardKinematics=1)]
+        return poses
+
+
+class RayCamera:
+    """Renders metric depth and PyBullet's segmentation mask of a :class:`Simulation` by
+    ray casting, with the interface of :class:`~mldenv.sensing.tinyrenderer.DepthCamera`.
+
+    Args:
+        sim: the simulation whose bodies are drawn (read now; see the module docstring).
+        config: image size, field of view, clip planes and pose.
+        geometry: ``"collision"`` or ``"visual"`` (see the module docstring).
+        pixel_offset: where each pixel's ray passes: pixel (row, col) looks through image
+            point ``(col + ox, row + oy)``; TinyRenderer's corner
+            (:data:`TINYRENDERER_PIXEL_OFFSET`) by default, :data:`PIXEL_CENTRES` for
+            centres. An attribute: it may be changed between captures.
+
+    Raises:
+        ValueError: as :class:`BodyScene`.
+    """
+
+    def __init__(
+        self,
+        sim: Simulation,
+        config: CameraConfig | None = None,
+        geometry: str = "collision",
+        pixel_offset: tuple[float, float] = TINYRENDERER_PIXEL_OFFSET,
+    ) -> None:
+        self.bodies = BodyScene(sim, geometry)
+        self.sim = sim
+        self.config = config = config or CameraConfig()
+        self.geometry = geometry
+        self.shapes = self.bodies.shapes
+        self.pixel_offset = (float(pixel_offset[0]), float(pixel_offset[1]))
+        self.camera_to_world = camera_to_world(sim, config)
+        self.intrinsics = np.array(config.intrinsics, dtype=np.float64)
+        self._pinhole = PinholeCamera(
+            config.width,
+            config.height,
+            self.intrinsics,
+            self.camera_to_world,
+            config.near,
+            config.far,
+            self.pixel_offset,
+        )
+
     def capture(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
         """Depth along the optical axis in metres (H, W) and the segmentation mask (H, W),
         ``body + ((link + 1) << 24)`` per pixel; ``far`` and -1 where nothing was hit up
@@ -188,19 +227,10 @@ class RayCamera:
         Raises:
             RuntimeError: bodies were added or removed since the camera was built.
         """
-        # The methods are bound once; the bodies must be up to date all the same.
-        self.sim.refresh()
-        if self._num_bodies() != self._n_bodies:
-            raise RuntimeError(
-                "bodies were added or removed since this RayCamera was built; build a new one"
-            )
-        poses = [self._base_pose(b) for b in self._bases]
-        state = self._state
-        for b, links in self._links.items():
-            poses += [s[state] for s in self._link_states(b, links, computeForwardKinematics=1)]
+        poses = self.bodies.poses()
         if self._pinhole.pixel_offset != self.pixel_offset:
             self._pinhole = self._pinhole.with_pixel_offset(self.pixel_offset)
-        return self._scene.render(self._pinhole, poses)
+        return self.bodies.scene.render(self._pinhole, poses)
 
 
 def _hull_cylinder(

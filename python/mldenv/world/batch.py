@@ -23,13 +23,16 @@ from mldenv.geometry import CONTACT_KINDS, RewardCase
 from mldenv.sim.cell import AGENTS
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics
-from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND
+from mldenv.world.observation import DISTANCE_BOUND, POINT_BOUND, SensorStatus
 from mldenv.world.obstacles import PrivilegedObstacles
 from mldenv.world.rewards import step_rewards
 from mldenv.world.truth import contact_speed, frame_speeds, in_spheres, moving
 from mldenv.world.workspace import Workspace
 
 __all__ = ["BatchStep", "CellBatch", "OneCell", "cells_of"]
+
+#: The privileged source's camera keys of a step's info: no camera.
+NO_CAMERA = SensorStatus().info()
 
 FloatArray = npt.NDArray[np.float64]
 #: The reward cases' names, indexed by their codes.
@@ -94,6 +97,7 @@ class BatchStep:
                     "shield_scale": float(cols["shield_scale"][c]),
                     "shield_stop": bool(cols["shield_stop"][c]),
                     "shield_intervened": bool(cols["shield_intervened"][c]),
+                    **NO_CAMERA,
                 }
                 for c in range(n)
             ]
@@ -295,6 +299,10 @@ class CellBatch:
                 "shield_intervened": (
                     np.zeros(n, bool) if shield is None else shield.intervened[:, a].copy()
                 ),
+                **{
+                    k: np.full(n, v, dtype=object if isinstance(v, str) else None)
+                    for k, v in NO_CAMERA.items()
+                },
             }
             out[agent] = BatchStep(obs, rewards, success, columns)
         return out

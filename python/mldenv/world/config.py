@@ -10,7 +10,9 @@ import numpy as np
 
 from mldenv import geometry
 from mldenv.sensing.camera import CameraConfig, check_camera_backend
+from mldenv.sensing.faults import SensorFaults
 from mldenv.sensing.pointcloud import CloudConfig, SensorNoise
+from mldenv.sensing.scanner import ScannerConfig
 from mldenv.sim.cell import SHARED_ACCESS, CellLayout
 from mldenv.sim.people import DEFAULT_LANES, Lane
 from mldenv.world.obstacles import check_dbscan_parameters
@@ -58,6 +60,13 @@ class WorkspaceConfig:
     cloud_points: int | None = None
     """Points the camera sources keep per frame (None: every valid pixel)."""
     sensor_noise: SensorNoise = field(default_factory=SensorNoise)
+    sensor_faults: SensorFaults | str = field(default_factory=SensorFaults)
+    """The camera's faults (camera sources): a :class:`~mldenv.sensing.faults.SensorFaults`
+    or a name of :data:`~mldenv.sensing.faults.FAULTS` (``lost``, ``late``, ``frozen``,
+    ``camera_fails``)."""
+    scanner: ScannerConfig | bool | None = None
+    """Floor-level laser scanners fused in the monitor (camera sources, ``shield="ssm"``):
+    True for :class:`~mldenv.sensing.scanner.ScannerConfig`'s defaults, or one."""
     dbscan_eps: float = 0.2
     dbscan_min_samples: int = 5
     segmenter: str | None = None
@@ -136,6 +145,7 @@ class WorkspaceConfig:
             raise ValueError(
                 f"sensor_noise must be a SensorNoise, got {type(self.sensor_noise).__name__}"
             )
+        self._check_sensors()
         # Fails here, not at the first frame.
         CloudConfig(num_points=self.cloud_points)
         check_dbscan_parameters(self.dbscan_eps, self.dbscan_min_samples)
@@ -189,6 +199,48 @@ class WorkspaceConfig:
         """:attr:`layout` as the cell takes it."""
         layout = self.layout
         return layout if isinstance(layout, CellLayout) else LAYOUTS[layout]
+
+    def _check_sensors(self) -> None:
+        """The camera's faults and the scanners: normalised, and only where they act."""
+        if isinstance(self.sensor_faults, str):
+            object.__setattr__(self, "sensor_faults", SensorFaults.named(self.sensor_faults))
+        if not isinstance(self.sensor_faults, SensorFaults):
+            raise ValueError(
+                f"sensor_faults must be a SensorFaults or a name, got "
+                f"{type(self.sensor_faults).__name__}"
+            )
+        if self.scanner is True:
+            object.__setattr__(self, "scanner", ScannerConfig())
+        elif self.scanner is False:
+            object.__setattr__(self, "scanner", None)
+        if self.scanner is not None and not isinstance(self.scanner, ScannerConfig):
+            raise ValueError(
+                f"scanner must be None, a bool or a ScannerConfig, got "
+                f"{type(self.scanner).__name__}"
+            )
+        camera = self.obstacle_source != "privileged"
+        if self.faults.active and not camera:
+            raise ValueError(
+                "sensor_faults are the camera's: they need obstacle_source 'camera_labels' or "
+                "'pointnet' (the privileged source reads the bodies)"
+            )
+        if self.scanner is not None and not (camera and self.shield):
+            raise ValueError(
+                "scanner feeds the monitor beside the camera: it needs shield='ssm' and "
+                "obstacle_source 'camera_labels' or 'pointnet'"
+            )
+
+    @property
+    def faults(self) -> SensorFaults:
+        """:attr:`sensor_faults`, as the object a name stands for."""
+        assert isinstance(self.sensor_faults, SensorFaults)
+        return self.sensor_faults
+
+    @property
+    def scanners(self) -> ScannerConfig | None:
+        """:attr:`scanner`, as its config (None: no scanners)."""
+        assert self.scanner is None or isinstance(self.scanner, ScannerConfig)
+        return self.scanner
 
     @property
     def substeps(self) -> int:

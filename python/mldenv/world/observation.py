@@ -30,6 +30,7 @@ __all__ = [
     "POINT_BOUND",
     "ArmState",
     "Obs",
+    "SensorStatus",
     "observation",
     "observation_space",
 ]
@@ -44,6 +45,31 @@ POINT_BOUND = 10.0
 DISTANCE_BOUND = 20.0
 
 
+@dataclass(frozen=True)
+class SensorStatus:
+    """What the camera gave in a period and what the monitor made of it."""
+
+    frame: str = "none"
+    """The period's frame (:data:`~mldenv.sensing.faults.FRAME_STATES`): ``ok``, ``lost``,
+    ``frozen`` or ``failed``; ``none`` without a camera (the privileged source)."""
+    frame_age: float = 0.0
+    """Seconds from the frame in hand being taken to now (inf: none yet)."""
+    watchdog: bool = False
+    """The monitor's last check found the camera silent past its bound, with no scanner
+    to go on with: a protective stop."""
+    scanner_returns: int = 0
+    """The floor scanners' returns the monitor read at its last check."""
+
+    def info(self) -> dict[str, Any]:
+        """The step info's keys of it."""
+        return {
+            "camera_frame": self.frame,
+            "camera_frame_age": self.frame_age,
+            "watchdog_stop": self.watchdog,
+            "scanner_returns": self.scanner_returns,
+        }
+
+
 @dataclass
 class ArmState:
     """One arm's view of the world after a step."""
@@ -56,6 +82,8 @@ class ArmState:
     shield: tuple[float, bool, bool] = (1.0, False, False)
     """The shield's verdict on the arm's last command: scale, protective stop, whether a
     moving command was slowed (:mod:`~mldenv.world.separation`; 1, no, no unshielded)."""
+    sensor: SensorStatus = SensorStatus()
+    """The camera's frame and the monitor's watchdog."""
 
 
 def observation_space(config: WorkspaceConfig, arm: UR10) -> spaces.Space[Any]:

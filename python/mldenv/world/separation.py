@@ -96,11 +96,20 @@ class SsmConfig:
     memory: float = 2.0
     """How long the camera sources keep a person's last points while their places stay
     hidden, seconds (an arm over them waits at most this long)."""
+    watchdog: float = 0.5
+    """The oldest the camera's newest frame may be at a check, seconds: beyond it the
+    monitor gives a protective stop until a newer frame arrives (with floor scanners, it
+    goes on with theirs alone). With 0.3 s control periods one lost frame is bridged by
+    the last one's grown elements (0.3 s old, 0.45 s with 150 ms of latency), a second
+    is not."""
 
     def __post_init__(self) -> None:
         optional = ("reaction_time", "stopping_time", "person_uncertainty")
         for name in ("person_speed", "speed_margin", "intrusion", "robot_uncertainty", "memory"):
             _check_non_negative(name, getattr(self, name), optional=False)
+        _check_non_negative("watchdog", self.watchdog, optional=False)
+        if self.watchdog == 0:
+            raise ValueError("ssm.watchdog must be > 0 (a frame is some time old at a check)")
         for name in optional:
             _check_non_negative(name, getattr(self, name), optional=True)
         if self.reaction_time == 0:
@@ -204,6 +213,8 @@ class Shield:
         # people's last body frames and when (measured speeds); the elements of the last
         # frame and its time (a later check in the period ages them).
         self._seen: list[list[tuple[float, FloatArray]]] = [[] for _ in range(cells)]
+        # Per cell: the floor scanners' earlier elements and when they were scanned.
+        self._scanned: list[list[tuple[float, FloatArray]]] = [[] for _ in range(cells)]
         self._last_poses: list[tuple[float, FloatArray] | None] = [None] * cells
         self._frame: list[tuple[float, FloatArray, FloatArray] | None] = [None] * cells
         self._checked = np.zeros(cells, dtype=np.int64)
@@ -219,7 +230,7 @@ class Shield:
         """Clears the verdicts of ``arms`` of ``cell``; with ``arms`` None (a new episode
         of the cell) both, and forgets what the cell's earlier frames showed."""
         if arms is None:
-            self._seen[cell] = []
+            self._seen[cell], self._scanned[cell] = [], []
             self._last_poses[cell] = self._frame[cell] = None
             arms = range(len(self.monitor))
         for a in arms:
@@ -269,22 +280,67 @@ class Shield:
         (N, 3) seen at world time ``t``, with the remembered ones grown by their age;
         ``sees``: whether the frame saw each of (K, 3) places (None: nothing is seen
         again, every remembered point is kept until the memory forgets it)."""
-        v = self.config.person_speed
-        seen = []
-        for s, p in self._seen[cell]:
-            if t - s > self.config.memory + 1e-9:
-                continue
-            if sees is not None and len(p):
-                p = p[~sees(p)]
-            if len(p):
-                seen.append((s, p))
-        seen.append((t, np.asarray(points, dtype=np.float64).reshape(-1, 3)))
-        self._seen[cell] = seen
-        rows = [np.column_stack([p, p, np.full(len(p), v * (t - s))]) for s, p in seen]
-        out = np.concatenate(rows) if rows else np.zeros((0, 7))
-        speeds = np.full(len(out), v)
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        rows = np.column_stack([p, p, np.zeros(len(p))])
+        self._seen[cell] = self._remember(self._seen[cell], t, rows, sees)
+        out = self._grown(self._seen[cell], t)
+        speeds = np.full(len(out), self.config.person_speed)
         self._frame[cell] = (t, out, speeds)
         return out, speeds
+
+    def scanned(
+        self,
+        cell: int,
+        t: float,
+        elements: FloatArray,
+        sees: Callable[[FloatArray], npt.NDArray[np.bool_]],
+        response_time: float,
+    ) -> tuple[FloatArray, FloatArray]:
+        """(M, 7) person elements and (M,) speeds from a floor scan at world time ``t``:
+        its ``elements`` (N, 7), and the earlier scans' whose places ``sees`` says the scan
+        does not see now (kept up to the memory), each grown by how far a person walks in
+        its age and the scanner's ``response_time``."""
+        rows = np.asarray(elements, dtype=np.float64).reshape(-1, 7)
+        self._scanned[cell] = self._remember(self._scanned[cell], t, rows, sees)
+        out = self._grown(self._scanned[cell], t + response_time)
+        return out, np.full(len(out), self.config.person_speed)
+
+    def _remember(
+        self,
+        store: list[tuple[float, FloatArray]],
+        t: float,
+        rows: FloatArray,
+        sees: Callable[[FloatArray], npt.NDArray[np.bool_]] | None,
+    ) -> list[tuple[float, FloatArray]]:
+        """``store``'s element batches still held at time ``t`` (younger than the memory,
+        places not seen again), with ``rows`` seen at ``t`` last."""
+        kept = []
+        for s, r in store:
+            if t - s > self.config.memory + 1e-9:
+                continue
+            if sees is not None and len(r):
+                r = r[~sees(r[:, :3])]
+            if len(r):
+                kept.append((s, r))
+        kept.append((t, rows))
+        return kept
+
+    def _grown(self, store: list[tuple[float, FloatArray]], t: float) -> FloatArray:
+        """Every batch of ``store``, each element's radius grown by ``v_h`` times its age
+        at ``t``."""
+        v = self.config.person_speed
+        rows = []
+        for s, r in store:
+            grown = r.copy()
+            grown[:, 6] += v * (t - s)
+            rows.append(grown)
+        return np.concatenate(rows) if rows else np.zeros((0, 7))
+
+    def camera_age(self, cell: int, t: float) -> float:
+        """Seconds from the newest camera frame to world time ``t`` (inf before the
+        first)."""
+        frame = self._frame[cell]
+        return math.inf if frame is None else t - frame[0]
 
     def aged(self, cell: int, t: float) -> tuple[FloatArray, FloatArray]:
         """The elements of ``cell``'s last camera frame at world time ``t`` later in the
@@ -305,13 +361,16 @@ class Shield:
         cells: Sequence[int],
         again: bool = False,
         current: FloatArray | None = None,
+        blind: Sequence[bool] | None = None,
     ) -> FloatArray:
         """The commands ``qdot`` (C, A, D) at angles ``q`` (C, A, D) of ``cells`` scaled
         by the monitor, with ``people[i]`` what :meth:`bodies` (frames and speeds per
         person) or :meth:`points` (elements and speeds) gave for cell ``cells[i]``; the
         verdicts are kept: ``again``, a later check in the same period, adds to the
         period's (the mean scale, any stop, any slowing, the least gap);
-        ``current``: the arms' joint velocities now (C, A, D) (None: at rest)."""
+        ``current``: the arms' joint velocities now (C, A, D) (None: at rest);
+        ``blind[i]``: cell ``cells[i]``'s sensors have gone silent past the watchdog's bound
+        (:attr:`SsmConfig.watchdog`): every moving command there is a protective stop."""
         if len(people) == 1:
             rows, speeds = people[0]
         else:
@@ -326,6 +385,13 @@ class Shield:
         # (truth.driven's threshold).
         v = self.monitor.verdicts(q, qdot, rows, speeds, counts, current, _STILL, body)
         stop, intervened = v.stop, v.intervened
+        if blind is not None and any(blind):
+            # Nothing known of the people now: what moves, stops.
+            silent = np.asarray(blind, dtype=bool)
+            moving = silent[:, None] & (np.abs(np.asarray(qdot)) > _STILL).any(axis=-1)
+            scale = np.where(silent[:, None], 0.0, v.scale)
+            stop, intervened = stop | moving, intervened | moving
+            v = v._replace(scale=scale, stop=stop, intervened=intervened)
         if again:
             for i, c in enumerate(cells):
                 n = self._checked[c]

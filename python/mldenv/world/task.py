@@ -161,4 +161,5 @@ class PlaceTask:
             "shield_scale": state.shield[0],
             "shield_stop": state.shield[1],
             "shield_intervened": state.shield[2],
+            **state.sensor.info(),
         }

@@ -26,8 +26,10 @@ from gymnasium import spaces
 from mldenv import geometry
 from mldenv.sensing.backends import make_camera
 from mldenv.sensing.camera import Camera
+from mldenv.sensing.faults import FaultProcess
 from mldenv.sensing.labels import BOX, HUMAN, ITEM, ROBOT, TABLE
 from mldenv.sensing.pointcloud import BodyClasses, CloudConfig, PointCloudSensor
+from mldenv.sensing.scanner import LaserScanner
 from mldenv.sim.cell import AGENTS, Cell
 from mldenv.sim.items import ItemBodies
 from mldenv.sim.people import ORIGINAL_WALK, Person, Walk
@@ -36,7 +38,14 @@ from mldenv.sim.simulation import Simulation
 from mldenv.world.cellfield import ROBOT_CHANNELS, cell_field
 from mldenv.world.config import WorkspaceConfig
 from mldenv.world.kinematic import KinematicDynamics, arm_model
-from mldenv.world.observation import POINT_BOUND, ArmState, Obs, observation, observation_space
+from mldenv.world.observation import (
+    POINT_BOUND,
+    ArmState,
+    Obs,
+    SensorStatus,
+    observation,
+    observation_space,
+)
 from mldenv.world.obstacles import CameraObstacles, ObstacleSource, PrivilegedObstacles
 from mldenv.world.physics import NO_CONTACTS, PhysicsDynamics
 from mldenv.world.scenarios import PASSER, SHARED_POINT, DefaultWalks, MatePass, Scenarios
@@ -180,6 +189,13 @@ class Workspace:
             self.shield = Shield(
                 config.ssm, arms, period, config.dynamics, camera, cells, config.substeps
             )
+        # The camera's faults, and per cell the frame in hand: its state this period, when
+        # it was taken, whether the monitor has read it, its people's cloud.
+        self.faults = FaultProcess(config.faults, config.control_period)
+        self._frames = [_Frame() for _ in range(cells)]
+        #: The floor scanners feeding the monitor (``scanner``), their reference contour
+        #: read now, with nobody in the cell.
+        self.scanner = LaserScanner(self.sim, config.scanners) if config.scanners else None
         self.observation_space = observation_space(config, self.cell.robots["robot_1"])
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
 
@@ -271,8 +287,12 @@ class Workspace:
         self.dynamics.set_time(0.0, cell)
         self.dynamics.walks_changed(walks, self._starts[cell], cell)
         if self.sensor is not None:
-            # Drawn last, so the privileged source's episodes are the same draws as ever.
+            # Drawn last, so the privileged source's episodes are the same draws as ever
+            # (and the camera's without faults).
             self.sensor.seed(int(rng.integers(2**63)))
+            if self.config.faults.active:
+                self.faults.reset(int(rng.integers(2**63)))
+        self._frames[cell] = _Frame()
         if self.shield is not None:
             self.shield.reset(cell)
 
@@ -438,20 +458,58 @@ class Workspace:
         period's start, or (``t``) at a later check in it."""
         assert self.shield is not None
         q = self.dynamics.all_angles(cells)
-        people = []
+        people, blind = [], []
         for c in cells:
             now = self._t[c] if t is None else t
             if self.sensor is None:
                 people.append(self.shield.bodies(c, self.dynamics.people_frames(c), now))
-            elif t is None:
+                blind.append(False)
+                continue
+            if t is None:
                 seen = self.person_cloud(c)[0]
-                people.append(self.shield.points(c, now, seen, self.sensor.sees))
-            else:
-                people.append(self.shield.aged(c, now))
+                frame = self._frames[c]
+                if frame.unread:
+                    self.shield.points(c, frame.stamp, seen, self.sensor.sees)
+                    frame.unread = False
+            rows, speeds = self.shield.aged(c, now)
+            stale = self.shield.camera_age(c, now) > self.config.ssm.watchdog + 1e-9
+            if self.scanner is not None:
+                # The scanners' elements; past the watchdog's bound, theirs alone.
+                scanner, cfg = self.scanner, self.scanner.config
+                found = scanner.elements(self._off_arms(scanner.returns(), c))
+                srows, sspeeds = self.shield.scanned(c, now, found, scanner.sees, cfg.response_time)
+                rows = srows if stale else np.concatenate([rows, srows])
+                speeds = sspeeds if stale else np.concatenate([speeds, sspeeds])
+                self._frames[c].returns = len(found)
+                stale = False
+            self._frames[c].watchdog = stale
+            people.append((rows, speeds))
+            blind.append(stale)
         current = None
         if isinstance(self.dynamics, PhysicsDynamics):
             current = np.array([[self.cell.robots[a].joint_velocities() for a in AGENTS]])
-        return self.shield.apply(q, qdot, people, cells, t is not None, current)
+        return self.shield.apply(q, qdot, people, cells, t is not None, current, blind)
+
+    def _off_arms(self, points: FloatArray, cell: int) -> FloatArray:
+        """The floor scanners' returns ``points`` (N, 3) that do not lie on an arm (within
+        its solids' holding capsules and the scanner's tolerance)."""
+        if not len(points):
+            return points
+        assert self.shield is not None and self.scanner is not None
+        margin = self.scanner.config.tolerance
+        q = self.dynamics.all_angles([cell])[0]
+        keep = np.ones(len(points), dtype=bool)
+        for a in range(len(AGENTS)):
+            caps = self.shield.monitor.capsules(a, q[a])
+            d = np.stack(
+                [
+                    geometry.point_capsule_distance(points, c[:3], c[3:6], c[6] + margin)
+                    for c in caps
+                ]
+            )
+            keep &= d.min(axis=0) > 0
+        out: FloatArray = points[keep]
+        return out
 
     @property
     def frames_before(self) -> FloatArray | None:
@@ -504,9 +562,39 @@ class Workspace:
         if cloud is None:
             if self.obstacles.reads_bodies:
                 self.dynamics.sync()
-            cloud = self.obstacles.person_cloud(self.dynamics.people_poses(cell))
+            if self.sensor is None:
+                cloud = self.obstacles.person_cloud(self.dynamics.people_poses(cell))
+            else:
+                cloud = self._camera_frame(cell)
             self._clouds[cell] = cloud
         return cloud
+
+    def _camera_frame(self, cell: int) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+        """The camera's frame of the period starting now (its faults drawn): a new one,
+        taken as long ago as its latency says (the people where they were then), or the
+        one in hand."""
+        now, frame = self._t[cell], self._frames[cell]
+        state, delay = self.faults.next(now)
+        frame.state = state
+        if state == "ok":
+            walks, starts = self._walks[cell], self._starts[cell]
+            if delay > 0:
+                for person, walk, start in zip(self.people, walks, starts, strict=False):
+                    person.follow(walk, now - delay - start)
+            frame.cloud = self.obstacles.person_cloud(self.dynamics.people_poses(cell))
+            if delay > 0:
+                for person, walk, start in zip(self.people, walks, starts, strict=False):
+                    person.follow(walk, now - start)
+            frame.stamp, frame.unread = now - delay, True
+        return frame.cloud
+
+    def sensor_status(self, cell: int = 0) -> SensorStatus:
+        """What the camera gave this period and what the monitor made of it (the camera
+        sources; the privileged source's is :class:`SensorStatus`'s defaults)."""
+        if self.sensor is None:
+            return SensorStatus()
+        f = self._frames[cell]
+        return SensorStatus(f.state, self._t[cell] - f.stamp, f.watchdog, f.returns)
 
     def state(
         self, agent: str, collisions: dict[str, int] | None = None, cell: int = 0
@@ -527,7 +615,9 @@ class Workspace:
         contacts = collisions or dict(NO_CONTACTS)
         truth = self.truth(agent, cell, contacts["arm_person"] > 0)
         shield = self.shield.verdict(cell, AGENTS.index(agent)) if self.shield else None
-        return ArmState(feats, joints, contacts, truth, shield or ArmState.shield)
+        return ArmState(
+            feats, joints, contacts, truth, shield or ArmState.shield, self.sensor_status(cell)
+        )
 
     def observation(self, agent: str, s: ArmState, cell: int = 0) -> Obs:
         """``agent``'s observation from its state ``s`` (see :mod:`~mldenv.world.observation`)."""
@@ -571,3 +661,20 @@ class Workspace:
 
     def close(self) -> None:
         self.sim.close()
+
+
+class _Frame:
+    """A cell's camera frame in hand (see :meth:`Workspace._camera_frame`)."""
+
+    def __init__(self) -> None:
+        self.state = "ok"
+        #: World time the frame was taken at (-inf before the first).
+        self.stamp = -np.inf
+        self.unread = False
+        self.cloud: tuple[FloatArray, npt.NDArray[np.int64]] = (
+            np.zeros((0, 3)),
+            np.zeros(0, dtype=np.int64),
+        )
+        #: The monitor's last check: past the watchdog's bound; the scanners' returns.
+        self.watchdog = False
+        self.returns = 0

@@ -6,6 +6,7 @@ use super::args::{
     value_error,
 };
 use crate::render::{self, Primitive, Shape};
+use crate::scan;
 use crate::{deproject as deproject_kernel, frames};
 use nalgebra::Isometry3;
 use numpy::{PyArray1, PyArray2};
@@ -103,6 +104,7 @@ fn shape_of(kind: i64, p: &[f64], i: usize) -> PyResult<Shape> {
 }
 
 type FrameArrays<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<i32>>);
+type ScanArrays<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<i32>>);
 
 /// The P primitives of `kinds`, `params` and `seg_ids`, each at its row of `poses`.
 fn primitives_arg(
@@ -332,8 +334,34 @@ impl RayScene {
         camera: PyRef<'py, PinholeCamera>,
         poses: &Bound<'py, PyAny>,
     ) -> PyResult<FrameArrays<'py>> {
+        let primitives = self.placed(poses)?;
+        render_arrays(py, &camera.camera, &primitives)
+    }
+
+    /// Ranges (B,) float64 and segments (B,) int32 of `scanner`'s beams with the frames at
+    /// `poses` (see `scan.rs` for the conventions).
+    #[pyo3(signature = (scanner, poses))]
+    fn scan<'py>(
+        &self,
+        py: Python<'py>,
+        scanner: PyRef<'py, PlanarScanner>,
+        poses: &Bound<'py, PyAny>,
+    ) -> PyResult<ScanArrays<'py>> {
+        let primitives = self.placed(poses)?;
+        let s = &scanner.scanner;
+        let out = py.detach(|| scan::scan(s, &primitives))?;
+        Ok((
+            to_numpy(py, s.beams, out.range)?,
+            to_numpy(py, s.beams, out.seg)?,
+        ))
+    }
+}
+
+impl RayScene {
+    /// Every primitive where its frame stands at `poses`.
+    fn placed(&self, poses: &Bound<'_, PyAny>) -> PyResult<Vec<Primitive>> {
         let frames = frame_poses(poses, self.frames)?;
-        let primitives: Vec<Primitive> = self
+        Ok(self
             .primitives
             .iter()
             .zip(&self.frame_of)
@@ -341,8 +369,75 @@ impl RayScene {
                 pose: frames[f] * p.pose,
                 ..*p
             })
-            .collect();
-        render_arrays(py, &camera.camera, &primitives)
+            .collect())
+    }
+}
+
+/// A planar laser scanner for `RayScene.scan`: its pose (the scan plane its `xy` plane),
+/// its fan of beams and its range, checked once when it is made.
+#[pyclass(module = "mldenv._core", frozen)]
+pub(super) struct PlanarScanner {
+    scanner: scan::Scanner,
+}
+
+#[pymethods]
+impl PlanarScanner {
+    #[new]
+    #[pyo3(signature = (scanner_to_world, start, step, beams, min_range, max_range))]
+    fn new(
+        scanner_to_world: &Bound<'_, PyAny>,
+        start: f64,
+        step: f64,
+        beams: i64,
+        min_range: f64,
+        max_range: f64,
+    ) -> PyResult<Self> {
+        let beams = usize::try_from(beams).map_err(|_| {
+            value_error(format!(
+                "beams must be in [1, {}], got {beams}",
+                scan::MAX_BEAMS
+            ))
+        })?;
+        let scanner = scan::Scanner {
+            pose: isometry_arg(scanner_to_world, "scanner_to_world")?,
+            start,
+            step,
+            beams,
+            min_range,
+            max_range,
+        };
+        scanner.check()?;
+        Ok(Self { scanner })
+    }
+
+    #[getter]
+    fn beams(&self) -> usize {
+        self.scanner.beams
+    }
+
+    #[getter]
+    fn start(&self) -> f64 {
+        self.scanner.start
+    }
+
+    #[getter]
+    fn step(&self) -> f64 {
+        self.scanner.step
+    }
+
+    #[getter]
+    fn min_range(&self) -> f64 {
+        self.scanner.min_range
+    }
+
+    #[getter]
+    fn max_range(&self) -> f64 {
+        self.scanner.max_range
+    }
+
+    #[getter]
+    fn scanner_to_world<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        matrix_out(py, &self.scanner.pose)
     }
 }
 

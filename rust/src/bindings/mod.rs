@@ -29,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(camera::render_depth, m)?)?;
     m.add_class::<camera::PinholeCamera>()?;
     m.add_class::<camera::RayScene>()?;
+    m.add_class::<camera::PlanarScanner>()?;
     m.add_class::<kinematic::KinematicCells>()?;
     m.add_class::<ssm::SeparationMonitor>()?;
     m.add_class::<cellfield::CellField>()?;
