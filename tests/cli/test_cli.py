@@ -234,3 +234,24 @@ def test_the_parsers_conditions_are_the_experiments() -> None:
     from mldenv.learning.experiment import CONDITIONS, ExperimentConfig
 
     assert CONDITION_NAMES == tuple(CONDITIONS) == ExperimentConfig.conditions
+
+
+def test_evaluate_under_a_camera_fault_with_the_scanners(tmp_path: Path) -> None:
+    out = tmp_path / "f.json"
+    args = ["evaluate", "--robot-1", "scripted", "--robot-2", "scripted", "--episodes", "2"]
+    args += ["--dynamics", "kinematic", "--obstacle-source", "camera_labels", "--shield", "ssm"]
+    assert main([*args, "--sensor-faults", "camera_fails", "--scanner", "--json", str(out)]) == 0
+    payload = json.loads(out.read_text())
+    assert all(r["frames_missed"] > 0 and r["watchdog_stops"] == 0 for r in payload["episodes"])
+    blind = tmp_path / "b.json"
+    assert main([*args, "--sensor-faults", "camera_fails", "--json", str(blind)]) == 0
+    assert sum(r["watchdog_stops"] for r in json.loads(blind.read_text())["episodes"]) > 0
+    with pytest.raises(SystemExit, match="sensor_faults are the camera's"):
+        main(["evaluate", "--episodes", "1", "--sensor-faults", "lost", "--dynamics", "kinematic"])
+
+
+def test_the_parsers_faults_are_the_cameras() -> None:
+    from mldenv.cli.arms import FAULT_NAMES
+    from mldenv.sensing.faults import FAULTS
+
+    assert tuple(FAULTS) == FAULT_NAMES

@@ -13,6 +13,8 @@ from mldenv.cli.common import config_file, overrides
 #: ``mldenv reproduce``'s conditions (:data:`mldenv.learning.experiment.CONDITIONS`; named
 #: here so that the parser does not import the learning stack).
 CONDITION_NAMES = ("person", "person_paper", "no_person")
+#: The camera's faults by name (:data:`mldenv.sensing.faults.FAULTS`).
+FAULT_NAMES = ("lost", "late", "frozen", "camera_fails")
 
 __all__ = ["add_arm_parsers"]
 
@@ -56,6 +58,20 @@ def _add_world(p: argparse.ArgumentParser, dynamics_default: str) -> None:
         help="where the obstacle state comes from (privileged; trained arms: as trained)",
     )
     _add_shield(p, "scales both arms' commands")
+    p.add_argument(
+        "--sensor-faults",
+        dest="sensor_faults",
+        choices=FAULT_NAMES,
+        help="the camera's faults (camera sources): frames lost in bursts up to 1 s, 100 to "
+        "150 ms late, frozen, or the camera failing for good 1.5 s in (default: none)",
+    )
+    p.add_argument(
+        "--scanner",
+        action="store_true",
+        default=None,
+        help="floor laser scanners fused in the monitor beside the camera (camera sources, "
+        "--shield ssm)",
+    )
 
 
 def _add_shield(p: argparse.ArgumentParser, what: str) -> None:
@@ -181,10 +197,22 @@ def _world(args: argparse.Namespace) -> dict[str, Any]:
         w["human"] = args.human
     if args.speed_range:
         w["speed_range"] = tuple(args.speed_range)
-    for name in ("action_scale", "physics_hz", "obstacle_source", "dynamics", "shield"):
-        if getattr(args, name) is not None:
+    names = ("action_scale", "physics_hz", "obstacle_source", "dynamics", "shield")
+    for name in (*names, "sensor_faults", "scanner"):
+        if getattr(args, name, None) is not None:
             w[name] = getattr(args, name)
     return w
+
+
+def _checked_world(world: dict[str, Any]) -> dict[str, Any]:
+    """``world``, refused by name (a SystemExit) where the cell takes no such options."""
+    from mldenv.world.config import WorkspaceConfig
+
+    try:
+        WorkspaceConfig(**world)
+    except ValueError as e:
+        raise SystemExit(f"mldenv: {e}") from None
+    return world
 
 
 def _trained_world(robot_1: str, robot_2: str) -> dict[str, Any]:
@@ -198,7 +226,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from mldenv.learning.evaluation import evaluate
 
     r1, r2 = _arm_dirs(args)
-    world = {**_trained_world(r1, r2), **_world(args)}
+    world = _checked_world({**_trained_world(r1, r2), **_world(args)})
     if args.scenario is not None:
         return _evaluate_scenarios(args, r1, r2, world)
     result = evaluate(r1, r2, args.episodes, args.seed, progress=sys.stderr.isatty(), **world)
@@ -284,6 +312,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     world = {**_trained_world(r1, r2), **_world(args)}
     if args.scenario:
         world["scenario"] = _scenarios(args.scenario)
+    _checked_world(world)
     out = record(
         r1,
         r2,

@@ -60,6 +60,8 @@ class EpisodeStats:
         self.moving, self.resting = 0, 0
         self.fastest_contact = 0.0
         self.interventions, self.stops, self.time_lost = 0, 0, 0.0
+        #: Steps the watchdog stopped the arms in, and steps without a new camera frame.
+        self.watchdog, self.missed = 0, 0
 
     def add(
         self, reward: float, info: dict[str, Any], terminated: bool, radius: float, period: float
@@ -86,6 +88,8 @@ class EpisodeStats:
             self.interventions += 1
             self.time_lost += (1.0 - float(info["shield_scale"])) * period
         self.stops += int(info["shield_stop"])
+        self.watchdog += int(info["watchdog_stop"])
+        self.missed += int(info["camera_frame"] in ("lost", "frozen", "failed"))
 
     def row(self, agent: str, episode: int, timesteps: int) -> dict[str, Any]:
         return {

@@ -193,6 +193,8 @@ def evaluate(
                     "shield_interventions": st.interventions,
                     "shield_stops": st.stops,
                     "shield_time_lost": st.time_lost,
+                    "watchdog_stops": st.watchdog,
+                    "frames_missed": st.missed,
                     "person_distance_curve": curves[a],
                 }
                 records.append({"episode": i, "seed": seed + i, "agent": a, **json_ready(rec)})
@@ -228,7 +230,13 @@ def _summary(records: list[dict[str, Any]], agent: str, period: float) -> dict[s
         "perceived_min_person_distance": float(min(seen)) if seen else float("nan"),
         "perceived_time_in_spheres": float(np.mean([r["perceived_time_in_spheres"] for r in rs])),
     }
-    for k in ("shield_interventions", "shield_stops", "shield_time_lost"):
+    for k in (
+        "shield_interventions",
+        "shield_stops",
+        "shield_time_lost",
+        "watchdog_stops",
+        "frames_missed",
+    ):
         out[k] = float(np.mean([r.get(k, 0.0) for r in rs]))
     for c in COLLISIONS:
         points = np.array([r[f"{c}_points"] for r in rs])

@@ -55,6 +55,8 @@ COLUMNS = (
     ("arm-arm contact episodes", "arm_arm_episodes", "{:.0f}"),
     ("shield slowed, steps / episode", "shield_interventions", "{:.2f}"),
     ("shield took, s / episode", "shield_time_lost", "{:.2f}"),
+    ("watchdog stops, steps / episode", "watchdog_stops", "{:.2f}"),
+    ("frames missed, steps / episode", "frames_missed", "{:.2f}"),
 )
 
 

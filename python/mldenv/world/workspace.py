@@ -476,7 +476,7 @@ class Workspace:
             if self.scanner is not None:
                 # The scanners' elements; past the watchdog's bound, theirs alone.
                 scanner, cfg = self.scanner, self.scanner.config
-                found = scanner.elements(self._off_arms(scanner.returns(), c))
+                found = scanner.elements(self.scanner_returns(c))
                 srows, sspeeds = self.shield.scanned(c, now, found, scanner.sees, cfg.response_time)
                 rows = srows if stale else np.concatenate([rows, srows])
                 speeds = sspeeds if stale else np.concatenate([speeds, sspeeds])
@@ -490,12 +490,15 @@ class Workspace:
             current = np.array([[self.cell.robots[a].joint_velocities() for a in AGENTS]])
         return self.shield.apply(q, qdot, people, cells, t is not None, current, blind)
 
-    def _off_arms(self, points: FloatArray, cell: int) -> FloatArray:
-        """The floor scanners' returns ``points`` (N, 3) that do not lie on an arm (within
-        its solids' holding capsules and the scanner's tolerance)."""
+    def scanner_returns(self, cell: int = 0) -> FloatArray:
+        """A floor scan now: its returns (N, 3) that are someone, not the cell's contour
+        and not an arm (within its solids' holding capsules and the scanner's
+        tolerance)."""
+        if self.scanner is None or self.shield is None:
+            raise RuntimeError("scanner_returns needs the floor scanners (scanner=True)")
+        points = self.scanner.returns()
         if not len(points):
             return points
-        assert self.shield is not None and self.scanner is not None
         margin = self.scanner.config.tolerance
         q = self.dynamics.all_angles([cell])[0]
         keep = np.ones(len(points), dtype=bool)
