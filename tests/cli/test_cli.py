@@ -255,3 +255,19 @@ def test_the_parsers_faults_are_the_cameras() -> None:
     from mldenv.sensing.faults import FAULTS
 
     assert tuple(FAULTS) == FAULT_NAMES
+
+
+def test_scenario_tables_take_their_baselines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "b.json"
+    args = ["evaluate", "--robot-1", "scripted", "--robot-2", "scripted", "--episodes", "1"]
+    args += ["--dynamics", "kinematic", "--scenario", "in_the_way", "--json", str(out)]
+    assert main([*args, "--baselines", "idle"]) == 0
+    assert set(json.loads(out.read_text())["metrics"]["in_the_way"]) == {"arms", "idle"}
+    assert main([*args, "--baselines", "none"]) == 0
+    assert set(json.loads(out.read_text())["metrics"]["in_the_way"]) == {"arms"}
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main([*args, "--baselines", "clever"])
+    assert "must be 'none' or among" in capsys.readouterr().err

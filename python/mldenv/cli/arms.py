@@ -95,6 +95,18 @@ def _scenarios(value: str) -> str | tuple[str, ...]:
     return names[0] if len(names) == 1 else names
 
 
+def _baselines(value: str) -> tuple[str, ...]:
+    """``--baselines``: ``none`` or a comma-separated list of fixed controllers."""
+    if value == "none":
+        return ()
+    names = tuple(v.strip() for v in value.split(","))
+    fixed = ("idle", "scripted", "random")
+    unknown = [n for n in names if n not in fixed]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"must be 'none' or among {fixed}, got {value!r}")
+    return names
+
+
 def _scenario_table_names(value: str) -> tuple[str, ...]:
     """``--scenarios``: ``all``, ``none`` or a comma-separated list, checked."""
     if value == "none":
@@ -249,6 +261,7 @@ def _evaluate_scenarios(args: argparse.Namespace, r1: str, r2: str, world: dict[
         names,
         args.episodes,
         args.seed,
+        baselines=args.baselines,
         label="arms",
         progress=lambda what: print(f"evaluating {what}", file=sys.stderr, flush=True),
         **world,
@@ -393,6 +406,13 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "scripted and idle baselines in each (mldenv.world.scenarios)",
     )
     p.add_argument("--plot", help="with --scenario: the true person distance per scenario (PNG)")
+    p.add_argument(
+        "--baselines",
+        type=_baselines,
+        default=("scripted", "idle"),
+        help="with --scenario: the fixed controllers the arms are read against, "
+        "comma-separated, or 'none' (default: scripted,idle)",
+    )
     _add_world(p, "physics")
     p.set_defaults(func=cmd_evaluate)
 
