@@ -12,7 +12,9 @@ perceived when it chose its action (its observation source's nearest points: yel
 robot-1, cyan for robot-2), the scenario, the time and each arm's true distance to the
 nearest person. Shielded (``shield="ssm"``), the monitor's verdict on each arm's step is
 written by its tool: ``SLOW 40%`` in orange where it scaled the command, ``STOP`` in red
-for a protective stop, and beside the arm's distance in the corner.
+for a protective stop, and beside the arm's distance in the corner. With a camera source,
+a line says the camera's frame (``ok``, ``lost``, ``frozen``, ``failed``), its age and the
+watchdog's stop; with floor scanners, their returns are magenta dots at the people's legs.
 """
 
 from __future__ import annotations
@@ -37,12 +39,15 @@ __all__ = ["DEMO_VIEW", "FORMATS", "Painter", "perceived", "record", "verdict"]
 FloatArray = npt.NDArray[np.float64]
 #: Each arm's colour for the points it perceives.
 POINT_COLOURS = {"robot_1": (255, 220, 0), "robot_2": (0, 220, 255)}
+#: The floor scanners' returns.
+SCAN_COLOUR = (220, 0, 220)
 FORMATS = (".gif", ".webp")
 LEGEND = (
     "circles: 0.40 m safety spheres (red: a person's body inside)\n"
     "dots: the obstacle points each arm perceives (yellow robot_1, cyan robot_2)"
 )
 SHIELD_LEGEND = "\ntags: the speed and separation monitor slowed (SLOW) or stopped (STOP) the arm"
+SCANNER_LEGEND = "\nmagenta: the floor scanners' returns (the people's legs)"
 #: The shield's marks: a slowed command, a protective stop.
 SLOW, STOP = (235, 140, 0), (220, 0, 0)
 #: Closer than the env's view: the arms, the boxes and the people by them fill the frame.
@@ -237,13 +242,36 @@ class Painter:
                     draw.text((u + 12, v - 22), text, fill=(255, 255, 255), font=self.font)
                 line += f"  ssm {text}"
             lines.append(line)
+        lines += self._sensor_lines(draw)
         lines += extra
         draw.multiline_text((8, 6), "\n".join(lines), fill=(0, 0, 0))
         legend = LEGEND + (SHIELD_LEGEND if w.shield is not None else "")
+        legend += SCANNER_LEGEND if w.scanner is not None else ""
         draw.multiline_text(
             (8, self.height - 16 - 14 * legend.count("\n")), legend, fill=(60, 60, 60)
         )
         return img
+
+    def _sensor_lines(self, draw: Any) -> list[str]:
+        """The camera's state (a camera source) as a line, and the floor scanners'
+        returns drawn as magenta dots at the people's legs."""
+        w = self.w
+        if w.sensor is None:
+            return []
+        status = w.sensor_status()
+        line = f"camera: {status.frame}"
+        if status.frame != "ok" or status.frame_age > 0:
+            line += f", newest frame {status.frame_age:.2f} s old"
+        if status.watchdog:
+            line += "  watchdog STOP"
+        if w.scanner is not None:
+            for p in w.last_scan():
+                u, v = self._pixel(p)
+                if u is not None and v is not None:
+                    draw.ellipse((u - 2, v - 2, u + 2, v + 2), fill=SCAN_COLOUR)
+            stale = w.shield is not None and status.frame_age > w.config.ssm.watchdog
+            line += f"  scanners: {len(w.last_scan())} returns" + (", alone" if stale else "")
+        return [line]
 
     def _pixel(self, point: FloatArray) -> tuple[float | None, float | None]:
         """The pixel of a world point (None behind the camera)."""

@@ -476,11 +476,12 @@ class Workspace:
             if self.scanner is not None:
                 # The scanners' elements; past the watchdog's bound, theirs alone.
                 scanner, cfg = self.scanner, self.scanner.config
-                found = scanner.elements(self.scanner_returns(c))
+                returns = self.scanner_returns(c)
+                found = scanner.elements(returns)
                 srows, sspeeds = self.shield.scanned(c, now, found, scanner.sees, cfg.response_time)
                 rows = srows if stale else np.concatenate([rows, srows])
                 speeds = sspeeds if stale else np.concatenate([speeds, sspeeds])
-                self._frames[c].returns = len(found)
+                self._frames[c].returns = returns
                 stale = False
             self._frames[c].watchdog = stale
             people.append((rows, speeds))
@@ -597,7 +598,12 @@ class Workspace:
         if self.sensor is None:
             return SensorStatus()
         f = self._frames[cell]
-        return SensorStatus(f.state, self._t[cell] - f.stamp, f.watchdog, f.returns)
+        return SensorStatus(f.state, self._t[cell] - f.stamp, f.watchdog, len(f.returns))
+
+    def last_scan(self, cell: int = 0) -> FloatArray:
+        """(N, 3) the floor scanners' returns the monitor read at its last check (the
+        people's legs in the scan plane; none without scanners)."""
+        return self._frames[cell].returns
 
     def state(
         self, agent: str, collisions: dict[str, int] | None = None, cell: int = 0
@@ -680,4 +686,4 @@ class _Frame:
         )
         #: The monitor's last check: past the watchdog's bound; the scanners' returns.
         self.watchdog = False
-        self.returns = 0
+        self.returns: FloatArray = np.zeros((0, 3))
