@@ -10,6 +10,7 @@ __all__ = [
     "CellField",
     "KinematicCells",
     "PinholeCamera",
+    "PlanarScanner",
     "RayScene",
     "SeparationMonitor",
     "__version__",
