@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from mldenv.cli import main
-from mldenv.learning.arms import ArmPolicy, shipped_arm, trained_world
+from mldenv.learning.arms import ArmPolicy, arms_world, shipped_arm, trained_world
+from mldenv.learning.evaluation import evaluate
 
 
 def test_shipped_arms_load_and_say_how_they_were_trained() -> None:
@@ -32,6 +33,29 @@ def test_evaluate_and_demo_default_to_the_shipped_pair(tmp_path: Path) -> None:
     gif = tmp_path / "d.gif"
     assert main(["demo", "--output", str(gif), "--episodes", "1"]) == 0
     assert gif.stat().st_size > 0
+
+
+def test_python_evaluate_runs_trained_arms_in_their_own_world() -> None:
+    # The shipped pair learned with half the action scale: evaluated from Python without
+    # options it must see the same cell as the CLI gives it, not the default one.
+    arms = (str(shipped_arm("robot_1")), str(shipped_arm("robot_2")))
+    cell = {"dynamics": "kinematic", "episodes": 1, "seed": 7}
+    plain = evaluate(*arms, **cell).episodes
+    assert plain == evaluate(*arms, action_scale=0.5, **cell).episodes
+    assert plain != evaluate(*arms, action_scale=1.0, **cell).episodes
+
+
+def test_arms_world_reads_trained_arms_and_refuses_a_disagreement(tmp_path: Path) -> None:
+    for run, scale in (("a", 0.5), ("b", 1.0)):
+        (tmp_path / run / "robot_1").mkdir(parents=True)
+        (tmp_path / run / "robot_1" / "model.zip").write_bytes(b"")
+        (tmp_path / run / "config.json").write_text(json.dumps({"action_scale": scale}))
+    a, b = str(tmp_path / "a" / "robot_1"), str(tmp_path / "b" / "robot_1")
+    assert arms_world("scripted", "idle") == {}
+    assert arms_world(a, "scripted") == {"action_scale": 0.5}
+    with pytest.raises(ValueError, match="action_scale=0.5 and .* action_scale=1.0"):
+        arms_world(a, b)
+    assert arms_world(a, b, given={"action_scale": 0.7}) == {}
 
 
 def test_unknown_arm() -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import pickle
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -39,6 +39,7 @@ __all__ = [
     "controller",
     "load_model",
     "shipped_arm",
+    "arms_world",
     "trained_world",
 ]
 
@@ -120,6 +121,30 @@ def trained_world(*arms: str) -> dict[str, Any]:
             return {k: d[k] for k in WORLD_KEYS if k in d}
     defaults = TrainConfig.__dataclass_fields__
     return {k: defaults[k].default for k in WORLD_KEYS}
+
+
+def arms_world(*arms: str, given: Iterable[str] = ()) -> dict[str, Any]:
+    """The world options the trained arms among ``arms`` were trained under (from their
+    runs' ``config.json``; nothing for fixed controllers), so that they are evaluated in
+    the cell they learned in. ValueError naming the option where two arms were trained
+    under different values of it and the caller has not chosen one (``given``)."""
+    chosen = set(given)
+    found: dict[str, tuple[str, Any]] = {}
+    for spec in arms:
+        cfg = Path(spec).parent / "config.json"
+        if not Path(spec, "model.zip").is_file() or not cfg.is_file():
+            continue
+        d = json.loads(cfg.read_text())
+        for k in WORLD_KEYS:
+            if k not in d or k in chosen:
+                continue
+            if k in found and found[k][1] != d[k]:
+                raise ValueError(
+                    f"{found[k][0]} was trained with {k}={found[k][1]!r} and {spec} with "
+                    f"{k}={d[k]!r}: pass {k} to choose the cell they are evaluated in"
+                )
+            found.setdefault(k, (spec, d[k]))
+    return {k: v for k, (_, v) in found.items()}
 
 
 def controller(name: str, world: Workspace, seed: int) -> Controller:

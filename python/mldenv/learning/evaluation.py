@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mldenv.envs.parallel import SharedWorkspaceParallelEnv
-from mldenv.learning.arms import ArmPolicy
+from mldenv.learning.arms import ArmPolicy, arms_world
 from mldenv.learning.episodes import EpisodeStats
 from mldenv.records import json_ready, write_text_atomic
 from mldenv.sim.cell import AGENTS
@@ -150,9 +150,13 @@ def evaluate(
 ) -> Evaluation:
     """Runs ``episodes`` seeded episodes of both arms (trained directories or fixed
     controllers) and summarises them; ``world`` are the cell's options (``human``,
-    ``speed_range``, ``action_scale``, ...)."""
+    ``speed_range``, ``action_scale``, ...). A trained arm runs in the world it was trained
+    in (:func:`~mldenv.learning.arms.arms_world`: its action scale, physics rate, joint
+    limits, obstacle source), as ``mldenv evaluate`` runs it; ``world`` overrides any of
+    them by name."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    world = {**arms_world(robot_1, robot_2, given=world), **world}
     world.setdefault("flat_observation", policies_flat(robot_1, robot_2))
     env = SharedWorkspaceParallelEnv(**world)
     try:
