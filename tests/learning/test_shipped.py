@@ -53,7 +53,7 @@ def test_arms_world_reads_trained_arms_and_refuses_a_disagreement(tmp_path: Path
     a, b = str(tmp_path / "a" / "robot_1"), str(tmp_path / "b" / "robot_1")
     assert arms_world("scripted", "idle") == {}
     assert arms_world(a, "scripted") == {"action_scale": 0.5}
-    with pytest.raises(ValueError, match="action_scale=0.5 and .* action_scale=1.0"):
+    with pytest.raises(ValueError, match=r"action_scale=0\.5 and .* action_scale=1\.0"):
         arms_world(a, b)
     assert arms_world(a, b, given={"action_scale": 0.7}) == {}
 

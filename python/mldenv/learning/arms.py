@@ -35,11 +35,11 @@ from mldenv.world.workspace import Workspace
 __all__ = [
     "ALGORITHMS",
     "ArmPolicy",
+    "arms_world",
     "batch_controller",
     "controller",
     "load_model",
     "shipped_arm",
-    "arms_world",
     "trained_world",
 ]
 
