@@ -1,7 +1,8 @@
 """The monitor when its camera fails it: the watchdog stops the arms at the first check
 past its bound and holds them until a frame comes (both dynamics); with the floor
-scanners the arms go on alone, touching no one; under every named fault no controller
-touches a person while it moves."""
+scanners the arms go on alone, touching no one; the scanners see who the camera does not
+yet; under every named fault, with the scanners, no controller touches a person while it
+moves."""
 
 from __future__ import annotations
 
@@ -85,9 +86,25 @@ def test_with_the_scanners_the_arms_go_on_when_the_camera_fails() -> None:
     assert reached >= 8
 
 
+def test_the_scanners_see_a_person_the_camera_does_not_see_yet() -> None:
+    # The operator comes to the table from beyond the overhead camera's view: for a while
+    # they are near an arm with no point of them in the frame, and only the floor scanners
+    # tell the monitor (a camera alone lets an arm run at them: docs/safety.md, Limits).
+    episodes = _episodes(4, scenario="operator", dynamics="kinematic", scanner=True)
+    infos = [s[a] for e in episodes for s in e for a in s]
+    unseen = [
+        i
+        for i in infos
+        if np.isinf(i["person_distances"]).all() and i["true_person_distance"] < 1.5
+    ]
+    assert unseen
+    assert all(i["scanner_returns"] > 0 for i in unseen)
+    assert sum(i["person_contacts_moving"] for i in infos) == 0
+
+
 @pytest.mark.parametrize("fault", sorted(FAULTS))
 def test_no_arm_touches_a_person_while_it_moves_under_a_fault(fault: str) -> None:
-    episodes = _episodes(6, dynamics="kinematic", sensor_faults=fault)
+    episodes = _episodes(6, dynamics="kinematic", sensor_faults=fault, scanner=True)
     infos = [s[a] for e in episodes for s in e for a in s]
     assert sum(i["person_contacts_moving"] for i in infos) == 0
     missed = sum(i["camera_frame"] != "ok" for i in infos)
