@@ -31,12 +31,14 @@ Two coordinations (:data:`COORDINATIONS`):
 With its mate out (failed: stopped where it stood), an arm takes only the trips whose
 joint-space paths (sampled at :data:`PATH_SAMPLES` poses between waypoints, its solids as
 their holding capsules) keep :data:`CLEARANCE` from the stopped arm's surface, and comes
-back home the same way. An arm that makes no headway for :data:`STUCK` periods (held by a
-protective stop, say) gives its trip up: it backs :data:`RETREAT` straight up, and the item
-is left for a while (:data:`SKIP_SECONDS` of the task), or, holding one, it goes home and
-carries it again. An arm that gives a trip up (stuck, its item gone, nothing to close on,
-nothing to take) keeps the point its tool stands over reserved until it has drawn back
-from it or is home: its mate does not come in under it.
+back home the same way; where the stopped arm stands across the straight way to a box, the
+trip goes by the arm's home point once lifted. An arm that makes no headway for
+:data:`STUCK` periods (held by a protective stop, say) gives its trip up: it backs
+:data:`RETREAT` straight up, and the item is left for a while (:data:`SKIP_SECONDS` of the
+task), or, holding one, it goes home and carries it again. An arm that gives a trip up
+(stuck, its item gone, nothing to close on, nothing to take) keeps the point its tool
+stands over reserved until it has drawn back from it or is home: its mate does not come in
+under it.
 
 Neither sees the people: under ``shield="ssm"`` the monitor slows and stops them.
 """
@@ -102,6 +104,9 @@ class _Arm:
     stalled: int = 0
     best: float = np.inf
     points: list[FloatArray] = field(default_factory=list)
+    #: Whether its trip goes by its home point (lifted, and back from its box): the way
+    #: clear of a stopped mate where the straight one is not.
+    detour: bool = False
 
 
 class SortingCell:
@@ -134,7 +139,7 @@ class SortingCell:
         world.auto_claim -= set(self.driven)
         self.arms = [_Arm() for _ in AGENTS]
         self._mates_out: set[int] = set()
-        self._clear_cache: dict[tuple[float, ...], bool] = {}
+        self._clear_cache: dict[tuple[float, ...], str | None] = {}
         models = [arm_model(world.sim, world.cell.robots[a]) for a in AGENTS]
         # The monitor's holding capsules at given angles, and the arms' distance field: a
         # path's clearance from a stopped mate.
@@ -197,6 +202,8 @@ class SortingCell:
             self._go(a, "descend", task.grip_point(arm.item))
         elif arm.phase == "descend":
             self._follow_item(a)
+        elif arm.phase == "lift" and arm.detour and self._reached(a):
+            self._go(a, "wait", np.array(HOME[AGENTS[a]]))
         elif arm.phase in ("lift", "wait") and self._reached(a):
             self._to_box(a)
         elif arm.phase == "retreat" and self._reached(a):
@@ -217,10 +224,11 @@ class SortingCell:
         its home point."""
         arm, world = self.arms[a], self.world
         item = world.task.claim(
-            a, lambda i: self._fits(a, [self._item_xy(i)]) and self._clear_trip(a, i)
+            a, lambda i: self._fits(a, [self._item_xy(i)]) and self._trip_way(a, i) is not None
         )
         if item >= 0 and self._reserve(a, [self._item_xy(item)]):
             arm.item, arm.box = item, world.task.box_of(item)
+            arm.detour = self._trip_way(a, item) == "home"
             self._go(a, "approach", _above(world.task.grip_point(item), APPROACH))
             return
         if arm.phase != "home":
@@ -314,13 +322,15 @@ class SortingCell:
         way = [home] if self._clear_path(a, [home]) else [up, home]
         self._go(a, "retreat" if len(way) > 1 else ("wait" if holding else "home"), way[0])
 
-    def _clear_trip(self, a: int, item: int) -> bool:
-        """Whether arm ``a``'s trip for ``item`` (over it, down to it, up, over its box,
-        down to the drop point, up and home) keeps :data:`CLEARANCE` from its mate, if
-        the mate is out; True while both work (the reservations keep them apart)."""
+    def _trip_way(self, a: int, item: int) -> str | None:
+        """How arm ``a``'s trip for ``item`` keeps :data:`CLEARANCE` from its mate, if the
+        mate is out: ``"direct"`` (over it, down to it, up, over its box, down to the drop
+        point, up and home), ``"home"`` (the same by its home point after the lift and
+        after the box: the stopped arm may stand across the straight way), or None (no
+        way clear); ``"direct"`` while both work (the reservations keep them apart)."""
         world = self.world
         if 1 - a in world.active:
-            return True
+            return "direct"
         grip = world.task.grip_point(item)
         q = world.workspace.joint_positions(AGENTS[a])
         # An arm waiting at home asks again every period: the same answer while neither it
@@ -328,16 +338,15 @@ class SortingCell:
         key = (a, item, *np.round(grip, 3), *np.round(q, 3))
         if key not in self._clear_cache:
             box = world.task.box_of(item)
-            legs = [
-                _above(grip, APPROACH),
-                grip,
-                _above(grip, APPROACH + 0.05),
-                self._over_box(box),
-                box_drop_point(self._box_xy(box)),
-                self._over_box(box),
-                np.array(HOME[AGENTS[a]]),
-            ]
-            self._clear_cache[key] = self._clear_path(a, legs)
+            home = np.array(HOME[AGENTS[a]])
+            pick = [_above(grip, APPROACH), grip, _above(grip, APPROACH + 0.05)]
+            place = [self._over_box(box), box_drop_point(self._box_xy(box)), self._over_box(box)]
+            way = None
+            if self._clear_path(a, [*pick, *place, home]):
+                way = "direct"
+            elif self._clear_path(a, [*pick, home, *place, home]):
+                way = "home"
+            self._clear_cache[key] = way
         return self._clear_cache[key]
 
     def _clear_path(self, a: int, waypoints: list[FloatArray]) -> bool:
