@@ -1,8 +1,8 @@
 """The monitor when its camera fails it: the watchdog stops the arms at the first check
 past its bound and holds them until a frame comes (both dynamics); with the floor
 scanners the arms go on alone, touching no one; the scanners see who the camera does not
-yet; under every named fault, with the scanners, no controller touches a person while it
-moves."""
+yet; a late camera's first frame shows who is there at the start; under every named
+fault, with the scanners, no controller touches a person while it moves."""
 
 from __future__ import annotations
 
@@ -100,6 +100,35 @@ def test_the_scanners_see_a_person_the_camera_does_not_see_yet() -> None:
     assert unseen
     assert all(i["scanner_returns"] > 0 for i in unseen)
     assert sum(i["person_contacts_moving"] for i in infos) == 0
+
+
+def test_a_late_frame_at_the_episodes_start_shows_who_is_already_there() -> None:
+    # `in_the_way` begins with the person at the table. The first frame, taken 0.1 to
+    # 0.15 s before the episode's start, shows them where it begins, as a fresh frame
+    # does: a late camera must not start on an empty cell and let the arms run at them.
+    envs = [SharedWorkspaceParallelEnv(scenario="in_the_way", dynamics="kinematic", **CAMERA)]
+    envs.append(
+        SharedWorkspaceParallelEnv(
+            scenario="in_the_way", dynamics="kinematic", sensor_faults="late", **CAMERA
+        )
+    )
+    try:
+        seen, moving = [], 0
+        for i in range(6):
+            per_env = []
+            for env in envs:
+                obs, infos = env.reset(seed=700 + i)
+                per_env.append([np.isfinite(infos[a]["person_distances"]).any() for a in AGENTS])
+            seen.append(per_env)
+            control = {a: fixed_controller("scripted", envs[1].world, i) for a in AGENTS}
+            _, _, _, _, infos = envs[1].step({a: control[a](a, obs[a]) for a in AGENTS})
+            moving += sum(infos[a]["person_contacts_moving"] for a in AGENTS)
+    finally:
+        for env in envs:
+            env.close()
+    assert all(fresh == late for fresh, late in seen)
+    assert any(any(fresh) for fresh, _ in seen)
+    assert moving == 0
 
 
 @pytest.mark.parametrize("fault", sorted(FAULTS))

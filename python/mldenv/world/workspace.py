@@ -583,8 +583,11 @@ class Workspace:
         if state == "ok":
             walks, starts = self._walks[cell], self._starts[cell]
             if delay > 0:
+                # A frame taken before the episode began shows the people where it begins:
+                # the scene did not start empty, and the monitor grows them by the age.
+                taken = max(now - delay, 0.0)
                 for person, walk, start in zip(self.people, walks, starts, strict=False):
-                    person.follow(walk, now - delay - start)
+                    person.follow(walk, taken - start)
             frame.cloud = self.obstacles.person_cloud(self.dynamics.people_poses(cell))
             if delay > 0:
                 for person, walk, start in zip(self.people, walks, starts, strict=False):
