@@ -223,6 +223,31 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert lines and "100% 64/64 steps" in lines[-1] and "person_paper/0 done" in lines[-1]
 
 
+def test_reproduce_the_papers_setting(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The config's warm start and its walks do not reach the paper's condition.
+    (tmp_path / "tiny.toml").write_text(TOML + 'scenario = "in_the_way"\n')
+    out = tmp_path / "results"
+    args = ["reproduce", "--config", str(tmp_path / "tiny.toml"), "--output", str(out)]
+    args += ["--seeds", "1", "--timesteps", "32", "--paper-timesteps", "64", "--workers", "1"]
+    args += ["--eval-episodes", "1", "--eval-dynamics", "kinematic", "--scenarios", "crossing"]
+    args += ["--scenario-episodes", "1", "--conditions", "person", "paper"]
+    assert main(args) == 0
+    run = out / "runs" / "paper" / "seed0"
+    config = json.loads((run / "config.json").read_text())
+    assert (config["reward"], config["warm_start"], config["scenario"]) == ("paper", 0, "default")
+    assert config["timesteps"] == 64
+    person = json.loads((out / "runs" / "person" / "seed0" / "config.json").read_text())
+    assert (person["timesteps"], person["warm_start"]) == (32, 4)
+    # Held out only: the scenario tables are the project's conditions'.
+    assert not json.loads((run / "evaluation.json").read_text()).get("scenarios")
+    report = (out / "report.md").read_text()
+    assert "32 steps per arm (64 in the `paper` condition)" in report
+    assert "- **paper**: steps to 50% success per seed: robot-1 " in report
+    assert "| learned, Eq. 1 |" not in (out / "scenarios.md").read_text()
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("reproduce:")]
+    assert "100% 96/96 steps" in lines[-1]
+
+
 def test_bad_config_key_is_named(tmp_path: Path) -> None:
     (tmp_path / "bad.toml").write_text("learning_rat = 0.1\n")
     with pytest.raises(ValueError, match="learning_rat"):

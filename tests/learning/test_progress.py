@@ -5,6 +5,8 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
+import pytest
+
 from mldenv.learning.progress import Monitor, read_progress, write_progress
 
 
@@ -35,6 +37,19 @@ def test_line_sums_runs_and_estimates_time_left(tmp_path: Path) -> None:
     assert "person/0 75% (1:50% 2:100%)" in line and line.endswith("person/1 25%")
     write_progress(b, 4000, 4000, {}, "evaluating (physics)")
     assert monitor.line(monitor.start + 90.0).endswith("person/1 evaluating (physics)")
+
+
+def test_runs_of_different_lengths(tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    monitor = Monitor({"person/0": a, "paper/0": b}, {"person/0": 3000, "paper/0": 1000})
+    write_progress(a, 1500, 3000, {}, "training")
+    write_progress(b, 500, 1000, {}, "training")
+    line = monitor.line()
+    assert line.startswith(" 50% 2,000/4,000 steps") and "person/0 50% | paper/0 50%" in line
+    with pytest.raises(ValueError, match=r"total must name the runs \['paper/0', 'person/0'\]"):
+        Monitor({"person/0": a, "paper/0": b}, {"person/0": 3000})
 
 
 def test_not_a_terminal_writes_a_line_per_interval(tmp_path: Path) -> None:

@@ -12,7 +12,7 @@ from mldenv.cli.common import config_file, overrides
 
 #: ``mldenv reproduce``'s conditions (:data:`mldenv.learning.experiment.CONDITIONS`; named
 #: here so that the parser does not import the learning stack).
-CONDITION_NAMES = ("person", "person_paper", "no_person")
+CONDITION_NAMES = ("person", "person_paper", "no_person", "paper")
 #: The camera's faults by name (:data:`mldenv.sensing.faults.FAULTS`).
 FAULT_NAMES = ("lost", "late", "frozen", "camera_fails")
 
@@ -291,7 +291,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.physics_hz is not None:
         base["physics_hz"] = args.physics_hz
     # Flags not given keep the experiment's defaults.
-    given = overrides(args, ["seeds", "timesteps", "scenario_episodes"])
+    given = overrides(args, ["seeds", "timesteps", "paper_timesteps", "scenario_episodes"])
     if args.budget is not None:
         given["timesteps"] = args.budget
     if args.conditions:
@@ -423,7 +423,9 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser(
-        "reproduce", help="the paper's experiment: seeds x (person, person under Eq. 1, no person)"
+        "reproduce",
+        help="the paper's experiment: seeds x (person, person under Eq. 1, no person, the "
+        "paper's setting)",
     )
     p.add_argument("--config", help="TOML file of training options for every run")
     p.add_argument("--output", default="results", help="where runs, curves and the report go")
@@ -431,7 +433,13 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--timesteps",
         type=int,
-        help="steps per arm after its warm start (100000; the paper's: 56000)",
+        help="steps per arm after its warm start (100000)",
+    )
+    p.add_argument(
+        "--paper-timesteps",
+        dest="paper_timesteps",
+        type=int,
+        help="steps per arm in the paper's setting (the paper's: 56000)",
     )
     p.add_argument("--budget", type=int, help="a longer run: steps per arm, overrides --timesteps")
     p.add_argument("--workers", type=int, default=2, help="runs trained at once (processes)")
@@ -469,8 +477,9 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--conditions",
         nargs="+",
         choices=CONDITION_NAMES,
-        help="what the runs train under (default: all three): the person with the default "
-        "reward, the person with the paper's Eq. 1, no person",
+        help="what the runs train under (default: all four): the person with the default "
+        "reward, the person with the paper's Eq. 1, no person, the paper's setting (Eq. 1 "
+        "from scratch on the default walks)",
     )
     p.add_argument(
         "--physics-hz",

@@ -78,7 +78,13 @@ CONDITIONS: dict[str, dict[str, Any]] = {
     "person": {"human": True, "reward": "wait"},
     "person_paper": {"human": True, "reward": "paper"},
     "no_person": {"human": False},
+    "paper": {"human": True, "reward": "paper", "warm_start": 0, "scenario": "default"},
 }
+#: The paper's own setting: Eq. 1, PPO from scratch, the default walks, for
+#: :attr:`ExperimentConfig.paper_timesteps` steps; the condition whose arms' learning
+#: speeds answer the paper's one learning result (robot-2, far from the person, learns
+#: faster). Its arms are evaluated held out, not in the scenarios.
+PAPER = "paper"
 #: The conditions trained with the person (evaluated in the scenarios), and their label in
 #: the scenario tables: the default reward's, and the paper's Eq. 1 in the same experiment.
 PERSON_CONDITIONS = {"person": "learned, wait reward", "person_paper": "learned, Eq. 1"}
@@ -92,12 +98,15 @@ class ExperimentConfig:
     """Seeds per condition: a result holds only if it holds over seeds (three did not
     tell the rewards apart in the measurements of version 0.12.0)."""
     timesteps: int = 100_000
-    """Steps per learning arm, after its warm start (the paper: 56,000)."""
+    """Steps per learning arm, after its warm start, in the project's conditions."""
+    paper_timesteps: int = 56_000
+    """Steps per learning arm in the ``paper`` condition (the paper's 56,000)."""
     workers: int = 2
     eval_episodes: int = 50
-    conditions: tuple[str, ...] = ("person", "person_paper", "no_person")
+    conditions: tuple[str, ...] = ("person", "person_paper", "no_person", "paper")
     """``person`` (the default reward, :mod:`mldenv.world.rewards`), ``person_paper`` (the
-    same training under the paper's Eq. 1), ``no_person`` (the original's ablation)."""
+    same training under the paper's Eq. 1), ``no_person`` (the original's ablation),
+    ``paper`` (the paper's setting, :data:`PAPER`)."""
     dynamics: str = "kinematic"
     """How the cell steps while the arms learn (:attr:`TrainConfig.dynamics
     <mldenv.learning.config.TrainConfig.dynamics>`)."""
@@ -125,8 +134,11 @@ class ExperimentConfig:
     def __post_init__(self) -> None:
         # Absolute: the runs may run in other working directories (Ray workers).
         self.output = Path(self.output).absolute()
-        if self.seeds < 1 or self.timesteps < 1 or self.workers < 1 or self.eval_episodes < 1:
-            raise ValueError("seeds, timesteps, workers and eval_episodes must be >= 1")
+        counts = (self.seeds, self.timesteps, self.paper_timesteps, self.workers)
+        if min(counts) < 1 or self.eval_episodes < 1:
+            raise ValueError(
+                "seeds, timesteps, paper_timesteps, workers and eval_episodes must be >= 1"
+            )
         unknown = set(self.conditions) - set(CONDITIONS)
         if unknown or not self.conditions:
             raise ValueError(
@@ -147,6 +159,10 @@ class ExperimentConfig:
         if self.scenario_episodes < 1:
             raise ValueError(f"scenario_episodes must be >= 1, got {self.scenario_episodes}")
         check_shield(self.shield)
+
+    def steps(self, condition: str) -> int:
+        """Steps per learning arm in ``condition``."""
+        return self.paper_timesteps if condition == PAPER else self.timesteps
 
     @property
     def scenario_runs(self) -> dict[str, Any]:
@@ -212,7 +228,7 @@ def _run(
         _save(done, result)
     scenarios = result.setdefault("scenarios", {})
     tag = scenario_tag(scenario_runs)
-    for name in scenario_runs["scenarios"] if options.get("human", True) else ():
+    for name in scenario_runs["scenarios"]:
         if scenarios.get(name, {}).get("tag") == tag:
             continue
         ev = evaluated(
@@ -244,6 +260,8 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     jobs = {}
+    # Only the conditions of the scenario tables are evaluated in the scenarios.
+    no_scenarios = {**config.scenario_runs, "scenarios": ()}
     for cond in config.conditions:
         for seed in range(config.seeds):
             options = {
@@ -252,7 +270,7 @@ def reproduce(
                 "obstacle_source": config.obstacle_source,
                 "seed": seed,
                 "dynamics": config.dynamics,
-                "timesteps": config.timesteps,
+                "timesteps": config.steps(cond),
                 "progress": False,
             }
             jobs[(cond, seed)] = (str(out / "runs" / cond / f"seed{seed}"), options)
@@ -278,14 +296,15 @@ def reproduce(
                 opts,
                 config.eval_episodes,
                 config.eval_dynamics,
-                config.scenario_runs,
+                config.scenario_runs if key[0] in PERSON_CONDITIONS else no_scenarios,
             )
             for key, (run_dir, opts) in jobs.items()
         }
         monitor = None
         if progress:
             runs_by_label = {f"{c}/{s}": Path(d) for (c, s), (d, _) in jobs.items()}
-            monitor = Monitor(runs_by_label, config.timesteps, sys.stderr)
+            totals = {f"{c}/{s}": config.steps(c) for c, s in jobs}
+            monitor = Monitor(runs_by_label, totals, sys.stderr)
         pending: set[Future[dict[str, Any]]] = set(futures.values())
         while pending:
             # A failed run raises here at once, not after the others have finished.
@@ -383,7 +402,13 @@ def _report(
         "# mldenv reproduce: both arms learning in the shared cell",
         "",
         f"{config.seeds} seeds x {len(config.conditions)} conditions, {config.timesteps:,} "
-        f"steps per arm learned in the {config.dynamics} mode, "
+        "steps per arm"
+        + (
+            f" ({config.paper_timesteps:,} in the `paper` condition)"
+            if PAPER in config.conditions
+            else ""
+        )
+        + f" learned in the {config.dynamics} mode, "
         f"{config.train.get('episode_steps', TrainConfig.episode_steps)}-step episodes, obstacle "
         f"source `{config.obstacle_source}`, {runner}; wall time "
         f"{wall / 60:.1f} min (all invocations).",
@@ -397,10 +422,11 @@ def _report(
         "compared seed by seed (the two arms of a seed learn in the same world); and the mean "
         "training success rate over the whole run (higher is faster)."
         + (
-            f" The arms were warm-started (each imitated the scripted controller for "
-            f"{warm:,} world steps before PPO, mldenv.learning.warmstart), so both may reach "
-            "it in the first bin: the paper's comparison is of arms learning from scratch "
-            "(`warm_start = 0`)."
+            f" The arms of the project's conditions were warm-started (each imitated the "
+            f"scripted controller for {warm:,} world steps before PPO, "
+            "mldenv.learning.warmstart), so both may reach it in the first bin: the paper's "
+            "comparison is of arms learning from scratch, the `paper` condition (Eq. 1, "
+            "`warm_start = 0`, the default walks)."
             if warm
             else ""
         ),

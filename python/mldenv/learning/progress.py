@@ -14,6 +14,7 @@ import json
 import os
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -45,17 +46,20 @@ def read_progress(run_dir: str | Path) -> dict[str, Any] | None:
 
 
 class Monitor:
-    """Shows the progress of the runs in ``runs`` (label -> directory, ``total`` steps
-    each) on ``stream`` (see the module docstring)."""
+    """Shows the progress of the runs in ``runs`` (label -> directory) on ``stream`` (see
+    the module docstring); ``total``: the steps of every run, or per label."""
 
     def __init__(
         self,
         runs: dict[str, Path],
-        total: int,
+        total: int | Mapping[str, int],
         stream: TextIO | None = None,
         interval: float = 30.0,
     ) -> None:
-        self.runs, self.total = runs, total
+        self.runs = runs
+        self.totals = dict(total) if isinstance(total, Mapping) else dict.fromkeys(runs, total)
+        if set(self.totals) != set(runs):
+            raise ValueError(f"total must name the runs {sorted(runs)}, got {sorted(self.totals)}")
         self.stream = stream if stream is not None else sys.stderr
         self.interval = interval
         self.start = time.perf_counter()
@@ -78,7 +82,7 @@ class Monitor:
         now = time.perf_counter() if now is None else now
         runs = self.steps()
         done = sum(s for s, _, _ in runs.values())
-        everything = self.total * len(self.runs)
+        everything = sum(self.totals.values())
         if self._done_before is None:
             # Steps of runs finished before this invocation are not part of its rate.
             self._done_before = done
@@ -91,7 +95,7 @@ class Monitor:
         ]
         for label, (steps, phase, success) in runs.items():
             rates = " ".join(f"{a[-1]}:{v:.0%}" for a, v in sorted(success.items()))
-            state = f"{steps / self.total:.0%}" if phase == "training" else phase
+            state = f"{steps / self.totals[label]:.0%}" if phase == "training" else phase
             parts.append(f"{label} {state}" + (f" ({rates})" if rates else ""))
         return " | ".join(parts)
 
