@@ -241,7 +241,7 @@ def test_reproduce_the_papers_setting(tmp_path: Path, capsys: pytest.CaptureFixt
     # Held out only: the scenario tables are the project's conditions'.
     assert not json.loads((run / "evaluation.json").read_text()).get("scenarios")
     report = (out / "report.md").read_text()
-    assert "32 steps per arm (64 in the `paper` condition)" in report
+    assert "1 seed x 2 conditions, steps per arm 32 (person), 64 (paper)," in report
     assert "- **paper**: steps to 50% success per seed: robot-1 " in report
     assert "| learned, Eq. 1 |" not in (out / "scenarios.md").read_text()
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("reproduce:")]

@@ -401,14 +401,10 @@ def _report(
     lines = [
         "# mldenv reproduce: both arms learning in the shared cell",
         "",
-        f"{config.seeds} seeds x {len(config.conditions)} conditions, {config.timesteps:,} "
-        "steps per arm"
-        + (
-            f" ({config.paper_timesteps:,} in the `paper` condition)"
-            if PAPER in config.conditions
-            else ""
-        )
-        + f" learned in the {config.dynamics} mode, "
+        f"{config.seeds} seed{'s' if config.seeds > 1 else ''} x {len(config.conditions)} "
+        f"condition{'s' if len(config.conditions) > 1 else ''}, steps per arm "
+        + ", ".join(f"{config.steps(c):,} ({c.replace('_', ' ')})" for c in config.conditions)
+        + f", learned in the {config.dynamics} mode, "
         f"{config.train.get('episode_steps', TrainConfig.episode_steps)}-step episodes, obstacle "
         f"source `{config.obstacle_source}`, {runner}; wall time "
         f"{wall / 60:.1f} min (all invocations).",
