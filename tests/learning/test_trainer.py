@@ -205,6 +205,7 @@ def test_resume_cuts_the_log_back_to_the_checkpoint(tmp_path: Path) -> None:
         ({"robot_1": "nowhere", "robot_2": "idle"}, "robot_1 must be"),
         ({"robot_1": "idle", "robot_2": "scripted"}, "at least one"),
         ({"timesteps": 0}, "timesteps must be"),
+        ({"batch_size": 0}, "batch_size must be >= 1 or None, got 0"),
         ({"pi": ()}, "pi must hold"),
         ({"action_scale": 2.0}, "action_scale"),
         ({"gamma": 0.0}, r"gamma must be a finite number in \(0.0, 1.0\], got 0.0"),

@@ -134,6 +134,9 @@ def test_bad_warm_start_options(options: dict[str, Any], match: str) -> None:
 
 def test_defaults() -> None:
     assert TrainConfig().warm_steps == 512 and TrainConfig(policy="recurrent").warm_steps == 0
+    # Fewer, larger minibatches after a warm start; from scratch more updates a rollout.
+    assert TrainConfig().n_batch == 256 and TrainConfig(warm_start=0).n_batch == 64
+    assert TrainConfig(n_steps=128).n_batch == 128 and TrainConfig(batch_size=32).n_batch == 32
     assert TrainConfig().reward == "wait" and TrainConfig(reward="paper").reward == "paper"
     assert TrainConfig().scenario == ("default", "in_the_way", "crossing", "lingering")
     assert TrainConfig(fixed_path=True).scenario == "default"

@@ -113,7 +113,7 @@ def ppo_config(
             clip_param=train.clip_range,
             entropy_coeff=train.ent_coef,
             num_epochs=train.n_epochs,
-            minibatch_size=train.batch_size,
+            minibatch_size=train.n_batch,
             train_batch_size_per_learner=train.n_steps,
         )
         .debugging(seed=seed)

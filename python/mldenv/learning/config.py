@@ -129,7 +129,13 @@ class TrainConfig(Options):
     max_obstacles: int = 8
     episode_steps: int = 40
     n_steps: int = 512
-    batch_size: int = 64
+    batch_size: int | None = None
+    """PPO's minibatch. None: 256 after a warm start (at most ``n_steps``), 64 from scratch.
+    PPO's updates were two thirds of a kinematic run's time: at 256 a run trains 1.5 times
+    as fast (1,000 against 669 steps per second per arm) and every seed of the ``person``
+    condition still held 98% to 100% out; from scratch (the ``paper`` condition) robot-1's
+    training success halved at 256 (8.4% against 16.6%), since fewer updates a rollout
+    teach an arm that starts from nothing less (measured in 0.15.0)."""
     n_epochs: int = 10
     learning_rate: float = 3e-4
     gamma: float = 0.95
@@ -177,9 +183,11 @@ class TrainConfig(Options):
                 )
         if not self.learners:
             raise ValueError("at least one of robot_1, robot_2 must be 'learn'")
-        for name in ("timesteps", "n_steps", "batch_size", "n_epochs", "episode_steps"):
+        for name in ("timesteps", "n_steps", "n_epochs", "episode_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.batch_size is not None and self.batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1 or None, got {self.batch_size}")
         for name, low, high, closed in _PPO_RANGES:
             value = getattr(self, name)
             if not (math.isfinite(value) and low <= value <= high) or (not closed and value == low):
@@ -243,6 +251,13 @@ class TrainConfig(Options):
         if self.warm_start is not None:
             return self.warm_start
         return 0 if self.policy == "recurrent" else 512
+
+    @property
+    def n_batch(self) -> int:
+        """PPO's minibatch: :attr:`batch_size`, or its default for the warm start."""
+        if self.batch_size is not None:
+            return self.batch_size
+        return min(256, self.n_steps) if self.warm_steps else 64
 
     @property
     def learners(self) -> list[str]:

@@ -117,7 +117,7 @@ class Trainer:
         common: dict[str, Any] = {
             # SB3 counts a rollout's steps per env: one env per cell.
             "n_steps": cfg.n_steps // cfg.n_cells,
-            "batch_size": cfg.batch_size,
+            "batch_size": cfg.n_batch,
             "n_epochs": cfg.n_epochs,
             "learning_rate": cfg.learning_rate,
             "gamma": cfg.gamma,
