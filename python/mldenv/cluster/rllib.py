@@ -95,7 +95,8 @@ def ppo_config(
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
-    train = TrainConfig()
+    # RLlib has no warm start: its arms learn from scratch, with the minibatch for that.
+    train = TrainConfig(warm_start=0)
     return (
         PPOConfig()
         .environment(name, env_config=dict(env_config or {}))
