@@ -116,13 +116,25 @@ def test_train_suite_keeps_the_best_run_and_compares_with_physics(
     from mldenv.bench import train
 
     rates = iter([100.0, 500.0, 200.0, 800.0, 120.0, 400.0, 150.0, 900.0])
+    # Per minibatch, the two repeats' rates: the best of them is kept.
+    batched = {64: iter([300.0, 400.0]), 128: iter([500.0, 450.0]), 256: iter([700.0, 800.0])}
 
-    def fake(policy: str, dynamics: str, steps: int, workdir: Path) -> tuple[float, ...]:
-        return next(rates), 0.5, 0.25, 16 if dynamics == "kinematic" else 1
+    def fake(
+        policy: str, dynamics: str, steps: int, workdir: Path, batch_size: int | None = None
+    ) -> tuple[float, ...]:
+        rate = next(rates) if batch_size is None else next(batched[batch_size])
+        return rate, 0.5, 0.25, 16 if dynamics == "kinematic" else 1
 
     monkeypatch.setattr(train, "_train_once", fake)
-    rows = [r.split("|")[1:-1] for r in train.run_train(64, repeat=2).splitlines()[2:]]
+    policies, minibatches = train.run_train(64, repeat=2).split("\n\n")
+    rows = [r.split("|")[1:-1] for r in policies.splitlines()[2:]]
     got = {(r[0].strip(), r[1].strip()): (r[3].strip(), r[4].strip()) for r in rows}
+    sizes = {int(r.split("|")[1]): r.split("|")[2:4] for r in minibatches.splitlines()[2:]}
+    assert {k: (v[0].strip(), v[1].strip()) for k, v in sizes.items()} == {
+        64: ("400", "1.00x"),
+        128: ("500", "1.25x"),
+        256: ("800", "2.00x"),
+    }
     # Best of two per contender; the ratio against the same policy's physics run.
     assert got == {
         ("PPO + lstm", "physics"): ("120", "1.00x"),

@@ -1,7 +1,8 @@
 """The training suite: steps per second per arm with both arms learning in the same world,
 for PPO with the LSTM encoder and the flat-MLP baseline, in the physics and the kinematic
 mode (its default cells), with the shares of the wall time spent stepping the world and in
-PPO's updates."""
+PPO's updates; then the LSTM policy in the kinematic mode per PPO minibatch (64, the
+from-scratch default; 256, the default after a warm start)."""
 
 from __future__ import annotations
 
@@ -13,10 +14,12 @@ from mldenv.bench.timing import time_calls
 __all__ = ["run_train"]
 
 CONTENDERS = (("lstm", "physics"), ("lstm", "kinematic"), ("mlp", "physics"), ("mlp", "kinematic"))
+#: The minibatches the LSTM policy is timed with in the kinematic mode.
+MINIBATCHES = (64, 128, 256)
 
 
 def _train_once(
-    policy: str, dynamics: str, steps: int, workdir: Path
+    policy: str, dynamics: str, steps: int, workdir: Path, batch_size: int | None = None
 ) -> tuple[float, float, float, int]:
     """Steps per second of both arms learning, the shares of the wall time spent stepping
     the world and in PPO's updates (the rest: SB3's acting and bookkeeping), and the
@@ -30,10 +33,11 @@ def _train_once(
         dynamics=dynamics,
         # PPO's steps per second: the warm start is a one-off before them.
         warm_start=0,
+        batch_size=batch_size,
         checkpoint_every=0,
         tensorboard=False,
     )
-    trainer = Trainer(cfg, workdir / f"{policy}-{dynamics}")
+    trainer = Trainer(cfg, workdir / f"{policy}-{dynamics}-{cfg.n_batch}")
     env_s, update_s = [0.0], [0.0]
     time_calls(trainer.shared, "step", env_s)
     for model in trainer.models.values():
@@ -48,17 +52,22 @@ def _train_once(
 
 
 def run_train(steps: int, repeat: int) -> str:
-    """The contenders (policy x dynamics) in alternating runs; the best of ``repeat``
-    each."""
+    """The contenders (policy x dynamics, then the minibatches) in alternating runs; the
+    best of ``repeat`` each."""
     import tempfile
 
     best: dict[tuple[str, str], tuple[float, float, float, int]] = {}
+    batches: dict[int, tuple[float, float, float, int]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeat):
             for key in CONTENDERS:
                 r = _train_once(*key, steps, Path(tmp) / str(i))
                 if key not in best or r[0] > best[key][0]:
                     best[key] = r
+            for size in MINIBATCHES:
+                r = _train_once("lstm", "kinematic", steps, Path(tmp) / str(i), size)
+                if size not in batches or r[0] > batches[size][0]:
+                    batches[size] = r
     lines = [
         "| policy | dynamics | cells | steps/s per arm | vs physics | share stepping the world "
         "| share in updates |",
@@ -69,5 +78,15 @@ def run_train(steps: int, repeat: int) -> str:
         lines.append(
             f"| PPO + {policy} | {dynamics} | {cells} | {rate:.0f} | {ratio:.2f}x | "
             f"{env_share:.0%} | {update_share:.0%} |"
+        )
+    lines += [
+        "",
+        "| PPO + lstm, kinematic, minibatch | steps/s per arm | vs 64 | share in updates |",
+        "|---:|---:|---:|---:|",
+    ]
+    for size, (rate, _, update_share, _) in batches.items():
+        lines.append(
+            f"| {size} | {rate:.0f} | {rate / batches[MINIBATCHES[0]][0]:.2f}x | "
+            f"{update_share:.0%} |"
         )
     return "\n".join(lines)
