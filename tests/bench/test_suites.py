@@ -142,3 +142,19 @@ def test_train_suite_keeps_the_best_run_and_compares_with_physics(
         ("PPO + mlp", "physics"): ("200", "1.00x"),
         ("PPO + mlp", "kinematic"): ("900", "4.50x"),
     }
+
+
+def test_profile_suite_names_the_native_calls_and_splits_the_step() -> None:
+    from mldenv.bench.profile import profile_shares, run_profile
+
+    p = profile_shares(30)
+    # The cell's period is the largest native call of a kinematic step.
+    top = next(iter(p["rust"]))
+    assert "advance" in top and "KinematicCells" in top
+    assert all(p[k] > 0 for k in ("plain", "numpy", "python"))
+    table = run_profile(20)
+    assert "| `KinematicCells.advance` |" in table and "| Python |" in table
+    shares = [int(r.split("|")[3].strip().rstrip("%")) for r in table.splitlines() if "% |" in r]
+    assert 98 <= sum(shares) <= 102
+    with pytest.raises(ValueError, match="steps must be >= 1, got 0"):
+        profile_shares(0)

@@ -12,6 +12,7 @@ from mldenv.bench.camera import run_camera
 from mldenv.bench.env import run_env
 from mldenv.bench.geometry import format_table, run_geometry
 from mldenv.bench.perception import run_perception
+from mldenv.bench.profile import run_profile
 from mldenv.bench.timing import machine
 from mldenv.bench.train import run_train
 
@@ -40,6 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     perc.add_argument("--sources", nargs="+", default=["privileged", "camera_labels", "pointnet"])
     perc.add_argument("--points", type=int, default=4096, help="PointNet inference cloud")
     perc.add_argument("--camera-backend", default="rust", choices=["rust", "pybullet"])
+    prof = sub.add_parser("profile", help="a kinematic env step's time: Rust, NumPy, Python")
+    prof.add_argument("--steps", type=int, default=3000)
     train = sub.add_parser(
         "train", help="training speed: LSTM and MLP policies, physics and kinematic mode"
     )
@@ -48,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     suites: dict[str, Callable[[], str]] = {
         "train": lambda: run_train(args.steps, args.repeat),
+        "profile": lambda: run_profile(args.steps),
         "env": lambda: run_env(args.steps, args.copies),
         "camera": lambda: run_camera(args.frames, args.steps),
         "perception": lambda: run_perception(
