@@ -28,9 +28,8 @@ def profile_shares(steps: int, seed: int = 0) -> dict[str, Any]:
     """Per env step, microseconds: ``plain`` (no profiler), then profiled: ``rust`` (per
     native function, by name), ``numpy`` and ``builtins`` (the other C calls), ``python``
     (the rest). The random actions are drawn before the loops."""
+    # The env is registered by the package's import, which this module's own implies.
     import gymnasium as gym
-
-    import mldenv  # noqa: F401  (registers the envs)
 
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")

@@ -1,4 +1,9 @@
-"""The arms' commands: ``train``, ``evaluate``, ``plot``, ``reproduce`` and ``demo``."""
+"""The arms' commands: ``train``, ``evaluate``, ``plot``, ``reproduce`` and ``demo``.
+
+Why this module is long: it holds the five commands' parsers beside their handlers, and
+the handlers share the world's flags (dynamics, source, shield, faults, the trained arms'
+world); split per command, each would carry its own copy of those readers.
+"""
 
 from __future__ import annotations
 
