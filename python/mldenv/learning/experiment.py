@@ -1,8 +1,9 @@
 """The paper's experiment (``mldenv reproduce``): both arms learning at once, over several
-seeds, in three conditions: with the person under the default reward (``person``), with
+seeds, in four conditions: with the person under the default reward (``person``), with
 the person under the paper's Eq. 1 (``person_paper``: the same training otherwise, so the
-rewards are compared in one run), and without the person (``no_person``, the original's
-ablation).
+rewards are compared in one run), without the person (``no_person``, the original's
+ablation), and the paper's own setting (``paper``: Eq. 1 from scratch on the default
+walks for the paper's 56,000 steps, whose arms answer whether robot-2 learns faster).
 
 Writes into the output directory:
 
