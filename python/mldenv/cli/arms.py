@@ -466,7 +466,7 @@ def add_arm_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--scenarios",
         default="all",
-        help="the scenarios the arms trained with the person are evaluated in against the "
+        help="the scenarios the arms of person and person_paper are evaluated in against the "
         "baselines: all, none or a comma-separated list",
     )
     p.add_argument(

@@ -115,7 +115,7 @@ class ExperimentConfig:
     """The modes every run's arms are evaluated in (the same held-out episodes in each)."""
     obstacle_source: str = "privileged"
     scenarios: tuple[str, ...] = tuple(s for s in SCENARIOS if s != "operator")
-    """The scenarios the arms trained with the person are evaluated in (none: no table).
+    """The scenarios the arms of ``person`` and ``person_paper`` are evaluated in (none: no table).
     Not ``operator`` by default: the shift's visitor, whose figures belong to the shift
     (``mldenv shift``); the targets are of the others."""
     scenario_episodes: int = 100
