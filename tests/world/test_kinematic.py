@@ -1,7 +1,8 @@
 """The kinematic mode against PyBullet, the simulation it stands in for: the same link
 frames, the same contacts and distances on thousands of random configurations (near
 contacts included), the exact integral of the commanded velocities, the people on their
-walks, and a motion into the table stopped where the physics stops it."""
+walks, and a slow motion into the table stopped where the physics stops it (a fast one
+folds the physics's arm)."""
 
 from __future__ import annotations
 
@@ -189,12 +190,12 @@ def test_free_motion_is_the_exact_integral_and_people_walk_as_in_python(
     kernel.set_walk(0, 0, None)
 
 
-def test_a_motion_into_the_table_stops_where_the_physics_stops_it() -> None:
-    # Robot-1 above the table's near edge, its shoulder lift driving the tool down at
-    # 0.3 rad/s until the table holds it.
+def _driven_into_the_table(speed: float) -> dict[str, np.ndarray]:
+    """Robot-1 above the table's near edge, its shoulder lift driving the tool down at
+    ``speed`` rad/s for 12 periods: its angles at the end, per mode (the table touched)."""
     start = np.array([0.0, -1.2, 1.2, -1.6, -1.57, 0.0])
     lift = np.zeros(6)
-    lift[1] = 0.3
+    lift[1] = speed
     stopped = {}
     for dynamics in ("physics", "kinematic"):
         w = Workspace(WorkspaceConfig(dynamics=dynamics, human=False))
@@ -208,7 +209,24 @@ def test_a_motion_into_the_table_stops_where_the_physics_stops_it() -> None:
                 c = w.advance({"robot_1": lift, "robot_2": np.zeros(6)})
                 touched += c["robot_1"]["arm_table"]
             assert touched > 0, dynamics
-            stopped[dynamics] = w.joint_positions("robot_1")
+            stopped[dynamics] = w.joint_positions("robot_1") - start
         finally:
             w.close()
+    return stopped
+
+
+def test_a_motion_into_the_table_stops_where_the_physics_stops_it() -> None:
+    stopped = _driven_into_the_table(0.3)
     assert abs(stopped["physics"][1] - stopped["kinematic"][1]) < 0.05, stopped
+
+
+def test_driven_fast_into_the_table_the_physics_folds_the_arm_the_kinematic_stops_it() -> None:
+    # At the training's top shoulder speed (half the UR10's 2.09 rad/s) PyBullet's elbow
+    # motor yields to the contact: the forearm folds over a radian while the shoulder
+    # presses on, where a real controller's protective stop (the kinematic mode's) holds
+    # the whole arm at the first touch. docs/environments.md says what this costs transfer.
+    stopped = _driven_into_the_table(1.0472)
+    assert stopped["physics"][2] < -1.0 and stopped["physics"][1] > 1.0, stopped
+    slow = _driven_into_the_table(0.3)
+    np.testing.assert_allclose(stopped["kinematic"], slow["kinematic"], atol=0.05)
+    assert abs(stopped["kinematic"][2]) < 1e-9, stopped
