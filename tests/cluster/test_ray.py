@@ -222,15 +222,15 @@ def test_the_embedded_ray_is_started_whatever_ray_address_says(
 ) -> None:
     # What `ray job submit` sets for its driver: a cluster this command must not join.
     monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:9")
-    with ray_session(num_cpus=1) as session:
-        assert session.cluster_resources()["CPU"] == 1
+    with ray_session(num_cpus=1) as started:
+        assert started.cluster_resources()["CPU"] == 1
     assert not ray.is_initialized()
 
 
 @pytest.fixture(scope="module")
 def local_ray() -> Iterator[object]:
-    with ray_session(num_cpus=2) as session:
-        yield session
+    with ray_session(num_cpus=2) as started:
+        yield started
     assert not ray.is_initialized()
 
 

@@ -182,8 +182,8 @@ class RayExecutor(Executor):
                 if not future.done():
                     self._ray.cancel(ref, force=True)
         futures.wait(self._futures)
-        session, self._session = self._session, None
-        session.__exit__(None, None, None)
+        started, self._session = self._session, None
+        started.__exit__(None, None, None)
 
     def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
         # A failed run or an interrupt ends the command now, not after the other runs.
