@@ -116,8 +116,9 @@ def test_train_suite_keeps_the_best_run_and_compares_with_physics(
     from mldenv.bench import train
 
     rates = iter([100.0, 500.0, 200.0, 800.0, 120.0, 400.0, 150.0, 900.0])
-    # Per minibatch, the two repeats' rates: the best of them is kept.
-    batched = {64: iter([300.0, 400.0]), 128: iter([500.0, 450.0]), 256: iter([700.0, 800.0])}
+    # Per minibatch, the two repeats' rates: the best of them is kept. The from-scratch
+    # minibatch (64) is the LSTM's kinematic contender, not timed again.
+    batched = {128: iter([550.0, 450.0]), 256: iter([700.0, 800.0])}
 
     def fake(
         policy: str, dynamics: str, steps: int, workdir: Path, batch_size: int | None = None
@@ -131,9 +132,9 @@ def test_train_suite_keeps_the_best_run_and_compares_with_physics(
     got = {(r[0].strip(), r[1].strip()): (r[3].strip(), r[4].strip()) for r in rows}
     sizes = {int(r.split("|")[1]): r.split("|")[2:4] for r in minibatches.splitlines()[2:]}
     assert {k: (v[0].strip(), v[1].strip()) for k, v in sizes.items()} == {
-        64: ("400", "1.00x"),
-        128: ("500", "1.25x"),
-        256: ("800", "2.00x"),
+        64: ("500", "1.00x"),
+        128: ("550", "1.10x"),
+        256: ("800", "1.60x"),
     }
     # Best of two per contender; the ratio against the same policy's physics run.
     assert got == {

@@ -14,8 +14,9 @@ from mldenv.bench.timing import time_calls
 __all__ = ["run_train"]
 
 CONTENDERS = (("lstm", "physics"), ("lstm", "kinematic"), ("mlp", "physics"), ("mlp", "kinematic"))
-#: The minibatches the LSTM policy is timed with in the kinematic mode.
-MINIBATCHES = (64, 128, 256)
+#: The minibatches the LSTM policy is timed with in the kinematic mode besides the one its
+#: contender above runs with (the from-scratch default: no warm start there).
+MINIBATCHES = (128, 256)
 
 
 def _train_once(
@@ -56,6 +57,8 @@ def run_train(steps: int, repeat: int) -> str:
     best of ``repeat`` each."""
     import tempfile
 
+    from mldenv.learning.config import TrainConfig
+
     best: dict[tuple[str, str], tuple[float, float, float, int]] = {}
     batches: dict[int, tuple[float, float, float, int]] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -68,6 +71,8 @@ def run_train(steps: int, repeat: int) -> str:
                 r = _train_once("lstm", "kinematic", steps, Path(tmp) / str(i), size)
                 if size not in batches or r[0] > batches[size][0]:
                     batches[size] = r
+    scratch = TrainConfig(warm_start=0).n_batch
+    batches = {scratch: best[("lstm", "kinematic")], **batches}
     lines = [
         "| policy | dynamics | cells | steps/s per arm | vs physics | share stepping the world "
         "| share in updates |",
@@ -81,12 +86,11 @@ def run_train(steps: int, repeat: int) -> str:
         )
     lines += [
         "",
-        "| PPO + lstm, kinematic, minibatch | steps/s per arm | vs 64 | share in updates |",
+        f"| PPO + lstm, kinematic, minibatch | steps/s per arm | vs {scratch} | share in updates |",
         "|---:|---:|---:|---:|",
     ]
     for size, (rate, _, update_share, _) in batches.items():
         lines.append(
-            f"| {size} | {rate:.0f} | {rate / batches[MINIBATCHES[0]][0]:.2f}x | "
-            f"{update_share:.0%} |"
+            f"| {size} | {rate:.0f} | {rate / batches[scratch][0]:.2f}x | {update_share:.0%} |"
         )
     return "\n".join(lines)
